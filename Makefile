@@ -1,0 +1,42 @@
+# Two commands matter (README): `make sim` and `make test`. Both create .venv and build ros2_ws on
+# first use; re-running only redoes what changed.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+REQ_STAMP := $(VENV)/.requirements.stamp
+BUILD_STAMP := ros2_ws/install/.fish_build.stamp
+SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.npz' -o -name '*.pt' -o -path '*/resource/*' \) -not -path '*/test/*' -not -path '*/__pycache__/*')
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+OUT ?= out
+
+.PHONY: sim test build fdm results clean
+
+$(REQ_STAMP): requirements.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	touch $@
+
+$(BUILD_STAMP): $(REQ_STAMP) $(SOURCES)
+	cd ros2_ws && ../$(VENV)/bin/colcon --log-base log build --base-paths src \
+	  --build-base build --install-base install --event-handlers console_cohesion- summary+
+	touch $@
+
+build: $(BUILD_STAMP)
+
+# The paper's "above the path" start with G-MPC on the learned-FDM simulation.
+sim: build
+	$(PY) ros2_ws/run_sim.py --controller gmpc --model fdm --start above --out $(OUT)/sim
+
+test: build
+	$(VENV)/bin/ruff check --quiet .
+	$(PY) -m pytest
+
+# Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it.
+fdm: $(REQ_STAMP)
+	PYTHONPATH=src/fish_core:src/fish_fdm_sim $(PY) -m fish_fdm_sim.collect --out src/fish_core/fish_core/data/transitions.npz
+	PYTHONPATH=src/fish_core $(PY) -m fish_core.fdm_train --data src/fish_core/fish_core/data/transitions.npz \
+	  --out src/fish_core/fish_core/data/fdm.pt
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log $(OUT)

@@ -1,0 +1,1 @@
+"""Imitation-learning controller (ILC) that learns G-MPC's actions. No nodes yet."""

@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>fish_ilc</name>
+  <version>0.1.0</version>
+  <description>Imitation-learning controller (ILC) that learns G-MPC's actions. No nodes yet.</description>
+  <maintainer email="fish-robot@example.org">fish robot control maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>fish_core</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

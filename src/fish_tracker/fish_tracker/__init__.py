@@ -1,0 +1,1 @@
+"""Overhead-camera tracker publishing the robot's Odometry. No nodes yet."""
