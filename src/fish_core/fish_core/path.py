@@ -1,0 +1,156 @@
+"""Target path geometry: the paper's Bezier turn, CSV waypoints, densifying, GetRef, cross-track error.
+
+A path is an (M, 3) array of points p_i = (x_i, y_i, theta_i), where theta_i is the angle of the
+tangent (the paper's Sec. 3.3). Functions here are unit-agnostic: the caller keeps lengths in one
+unit (metres on topics, millimetres inside G-MPC).
+"""
+
+import csv
+
+import numpy as np
+
+from .frames import wrap_angle
+
+# The paper's target (Sec. 4.2): a cubic Bezier 90-degree right turn, in metres.
+PAPER_BEZIER_M = ((0.05, 0.40), (0.35, 0.40), (0.50, 0.35), (0.50, 0.10))
+DEFAULT_SPACING_M = 0.001
+
+
+class PathError(ValueError):
+    """A path that cannot be used: too short, not finite, or unreadable."""
+
+
+def bezier(control_points, t):
+    """Cubic Bezier points and first derivatives at parameters t: ((n, 2), (n, 2))."""
+    p0, p1, p2, p3 = (np.asarray(p, dtype=float) for p in control_points)
+    t = np.asarray(t, dtype=float)[:, None]
+    u = 1.0 - t
+    point = u**3 * p0 + 3 * u**2 * t * p1 + 3 * u * t**2 * p2 + t**3 * p3
+    tangent = 3 * u**2 * (p1 - p0) + 6 * u * t * (p2 - p1) + 3 * t**2 * (p3 - p2)
+    return point, tangent
+
+
+def bezier_path(control_points=PAPER_BEZIER_M, spacing=DEFAULT_SPACING_M):
+    """Sample a cubic Bezier at (nearly) uniform arc length with exact tangent headings."""
+    if spacing <= 0:
+        raise PathError(f'path spacing must be positive, got {spacing}')
+    t_fine = np.linspace(0.0, 1.0, 20001)
+    pts, _ = bezier(control_points, t_fine)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    n = max(2, int(round(arc[-1] / spacing)) + 1)
+    t = np.interp(np.linspace(0.0, arc[-1], n), arc, t_fine)
+    point, tangent = bezier(control_points, t)
+    theta = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
+    return np.column_stack([point, theta])
+
+
+def polyline_path(waypoints, spacing=DEFAULT_SPACING_M):
+    """Densify (K, 2) waypoints linearly at `spacing`; headings are the smoothed tangent direction."""
+    wp = np.asarray(waypoints, dtype=float)
+    if wp.ndim != 2 or wp.shape[1] != 2:
+        raise PathError(f'waypoints must be an (K, 2) array of x, y, got shape {wp.shape}')
+    if not np.all(np.isfinite(wp)):
+        raise PathError('waypoints contain NaN or infinite values')
+    if spacing <= 0:
+        raise PathError(f'path spacing must be positive, got {spacing}')
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(wp, axis=0), axis=1) > 1e-12])
+    wp = wp[keep]
+    if len(wp) < 2:
+        raise PathError('a path needs at least two distinct waypoints')
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+    n = max(2, int(round(arc[-1] / spacing)) + 1)
+    s = np.linspace(0.0, arc[-1], n)
+    xy = np.column_stack([np.interp(s, arc, wp[:, 0]), np.interp(s, arc, wp[:, 1])])
+    d = np.gradient(xy, axis=0)
+    theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    return np.column_stack([xy, theta])
+
+
+def load_waypoints_csv(filename):
+    """Read x,y waypoints (metres) from a CSV file; a non-numeric first row is taken as a header."""
+    try:
+        with open(filename, newline='') as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith('#')]
+    except OSError as e:
+        raise PathError(f'cannot read path file {filename!r}: {e.strerror}') from e
+    points = []
+    for n, row in enumerate(rows):
+        try:
+            points.append((float(row[0]), float(row[1])))
+        except (ValueError, IndexError):
+            if n == 0:
+                continue  # header
+            raise PathError(f'{filename}: row {n + 1} is not "x,y" in metres: {row!r}') from None
+    if len(points) < 2:
+        raise PathError(f'{filename}: a path needs at least two x,y rows')
+    return np.array(points)
+
+
+def validate_path(path):
+    """Raise PathError unless `path` is a finite (M >= 2, 3) array; return it as float array."""
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 3:
+        raise PathError(f'path must be (M, 3) points (x, y, theta), got shape {path.shape}')
+    if len(path) < 2:
+        raise PathError(f'path has {len(path)} point(s); at least 2 are needed')
+    if not np.all(np.isfinite(path)):
+        raise PathError('path contains NaN or infinite values')
+    return path
+
+
+def nearest_index(path, pose, heading_weight):
+    """GetRef step 1: i' = argmin_i E(i), E(i) = |p_i,xy - s_xy|^2 + w_h (p_i,theta - s_theta)^2.
+
+    The heading difference is wrapped to (-pi, pi], so a heading of 2 pi counts as 0.
+    """
+    d2 = np.sum((path[:, :2] - pose[:2]) ** 2, axis=1)
+    e = d2 + heading_weight * wrap_angle(path[:, 2] - pose[2]) ** 2
+    return int(np.argmin(e))
+
+
+def get_ref(path, pose, lookahead, heading_weight):
+    """GetRef of Algorithm 1. Returns (i', i*): the nearest index and the reference index.
+
+    i* = argmin_{i >= i'} | |p_i,xy - s_xy| - L |: forward from the nearest point, the point whose
+    distance from the robot is closest to the look-ahead distance L.
+    """
+    i_near = nearest_index(path, pose, heading_weight)
+    dist = np.linalg.norm(path[i_near:, :2] - pose[:2], axis=1)
+    return i_near, i_near + int(np.argmin(np.abs(dist - lookahead)))
+
+
+def _project(path_xy, points):
+    """Nearest points on the polyline: (distance (K,), segment index (K,), fraction along it (K,))."""
+    a = path_xy[:-1]
+    ab = path_xy[1:] - a
+    ab2 = np.maximum(np.sum(ab**2, axis=1), 1e-30)
+    ap = points[:, None, :] - a[None, :, :]
+    f = np.clip(np.sum(ap * ab[None], axis=2) / ab2, 0.0, 1.0)
+    d = np.linalg.norm(ap - f[..., None] * ab[None], axis=2)
+    seg = np.argmin(d, axis=1)
+    rows = np.arange(len(points))
+    return d[rows, seg], seg, f[rows, seg]
+
+
+def cross_track_distance(path, points):
+    """Distance from each point (K, 2) to the path polyline (nearest point on the densified path)."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
+    return _project(np.asarray(path)[:, :2], points)[0]
+
+
+def arc_length(path):
+    """Cumulative arc length at each path point, (M,)."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1))])
+
+
+def progress(path, points):
+    """Arc length along the path of the nearest point of the polyline to each point, (K,)."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
+    _, seg, f = _project(np.asarray(path)[:, :2], points)
+    s = arc_length(path)
+    return s[seg] + f * (s[seg + 1] - s[seg])
+
+
+def reached_end(path, point, goal_tolerance):
+    """True when `point` is within goal_tolerance of the path's last point."""
+    return bool(np.linalg.norm(np.asarray(point, dtype=float)[:2] - path[-1, :2]) <= goal_tolerance)
