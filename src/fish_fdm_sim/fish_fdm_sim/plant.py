@@ -1,0 +1,199 @@
+"""Reference plant: a physics-inspired stand-in for the magnetically actuated fish robot.
+
+No ROS here. Equations, parameters and their reasons are in PLANT.md beside this package.
+SI units throughout: m, s, rad, kg, N. The state the plant exposes is what a tracker sees,
+the pose (x, y, yaw) in the tank frame and the body twist (u, v, r); the fin angle and its
+rate are hidden state carried from one step to the next.
+"""
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    # --- actuation: coil -> magnet -> fin -------------------------------------------------
+    dead_time_s: float = 0.08          # coil current rise + magnet stiction: no torque before this
+    fin_hold_angle_rad: float = 0.6    # angle the energised coil pulls the fin to (static balance)
+    fin_limit_rad: float = 0.75        # mechanical stop of the fin
+    fin_natural_freq: float = 9.0      # rad/s, fin + magnet torsional spring
+    fin_damping_ratio: float = 1.2     # overdamped in water
+    # --- hydrodynamics (body frame, Fossen-style 3 DOF with added mass) -------------------
+    mass_surge_kg: float = 0.012
+    mass_sway_kg: float = 0.020
+    inertia_yaw: float = 4.0e-6        # kg m^2
+    thrust_gain: float = 8.0e-5        # N s^2/rad^2: T = k_T * fin_rate^2 * cos(fin)
+    sway_gain: float = 4.0e-5          # N s/rad:    Y = -k_Y * fin_rate (tail slap)
+    recoil_gain: float = 3.0e-7        # N m s/rad:  N_recoil = -k_N * fin_rate
+    rudder_gain: float = 1.5e-3        # N m s/(m rad): N_rudder = k_d * u * fin
+    drag_surge_lin: float = 0.010      # N s/m
+    drag_surge_quad: float = 0.30      # N s^2/m^2
+    drag_sway_lin: float = 0.10
+    drag_sway_quad: float = 3.0
+    drag_yaw_lin: float = 1.6e-5       # N m s/rad
+    drag_yaw_quad: float = 2.0e-6      # N m s^2/rad^2
+    # --- timing ----------------------------------------------------------------------------
+    link_delay_s: float = 0.02         # radio + firmware before the coils start (robot coasts)
+    link_jitter_s: float = 0.01        # uniform extra delay in [0, jitter]
+    dt_s: float = 0.001                # integration step inside a control step
+    max_on_time_s: float = 1.5         # the firmware refuses longer on-times
+    # --- process noise ---------------------------------------------------------------------
+    thrust_noise: float = 0.10         # relative std of each stroke's thrust gain
+    yaw_disturbance_std: float = 1.5e-7  # N m, Ornstein-Uhlenbeck disturbance torque (stationary std)
+    disturbance_time_s: float = 1.0    # correlation time of the disturbance
+    # --- measurement noise (what a tracker adds) -------------------------------------------
+    position_noise_m: float = 0.0005
+    yaw_noise_rad: float = math.radians(0.5)
+    velocity_noise_m_s: float = 0.001
+    yaw_rate_noise_rad_s: float = 0.01
+    # --- tank --------------------------------------------------------------------------------
+    tank_size_m: float = 0.6
+    body_radius_m: float = 0.025       # the centre stays this far from the walls
+
+    def noiseless(self):
+        """The same plant without process or measurement noise (for tests and ground truth)."""
+        return replace(self, thrust_noise=0.0, yaw_disturbance_std=0.0, link_jitter_s=0.0,
+                       position_noise_m=0.0, yaw_noise_rad=0.0, velocity_noise_m_s=0.0,
+                       yaw_rate_noise_rad_s=0.0)
+
+    def as_dict(self):
+        return asdict(self)
+
+
+@dataclass
+class PlantState:
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    u: float = 0.0          # surge velocity, body frame
+    v: float = 0.0          # sway velocity, body frame
+    r: float = 0.0          # yaw rate
+    fin: float = 0.0        # hidden: fin angle (positive = to the robot's left)
+    fin_rate: float = 0.0   # hidden
+    disturbance: float = 0.0  # hidden: current yaw disturbance torque
+    wall_contact: bool = False
+
+    def pose(self):
+        return np.array([self.x, self.y, self.yaw])
+
+    def twist(self):
+        return np.array([self.u, self.v, self.r])
+
+
+@dataclass
+class StepResult:
+    duration_s: float            # link delay + left on-time + right on-time
+    pose: np.ndarray             # true pose (x, y, yaw) at the end of the step
+    twist: np.ndarray            # true body twist (u, v, r) at the end of the step
+    measured_pose: np.ndarray    # with measurement noise
+    measured_twist: np.ndarray
+    wall_contact: bool           # the body touched a wall during the step
+    stroke_rad: tuple = field(default=(0.0, 0.0))  # fin travel of the left and right phases
+
+
+class Plant:
+    """Seeded reference plant. `step(b, d)` runs the left coil for b seconds, then the right for d."""
+
+    def __init__(self, params=None, seed=0):
+        self.params = params or PlantParams()
+        self.rng = np.random.default_rng(seed)
+        self.state = PlantState()
+        self.time_s = 0.0
+
+    def reset(self, pose, twist=(0.0, 0.0, 0.0), fin=0.0):
+        x, y, yaw = (float(p) for p in pose)
+        u, v, r = (float(t) for t in twist)
+        self.state = PlantState(x=x, y=y, yaw=yaw, u=u, v=v, r=r, fin=float(fin))
+        self._keep_inside()
+        return self.measure()
+
+    def measure(self):
+        """Noisy (pose, twist) as a tracker would report them."""
+        p, s = self.params, self.state
+        n = self.rng.standard_normal(6)
+        pose = s.pose() + n[:3] * (p.position_noise_m, p.position_noise_m, p.yaw_noise_rad)
+        twist = s.twist() + n[3:] * (p.velocity_noise_m_s, p.velocity_noise_m_s, p.yaw_rate_noise_rad_s)
+        return pose, twist
+
+    def step(self, left_on_time_s, right_on_time_s):
+        p = self.params
+        for name, t in (('left', left_on_time_s), ('right', right_on_time_s)):
+            if not (math.isfinite(t) and 0.0 <= t <= p.max_on_time_s):
+                raise ValueError(f'{name} on-time {t!r} s is outside [0, {p.max_on_time_s}] s')
+        delay = p.link_delay_s + p.link_jitter_s * self.rng.random()
+        self.state.wall_contact = False
+        self._phase(delay, coil=0.0)
+        f0 = self.state.fin
+        self._phase(left_on_time_s, coil=+1.0)
+        f1 = self.state.fin
+        self._phase(right_on_time_s, coil=-1.0)
+        f2 = self.state.fin
+        duration = delay + left_on_time_s + right_on_time_s
+        self.time_s += duration
+        pose, twist = self.measure()
+        return StepResult(duration, self.state.pose(), self.state.twist(), pose, twist,
+                          self.state.wall_contact, (f1 - f0, f2 - f1))
+
+    # --- integration -----------------------------------------------------------------------
+    def _phase(self, duration_s, coil):
+        """Integrate one coil phase (coil = +1 left, -1 right, 0 off) with semi-implicit Euler."""
+        p, s = self.params, self.state
+        n = int(round(duration_s / p.dt_s))
+        if n == 0:
+            return
+        dt = duration_s / n
+        gain = p.thrust_gain * max(0.0, 1.0 + p.thrust_noise * self.rng.standard_normal())
+        wn2 = p.fin_natural_freq ** 2
+        c_fin = 2.0 * p.fin_damping_ratio * p.fin_natural_freq
+        dead_steps = int(round(p.dead_time_s / dt))
+        # exact discretisation of the OU disturbance over dt
+        a_ou = math.exp(-dt / p.disturbance_time_s)
+        b_ou = p.yaw_disturbance_std * math.sqrt(1.0 - a_ou * a_ou)
+        noise = self.rng.standard_normal(n) * b_ou if b_ou > 0 else np.zeros(n)
+        for i in range(n):
+            target = coil * p.fin_hold_angle_rad if i >= dead_steps else 0.0
+            # fin: damped torsional spring pulled towards the coil's hold angle (0 when off)
+            fin_acc = wn2 * (target - s.fin) - c_fin * s.fin_rate
+            s.fin_rate += fin_acc * dt
+            s.fin += s.fin_rate * dt
+            if abs(s.fin) > p.fin_limit_rad:
+                s.fin = math.copysign(p.fin_limit_rad, s.fin)
+                s.fin_rate = 0.0
+            s.disturbance = a_ou * s.disturbance + noise[i]
+            thrust = gain * s.fin_rate * s.fin_rate * math.cos(s.fin)
+            sway = -p.sway_gain * s.fin_rate
+            moment = -p.recoil_gain * s.fin_rate + p.rudder_gain * s.u * s.fin + s.disturbance
+            du = (thrust + p.mass_sway_kg * s.v * s.r
+                  - p.drag_surge_lin * s.u - p.drag_surge_quad * s.u * abs(s.u)) / p.mass_surge_kg
+            dv = (sway - p.mass_surge_kg * s.u * s.r
+                  - p.drag_sway_lin * s.v - p.drag_sway_quad * s.v * abs(s.v)) / p.mass_sway_kg
+            dr = (moment - p.drag_yaw_lin * s.r - p.drag_yaw_quad * s.r * abs(s.r)) / p.inertia_yaw
+            s.u += du * dt
+            s.v += dv * dt
+            s.r += dr * dt
+            c, sn = math.cos(s.yaw), math.sin(s.yaw)
+            s.x += (c * s.u - sn * s.v) * dt
+            s.y += (sn * s.u + c * s.v) * dt
+            s.yaw += s.r * dt
+            self._keep_inside()
+
+    def _keep_inside(self):
+        """Walls: the body centre stays body_radius from each wall; the normal velocity is lost."""
+        p, s = self.params, self.state
+        lo, hi = p.body_radius_m, p.tank_size_m - p.body_radius_m
+        hit_x = not (lo <= s.x <= hi)
+        hit_y = not (lo <= s.y <= hi)
+        if not (hit_x or hit_y):
+            return
+        s.wall_contact = True
+        s.x = min(max(s.x, lo), hi)
+        s.y = min(max(s.y, lo), hi)
+        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        vx, vy = c * s.u - sn * s.v, sn * s.u + c * s.v
+        if hit_x:
+            vx = 0.0
+        if hit_y:
+            vy = 0.0
+        s.u, s.v = c * vx + sn * vy, -sn * vx + c * vy
