@@ -1,0 +1,136 @@
+"""Gradient-based MPC (G-MPC), Algorithm 1 of the paper, through the learned FDM. No ROS here.
+
+Units inside are the paper's: positions mm, angles rad, on-times ms (fish_core.units converts).
+The optimiser works on normalised actions a' = (a - 200) / 700, so Table 2's learning rate
+0.005 is a step in that scale; after every update the actions are projected back into the
+allowed on-time range. Angle differences (in E(i) of GetRef and in Cost) are wrapped to
+(-pi, pi].
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from fish_core.fdm import denormalize_action, normalize_action
+from fish_core.frames import wrap_angle
+from fish_core.path import get_ref, validate_path
+
+
+@dataclass(frozen=True)
+class GmpcConfig:
+    horizon: int = 10                      # H
+    iterations: int = 1000                 # N
+    learning_rate: float = 0.005
+    weight_decay: float = 0.01             # AdamW's default
+    lookahead_mm: float = 50.0             # L_lookahead
+    heading_weight: float = 100.0          # w_h in E(i), mm^2/rad^2
+    cost_weights: tuple = (5.0, 5.0, 1.0)  # diag(W) on x (mm), y (mm), yaw (rad)
+    on_time_min_ms: float = 200.0
+    on_time_max_ms: float = 900.0
+    initial_on_time_ms: tuple = (550.0, 550.0)  # the cold-start sequence, every step
+    tolerance: float = 0.0                 # stop when the cost falls by less than this share over
+    patience: int = 10                     # `patience` iterations; 0 runs all N (Algorithm 1)
+
+    def __post_init__(self):
+        if self.horizon < 1 or self.iterations < 0:
+            raise ValueError('horizon must be >= 1 and iterations >= 0')
+        if not 0 < self.on_time_min_ms <= self.on_time_max_ms:
+            raise ValueError(f'on-time range [{self.on_time_min_ms}, {self.on_time_max_ms}] ms is empty')
+        if self.lookahead_mm <= 0 or self.learning_rate <= 0:
+            raise ValueError('lookahead and learning rate must be positive')
+        if len(self.cost_weights) != 3 or len(self.initial_on_time_ms) != 2:
+            raise ValueError('cost_weights needs 3 values, initial_on_time_ms 2')
+
+
+@dataclass
+class GmpcResult:
+    actions_ms: np.ndarray      # (H, 2) optimised sequence; apply actions_ms[0] only
+    cost: float                 # J of the returned sequence
+    initial_cost: float         # J of the initial sequence
+    iterations: int             # optimiser iterations run
+    plan: np.ndarray            # (H + 1, 6) predicted world states s_k .. s_{k+H} (mm, rad)
+    references: np.ndarray      # (H, 3) p_ref,k+1 .. p_ref,k+H chosen along the plan
+    nearest_index: int          # i' of the current state (for progress)
+    reference_index: int        # i* of the current state: p_ref,k+1 = path[reference_index]
+    extra: dict = field(default_factory=dict)
+
+
+class GmpcSolver:
+    """solve(s^W_k, path, initial sequence) -> GmpcResult, the paper's eager-autograd solver."""
+
+    def __init__(self, fdm, config=None):
+        self.fdm = fdm
+        self.config = config or GmpcConfig()
+        c = self.config
+        self._w = torch.tensor(c.cost_weights, dtype=torch.float32)
+        self._lo = float(normalize_action(c.on_time_min_ms))
+        self._hi = float(normalize_action(c.on_time_max_ms))
+
+    def initial_actions(self):
+        return np.tile(np.asarray(self.config.initial_on_time_ms, dtype=float), (self.config.horizon, 1))
+
+    def clip_actions(self, actions_ms):
+        return np.clip(actions_ms, self.config.on_time_min_ms, self.config.on_time_max_ms)
+
+    @staticmethod
+    def shift(actions_ms):
+        """Warm start for the next step: drop the applied action, repeat the last one."""
+        return np.concatenate([actions_ms[1:], actions_ms[-1:]], axis=0)
+
+    def _rollout(self, state, a_norm, path_np, path_t):
+        """Horizon loop of Algorithm 1: J, predicted states and reference indices."""
+        c = self.config
+        s = state
+        cost = state.new_zeros(())
+        states, ref_idx = [s], []
+        for j in range(c.horizon):
+            pose = s.detach().numpy()[:3]
+            _, i_ref = get_ref(path_np, pose, c.lookahead_mm, c.heading_weight)
+            s = self.fdm.step_world(s, a_norm[j])
+            ref = path_t[i_ref]
+            err = torch.stack([s[0] - ref[0], s[1] - ref[1], wrap_angle(s[2] - ref[2])])
+            cost = cost + torch.sum(self._w * err * err)
+            states.append(s)
+            ref_idx.append(i_ref)
+        return cost, states, ref_idx
+
+    def solve(self, state_world, path, initial_actions_ms=None):
+        """Optimise the next H actions from world state s^W_k (mm, rad) along path (M, 3) in mm, rad."""
+        c = self.config
+        state_world = np.asarray(state_world, dtype=float)
+        if state_world.shape != (6,) or not np.all(np.isfinite(state_world)):
+            raise ValueError(f'state must be 6 finite values, got {state_world!r}')
+        path = validate_path(path)
+        init = self.initial_actions() if initial_actions_ms is None else np.asarray(initial_actions_ms, float)
+        if init.shape != (c.horizon, 2) or not np.all(np.isfinite(init)):
+            raise ValueError(f'initial actions must be finite, shape ({c.horizon}, 2), got {init.shape}')
+        path_t = torch.as_tensor(path, dtype=torch.float32)
+        s0 = torch.as_tensor(state_world, dtype=torch.float32)
+        a = torch.as_tensor(normalize_action(self.clip_actions(init)), dtype=torch.float32).clone()
+        a.requires_grad_(True)
+        opt = torch.optim.AdamW([a], lr=c.learning_rate, weight_decay=c.weight_decay)
+        history = []
+        iterations = 0
+        for _ in range(c.iterations):
+            cost, _, _ = self._rollout(s0, a, path, path_t)
+            opt.zero_grad()
+            cost.backward()
+            opt.step()
+            with torch.no_grad():
+                a.clamp_(self._lo, self._hi)
+            iterations += 1
+            history.append(float(cost.detach()))
+            if c.tolerance > 0 and len(history) > c.patience:
+                before = history[-1 - c.patience]
+                if before - history[-1] <= c.tolerance * abs(before):
+                    break
+        with torch.no_grad():
+            cost, states, ref_idx = self._rollout(s0, a, path, path_t)
+            init_cost = history[0] if history else float(cost)
+        actions_ms = denormalize_action(a.detach().numpy().astype(float))
+        actions_ms = self.clip_actions(actions_ms)
+        i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)
+        return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=init_cost,
+                          iterations=iterations, plan=torch.stack(states).numpy().astype(float),
+                          references=path[ref_idx], nearest_index=i_near, reference_index=i_ref)
