@@ -1,0 +1,142 @@
+"""Conversions between ROS 2 messages and the plain arrays of the core (SI units, REP 103/105).
+
+This is the only fish_core module that touches ROS message types; it does not import rclpy.
+The topic contract is in docs/interfaces.md.
+"""
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Quaternion
+from nav_msgs.msg import Odometry, Path
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .frames import body_twist_to_world_state
+
+TANK_FRAME = 'tank'
+BODY_FRAME = 'fish'
+COIL_CMD_LABEL = 'on_time_s:left,right'
+
+
+class MessageError(ValueError):
+    """A message whose content cannot be used (NaN, wrong length, empty)."""
+
+
+def stamp_to_ns(stamp):
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns):
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def yaw_to_quaternion(yaw):
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def quaternion_to_yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def make_odometry(stamp_ns, pose, twist_body, pose_std=(0.0, 0.0, 0.0), twist_std=(0.0, 0.0, 0.0),
+                  frame_id=TANK_FRAME, child_frame_id=BODY_FRAME):
+    """Odometry with pose (x, y, yaw) in the tank frame and twist (v_x, v_y, omega) in the body frame.
+
+    Covariances are diagonal from the given standard deviations; z, roll and pitch are fixed
+    (the robot swims in the plane) and get a small variance so consumers do not invert zeros.
+    """
+    msg = Odometry()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose[0])
+    msg.pose.pose.position.y = float(pose[1])
+    msg.pose.pose.orientation = yaw_to_quaternion(float(pose[2]))
+    msg.twist.twist.linear.x = float(twist_body[0])
+    msg.twist.twist.linear.y = float(twist_body[1])
+    msg.twist.twist.angular.z = float(twist_body[2])
+    fixed = 1e-9
+    msg.pose.covariance = _diag6((pose_std[0] ** 2, pose_std[1] ** 2, fixed, fixed, fixed, pose_std[2] ** 2))
+    msg.twist.covariance = _diag6((twist_std[0] ** 2, twist_std[1] ** 2, fixed, fixed, fixed, twist_std[2] ** 2))
+    return msg
+
+
+def _diag6(values):
+    cov = [0.0] * 36
+    for i, v in enumerate(values):
+        cov[7 * i] = float(v)
+    return cov
+
+
+def odometry_to_state(msg):
+    """Odometry -> (stamp ns, world state s^W in SI: x, y, theta, v_x^W, v_y^W, omega)."""
+    p, t = msg.pose.pose, msg.twist.twist
+    pose = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+    twist = (t.linear.x, t.linear.y, t.angular.z)
+    values = np.array(pose + twist, dtype=float)
+    q = p.orientation
+    if not np.all(np.isfinite(values)) or not all(math.isfinite(v) for v in (q.x, q.y, q.z, q.w)):
+        raise MessageError(f'odometry has NaN or infinite values: pose {pose}, twist {twist}')
+    return stamp_to_ns(msg.header.stamp), body_twist_to_world_state(pose, twist)
+
+
+def make_path(points, stamp_ns=0, frame_id=TANK_FRAME):
+    """(M, 3) points (x, y, theta) in metres -> nav_msgs/Path, each pose's yaw the tangent heading."""
+    msg = Path()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    for x, y, th in np.asarray(points, dtype=float):
+        ps = PoseStamped()
+        ps.header = msg.header
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation = yaw_to_quaternion(float(th))
+        msg.poses.append(ps)
+    return msg
+
+
+def path_to_points(msg):
+    """nav_msgs/Path -> (M, 3) array of (x, y, theta) in metres; theta unwrapped along the path."""
+    if len(msg.poses) < 2:
+        raise MessageError(f'path has {len(msg.poses)} pose(s); at least 2 are needed')
+    pts = np.array([(ps.pose.position.x, ps.pose.position.y, quaternion_to_yaw(ps.pose.orientation))
+                    for ps in msg.poses], dtype=float)
+    if not np.all(np.isfinite(pts)):
+        raise MessageError('path has NaN or infinite coordinates')
+    pts[:, 2] = np.unwrap(pts[:, 2])
+    return pts
+
+
+def make_pose_stamped(stamp_ns, pose, frame_id=TANK_FRAME):
+    msg = PoseStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y = float(pose[0]), float(pose[1])
+    msg.pose.orientation = yaw_to_quaternion(float(pose[2]))
+    return msg
+
+
+def make_coil_command(left_s, right_s):
+    """Float64MultiArray data = [b, d], the left and right coil on-time in seconds."""
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=COIL_CMD_LABEL, size=2, stride=2)]
+    msg.data = [float(left_s), float(right_s)]
+    return msg
+
+
+def coil_command_to_on_times(msg):
+    """Float64MultiArray -> (b, d) in seconds; MessageError when not two finite values."""
+    data = list(msg.data)
+    if len(data) != 2:
+        raise MessageError(f'coil command needs 2 values [left, right] in s, got {len(data)}')
+    if not all(math.isfinite(v) for v in data):
+        raise MessageError(f'coil command has NaN or infinite values: {data}')
+    return float(data[0]), float(data[1])
+
+
+def diagnostic_status(name, hardware_id, level, message, values):
+    """DiagnosticStatus with key/values (values rendered with str)."""
+    return DiagnosticStatus(level=level, name=name, hardware_id=hardware_id, message=message,
+                            values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])

@@ -1,0 +1,62 @@
+"""Shared shell for the nodes: parameter descriptors and a main() that starts and stops cleanly.
+
+With msg_conv, the only fish_core module that imports ROS; the math modules never do.
+"""
+
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+
+class ConfigError(ValueError):
+    """A parameter value the node cannot start with; main() logs it and exits with status 2."""
+
+
+def descriptor(description, lo=None, hi=None, read_only=False, integer=False):
+    """ParameterDescriptor with an optional inclusive range (floating point unless integer=True)."""
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None and hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+def declare(node, name, default, description, lo=None, hi=None, read_only=False):
+    """Declare a parameter and return its value (ranges are enforced by rclpy on set)."""
+    integer = isinstance(default, int) and not isinstance(default, bool)
+    node.declare_parameter(name, default, descriptor(description, lo, hi, read_only, integer))
+    return node.get_parameter(name).value
+
+
+def run(node_factory, args=None, multithreaded=False):
+    """rclpy.init, build the node, spin until SIGINT/SIGTERM, then destroy it and shut down.
+
+    A node may define close() for work on shutdown (it runs before destroy_node()).
+    Returns the process exit status.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    status = 0
+    try:
+        node = node_factory()
+        executor = MultiThreadedExecutor(num_threads=4) if multithreaded else SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as e:
+        print(f'[fatal] {e}', file=sys.stderr, flush=True)
+        status = 2
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
