@@ -1,0 +1,200 @@
+"""Watching one path-following episode from outside the graph: an rclpy node that listens to the
+topics every controller graph has (fish/path, fish/odom, fish/coil_cmd, fish/reference,
+/diagnostics), decides when the episode is over, and writes summary.json, trajectory.csv and the
+Fig.-6-style plot. Used by run_sim.py; imports the fish_* packages, so call
+fish_launch.use_env_here() first.
+"""
+
+import csv
+import json
+import math
+import os
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from fish_core.metrics import tracking_summary
+from fish_core.msg_conv import (
+    MessageError,
+    coil_command_to_on_times,
+    odometry_to_state,
+    path_to_points,
+    quaternion_to_yaw,
+    stamp_to_ns,
+)
+from fish_core.path import reached_end
+from fish_core.plot import plot_run
+
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class EpisodeMonitor:
+    """Records the episode. The position after control step k is the first odometry stamped at or
+    after (stamp of the state step k was planned from) + b_k + d_k: the planning rule, seen from outside."""
+
+    def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=0.005):
+        self.node = node
+        self.goal_tolerance = goal_tolerance
+        self.max_steps = max_steps
+        self.tol_ns = int(step_end_tolerance * 1e9)
+        self.path = None
+        self.odom = {}             # stamp_ns -> world state (SI)
+        self.commands = []         # (planning stamp ns, b, d) in s
+        self.references = []       # (stamp ns, x, y, yaw)
+        self.solve_ms = []
+        self.last_progress = time.monotonic()
+        self.end_reason = None
+        node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
+        node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
+        node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)
+        node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)
+
+    def latest_stamp(self):
+        return max(self.odom) if self.odom else None
+
+    def on_path(self, msg):
+        try:
+            self.path = path_to_points(msg)
+        except MessageError:
+            pass
+
+    def on_odom(self, msg):
+        try:
+            stamp, state = odometry_to_state(msg)
+        except MessageError:
+            return
+        if stamp not in self.odom:
+            self.odom[stamp] = state
+            self.last_progress = time.monotonic()
+        self.check_end()
+
+    def on_command(self, msg):
+        try:
+            b, d = coil_command_to_on_times(msg)
+        except MessageError:
+            return
+        self.commands.append((self.latest_stamp() or 0, b, d))
+        self.last_progress = time.monotonic()
+
+    def on_reference(self, msg):
+        p = msg.pose
+        self.references.append((stamp_to_ns(msg.header.stamp), p.position.x, p.position.y,
+                                quaternion_to_yaw(p.orientation)))
+
+    def on_diagnostics(self, msg):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if 'solve_ms' in values:
+                self.solve_ms.append(float(values['solve_ms']))
+
+    def step_positions(self):
+        """(planning-stamp-ordered) list of (stamp, state) after each control step that has ended."""
+        stamps = sorted(self.odom)
+        out = []
+        for planned, b, d in self.commands:
+            end = planned + int(round((b + d) * 1e9)) - self.tol_ns
+            later = [s for s in stamps if s >= end]
+            if not later:
+                break
+            out.append((later[0], self.odom[later[0]]))
+        return out
+
+    def check_end(self):
+        if self.end_reason or self.path is None or not self.commands:
+            return
+        after = self.step_positions()
+        if len(after) < len(self.commands):
+            return  # a step is still running
+        if reached_end(self.path, after[-1][1][:2], self.goal_tolerance):
+            self.end_reason = 'reached_end'
+        elif len(self.commands) >= self.max_steps:
+            self.end_reason = 'step_budget'
+
+    def start_state(self):
+        """The state the first step was planned from (else the first odometry seen)."""
+        if self.commands and self.commands[0][0] in self.odom:
+            return self.odom[self.commands[0][0]]
+        return self.odom[min(self.odom)] if self.odom else None
+
+
+def wait_for_publishers(node, monitor, graph, topics, timeout_s):
+    """Spin until every topic has a publisher and the path arrived; None, or why it failed."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        dead = graph.dead()
+        if dead:
+            monitor.end_reason = 'node exited: ' + ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
+            return monitor.end_reason
+        if monitor.path is not None and all(node.count_publishers(t) > 0 for t in topics):
+            monitor.last_progress = time.monotonic()
+            return None
+    monitor.end_reason = f'timeout waiting for publishers on {", ".join(topics)}'
+    return monitor.end_reason
+
+
+def wait_for_episode(node, monitor, graph, timeout_s, stall_s):
+    """Spin until the monitor sees the end, a node dies, nothing moves for stall_s, or timeout_s."""
+    t0 = time.monotonic()
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if monitor.end_reason:
+            return monitor.end_reason
+        dead = graph.dead()
+        if dead:
+            names = ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
+            monitor.end_reason = f'node exited: {names}'
+            return monitor.end_reason
+        now = time.monotonic()
+        if now - t0 > timeout_s:
+            monitor.end_reason = 'timeout'
+            return monitor.end_reason
+        if now - monitor.last_progress > stall_s:
+            monitor.end_reason = 'stalled'
+            return monitor.end_reason
+    monitor.end_reason = 'interrupted'
+    return monitor.end_reason
+
+
+def write_outputs(out_dir, monitor, info, wall_s, title):
+    """summary.json, trajectory.csv and trajectory.png; returns the summary dict."""
+    os.makedirs(out_dir, exist_ok=True)
+    start = monitor.start_state()
+    after = monitor.step_positions()
+    positions = np.array([s for _, s in after]) if after else np.zeros((0, 6))
+    path = monitor.path if monitor.path is not None else np.zeros((0, 3))
+    metrics = tracking_summary(path, positions) if len(path) else {'rmse_mm': math.nan, 'max_error_mm': math.nan}
+    start_stamp = monitor.commands[0][0] if monitor.commands else (min(monitor.odom) if monitor.odom else 0)
+    sim_s = (after[-1][0] - start_stamp) * 1e-9 if after else 0.0
+    reached = bool(after) and len(path) > 0 and reached_end(path, positions[-1, :2], monitor.goal_tolerance)
+    summary = dict(info)
+    summary.update({'steps': len(after), 'reached_end': reached, 'end_reason': monitor.end_reason,
+                    'rmse_mm': metrics['rmse_mm'], 'max_error_mm': metrics['max_error_mm'],
+                    'wall_s': round(wall_s, 3), 'sim_s': round(sim_s, 3),
+                    'solve_ms': [round(v, 2) for v in monitor.solve_ms],
+                    'goal_tolerance_m': monitor.goal_tolerance})
+    with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2, allow_nan=True)
+    with open(os.path.join(out_dir, 'trajectory.csv'), 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['step', 'stamp_s', 'x_m', 'y_m', 'yaw_rad', 'left_on_time_s', 'right_on_time_s',
+                    'ref_x_m', 'ref_y_m'])
+        if start is not None:
+            w.writerow([0, start_stamp * 1e-9, *start[:3], '', '', '', ''])
+        for k, (stamp, s) in enumerate(after):
+            _, b, d = monitor.commands[k]
+            ref = monitor.references[k][1:3] if k < len(monitor.references) else ('', '')
+            w.writerow([k + 1, stamp * 1e-9, *s[:3], b, d, *ref])
+    if start is not None and len(path):
+        traj = np.vstack([start[None, :2], positions[:, :2]]) if len(positions) else start[None, :2]
+        refs = np.array([r[1:3] for r in monitor.references]) if monitor.references else np.zeros((0, 2))
+        plot_run(os.path.join(out_dir, 'trajectory.png'), path, traj, refs, title)
+    return summary

@@ -1,0 +1,151 @@
+"""A small stand-in for `ros2 launch`: find node executables the way `ros2 run` does, start them as
+separate processes with a params file, and stop them all cleanly.
+
+Executables are looked up as <prefix>/lib/<package>/<executable> for each prefix on
+AMENT_PREFIX_PATH, which is what `ros2 run` does. When AMENT_PREFIX_PATH does not hold our packages
+(this workspace not sourced), the colcon install next to this file is used: its prefixes are put on
+AMENT_PREFIX_PATH and its site-packages on PYTHONPATH, the same as sourcing install/setup.bash.
+
+DDS discovery stays on this machine unless the user chose otherwise:
+ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST for every process started here.
+"""
+
+import glob
+import os
+import signal
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEFAULT_INSTALL = os.path.join(HERE, 'install')
+PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge')
+
+
+class LaunchError(RuntimeError):
+    pass
+
+
+def install_prefixes(install_dir):
+    """Package prefixes of a colcon install (isolated or merged layout)."""
+    if not os.path.isdir(install_dir):
+        return []
+    layout_file = os.path.join(install_dir, '.colcon_install_layout')
+    if os.path.exists(layout_file) and open(layout_file).read().strip() == 'merged':
+        return [install_dir]
+    return sorted(p for p in glob.glob(os.path.join(install_dir, '*'))
+                  if os.path.isdir(os.path.join(p, 'share', 'ament_index')))
+
+
+def _has_packages(prefixes):
+    marker = os.path.join('share', 'ament_index', 'resource_index', 'packages', 'fish_core')
+    return any(os.path.exists(os.path.join(p, marker)) for p in prefixes)
+
+
+def ros_env(install_dir=None, domain_id=None, base=None):
+    """Environment for nodes: our install on AMENT_PREFIX_PATH/PYTHONPATH, discovery on loopback."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['PYTHONUNBUFFERED'] = '1'
+    current = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    if install_dir is None and _has_packages(current):
+        return env
+    prefixes = install_prefixes(install_dir or DEFAULT_INSTALL)
+    if not _has_packages(prefixes):
+        raise LaunchError(f'no built workspace at {install_dir or DEFAULT_INSTALL}: run `make build` '
+                          '(or source a workspace that has the fish_* packages)')
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes + current)
+    site = [s for p in prefixes for s in glob.glob(os.path.join(p, 'lib', 'python3*', 'site-packages'))]
+    env['PYTHONPATH'] = os.pathsep.join(site + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    return env
+
+
+def use_env_here(env):
+    """Make this process import the same packages as the nodes (the install's site-packages)."""
+    for p in reversed(env.get('PYTHONPATH', '').split(os.pathsep)):
+        if p and p not in sys.path:
+            sys.path.insert(0, p)
+    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH'):
+        if k in env:
+            os.environ[k] = env[k]
+
+
+def find_executable(package, executable, env):
+    """<prefix>/lib/<package>/<executable> on AMENT_PREFIX_PATH, as `ros2 run` resolves it."""
+    for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = os.path.join(prefix, 'lib', package, executable)
+        if prefix and os.access(candidate, os.X_OK):
+            return candidate
+    raise LaunchError(f'executable {executable!r} of package {package!r} not found on AMENT_PREFIX_PATH')
+
+
+class NodeProcess:
+    """One node as a child process; its output goes to a log file."""
+
+    def __init__(self, package, executable, env, params_file=None, ros_args=(), log_dir=None, name=None):
+        self.name = name or executable
+        cmd = [find_executable(package, executable, env), '--ros-args']
+        if params_file:
+            cmd += ['--params-file', params_file]
+        cmd += list(ros_args)
+        self.cmd = cmd
+        self.log_path = os.path.join(log_dir, f'{self.name}.log') if log_dir else None
+        out = open(self.log_path, 'wb') if self.log_path else subprocess.DEVNULL
+        self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        if self.log_path:
+            out.close()
+
+    def alive(self):
+        return self.proc.poll() is None
+
+    def log_tail(self, lines=20):
+        if not self.log_path or not os.path.exists(self.log_path):
+            return ''
+        with open(self.log_path, errors='replace') as f:
+            return ''.join(f.readlines()[-lines:])
+
+    def signal(self, sig):
+        if self.alive():
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+
+class Graph:
+    """Context manager for a set of node processes: stops all of them on exit, whatever happened."""
+
+    def __init__(self, env, log_dir=None, params_file=None):
+        self.env, self.log_dir, self.params_file = env, log_dir, params_file
+        self.nodes = []
+        if log_dir:
+            os.makedirs(log_dir, exist_ok=True)
+
+    def start(self, package, executable, ros_args=(), name=None):
+        node = NodeProcess(package, executable, self.env, self.params_file, ros_args, self.log_dir, name)
+        self.nodes.append(node)
+        return node
+
+    def dead(self):
+        return [n for n in self.nodes if not n.alive()]
+
+    def stop(self, timeout=5.0):
+        """SIGINT every node, then SIGTERM, then SIGKILL for any still alive; returns exit codes."""
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            for n in self.nodes:
+                n.signal(sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(n.alive() for n in self.nodes):
+                time.sleep(0.02)
+            if not any(n.alive() for n in self.nodes):
+                break
+        return {n.name: n.proc.returncode for n in self.nodes}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False

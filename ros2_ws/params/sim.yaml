@@ -1,0 +1,38 @@
+# Parameters of the simulation graph (run_sim.py). Units: SI (m, s, rad).
+# Every parameter is documented in docs/interfaces.md; run_sim.py writes the merged file it used
+# into its --out directory.
+fdm_sim_node:
+  ros__parameters:
+    model: fdm                 # fdm: the learned FDM (the paper's simulation); plant: the reference plant
+    fdm_file: ''               # empty: the FDM shipped in fish_core
+    initial_pose: [0.10, 0.45, 0.0]
+    initial_twist: [0.0, 0.0, 0.0]
+    seed: 0
+    real_time_factor: 0.0      # 0: as fast as the controller allows; 1.0: watch it live
+    on_time_min: 0.0
+    on_time_max: 1.5
+
+path_publisher:
+  ros__parameters:
+    use_sim_time: true
+    path_file: ''              # empty: the paper's Bezier 90-degree right turn
+    spacing: 0.001
+
+gmpc_node:
+  ros__parameters:
+    use_sim_time: true
+    fdm_file: ''
+    horizon: 10                # Table 2
+    iterations: 1000
+    learning_rate: 0.005
+    weight_decay: 0.01
+    lookahead: 0.05
+    heading_weight: 0.0001     # m^2/rad^2 (100 mm^2/rad^2)
+    cost_weights: [5.0, 5.0, 1.0]
+    on_time_min: 0.2
+    on_time_max: 0.9
+    initial_on_time: [0.55, 0.55]
+    warm_start: false
+    tolerance: 0.0
+    patience: 10
+    goal_tolerance: 0.025

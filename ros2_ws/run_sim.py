@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""Run the simulation graph for one episode: path_publisher, fdm_sim_node and a controller, each
+its own process with one params YAML, then stop them all and write the results.
+
+    python ros2_ws/run_sim.py --controller gmpc --model fdm --start 0.10,0.45,0 --out out/sim
+
+Writes into --out: summary.json, trajectory.csv, trajectory.png (drawn like the paper's Fig. 6),
+params.yaml (the merged parameters the nodes ran with) and logs/<node>.log.
+DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless you set it.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import yaml
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import fish_launch  # noqa: E402
+
+CONTROLLERS = {'gmpc': ('fish_gmpc', 'gmpc_node')}
+STARTS = {'above': (0.10, 0.45, 0.0), 'on': (0.10, 0.40, 0.0), 'below': (0.10, 0.35, 0.0)}
+
+
+def parse_start(text):
+    if text in STARTS:
+        return STARTS[text]
+    try:
+        values = tuple(float(v) for v in text.split(','))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'--start needs X,Y,YAW (m, m, rad) or one of {sorted(STARTS)}, '
+                                         f'got {text!r}')
+    return values
+
+
+def parse_set(text):
+    """NODE.PARAM=VALUE with VALUE in YAML syntax."""
+    try:
+        key, value = text.split('=', 1)
+        node, param = key.split('.', 1)
+        return node, param, yaml.safe_load(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'--set needs NODE.PARAM=VALUE, got {text!r}') from None
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--controller', choices=sorted(CONTROLLERS), default='gmpc')
+    ap.add_argument('--model', choices=('fdm', 'plant'), default='fdm',
+                    help='robot stand-in: the learned FDM (paper) or the reference plant')
+    ap.add_argument('--start', type=parse_start, default=STARTS['above'], metavar='X,Y,YAW',
+                    help='start pose in m, m, rad, or above|on|below (the paper\'s three starts)')
+    ap.add_argument('--path', default='', metavar='FILE', help='CSV of x,y waypoints in m (default: paper\'s turn)')
+    ap.add_argument('--out', default='out/sim', metavar='DIR')
+    ap.add_argument('--params', default=os.path.join(HERE, 'params', 'sim.yaml'), help='base params YAML')
+    ap.add_argument('--set', type=parse_set, action='append', default=[], metavar='NODE.PARAM=VALUE',
+                    help='override one parameter, e.g. gmpc_node.iterations=100 (repeatable)')
+    ap.add_argument('--max-steps', type=int, default=150, help='step budget of the episode')
+    ap.add_argument('--seed', type=int, default=None, help='plant noise seed (default: params file)')
+    ap.add_argument('--real-time-factor', type=float, default=None, help='0: fast as possible; 1: live')
+    ap.add_argument('--timeout', type=float, default=3600.0, help='wall-clock limit (s)')
+    ap.add_argument('--stall-timeout', type=float, default=120.0,
+                    help='give up when nothing moves for this long (wall s)')
+    ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: environment or 0)')
+    ap.add_argument('--install', default=None, help='colcon install dir (default: sourced or ros2_ws/install)')
+    ap.add_argument('--quiet', action='store_true', help='do not print the summary')
+    return ap
+
+
+def merged_params(args):
+    with open(args.params) as f:
+        params = yaml.safe_load(f) or {}
+    controller_node = CONTROLLERS[args.controller][1]
+
+    def put(node, name, value):
+        params.setdefault(node, {}).setdefault('ros__parameters', {})[name] = value
+
+    put('fdm_sim_node', 'model', args.model)
+    put('fdm_sim_node', 'min_subscribers', 2)  # the controller and this script's monitor
+    put('fdm_sim_node', 'initial_pose', [float(v) for v in args.start])
+    if args.seed is not None:
+        put('fdm_sim_node', 'seed', args.seed)
+    if args.real_time_factor is not None:
+        put('fdm_sim_node', 'real_time_factor', float(args.real_time_factor))
+    if args.path:
+        put('path_publisher', 'path_file', os.path.abspath(args.path))
+    for node, name, value in args.set:
+        put(node, name, value)
+    return {k: v for k, v in params.items() if k in ('fdm_sim_node', 'path_publisher', controller_node)}
+
+
+def run(args):
+    if args.path and not os.path.isfile(args.path):
+        raise SystemExit(f'run_sim.py: --path {args.path!r}: no such file')
+    env = fish_launch.ros_env(args.install, args.domain_id)
+    fish_launch.use_env_here(env)
+    import rclpy
+
+    from episode import EpisodeMonitor, wait_for_episode, wait_for_publishers, write_outputs
+
+    os.makedirs(args.out, exist_ok=True)
+    params = merged_params(args)
+    params_file = os.path.abspath(os.path.join(args.out, 'params.yaml'))
+    with open(params_file, 'w') as f:
+        yaml.safe_dump(params, f, sort_keys=False)
+    package, executable = CONTROLLERS[args.controller]
+    controller_params = params[executable]['ros__parameters']
+    t0 = time.monotonic()
+    rclpy.init(args=[])
+    node = rclpy.create_node('run_sim_monitor')
+    try:
+        monitor = EpisodeMonitor(node, controller_params.get('goal_tolerance', 0.025), args.max_steps)
+        with fish_launch.Graph(env, os.path.join(args.out, 'logs'), params_file) as graph:
+            graph.start('fish_gmpc', 'path_publisher')
+            graph.start(package, executable)
+            # the simulation starts last, once this monitor hears the controller, so no step is missed
+            reason = wait_for_publishers(node, monitor, graph, ('/fish/coil_cmd', '/fish/reference'), 60.0)
+            if reason is None:
+                graph.start('fish_fdm_sim', 'fdm_sim_node')
+                reason = wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
+            failed = [n for n in graph.dead() if n.proc.returncode]
+            if reason.startswith('node exited'):
+                for n in failed or graph.dead():
+                    sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
+        info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
+                'path': args.path or 'paper_bezier', 'domain_id': env.get('ROS_DOMAIN_ID', '0')}
+        summary = write_outputs(args.out, monitor, info, time.monotonic() - t0,
+                                f'{args.controller} on {args.model}, start {tuple(args.start)}')
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if not args.quiet:
+        short = {k: v for k, v in summary.items() if k != 'solve_ms'}
+        if summary['solve_ms']:
+            sm = sorted(summary['solve_ms'])
+            short['solve_ms_median'] = sm[len(sm) // 2]
+        print(json.dumps(short, indent=2))
+        print(f'wrote {os.path.join(args.out, "summary.json")} and trajectory.png')
+    return summary
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        summary = run(args)
+    except fish_launch.LaunchError as e:
+        print(f'run_sim.py: {e}', file=sys.stderr)
+        return 2
+    return 0 if summary['end_reason'] in ('reached_end', 'step_budget') else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

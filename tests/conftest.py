@@ -1,0 +1,42 @@
+"""Fixtures for the topic-level tests: a fresh colcon build of ros2_ws (once per session, into a
+temporary folder) and a ROS domain of its own for every test, discovery on loopback only."""
+
+import itertools
+import os
+import random
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+WS = os.path.join(ROOT, 'ros2_ws')
+COLCON = os.path.join(os.path.dirname(sys.executable), 'colcon')
+# domains 1..101 are safe for Fast DDS ports; start at a random point so parallel sessions rarely meet
+_domains = itertools.cycle(list(range(1, 102)))
+for _ in range(random.Random(os.getpid()).randrange(101)):
+    next(_domains)
+
+
+@pytest.fixture(scope='session')
+def colcon_install(tmp_path_factory):
+    """Build ros2_ws with colcon into a temporary folder; return the install directory."""
+    base = tmp_path_factory.mktemp('colcon')
+    cmd = [COLCON, '--log-base', str(base / 'log'), 'build', '--base-paths', 'src',
+           '--build-base', str(base / 'build'), '--install-base', str(base / 'install')]
+    r = subprocess.run(cmd, cwd=WS, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f'colcon build failed:\n{r.stdout[-4000:]}\n{r.stderr[-4000:]}'
+    return str(base / 'install')
+
+
+@pytest.fixture
+def domain_id():
+    return next(_domains)
+
+
+@pytest.fixture
+def ros_env(colcon_install, domain_id):
+    import fish_launch
+    env = fish_launch.ros_env(colcon_install, domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env

@@ -1,0 +1,51 @@
+"""The workspace builds with colcon into the layout `ros2 run <pkg> <exe>` needs."""
+
+import ast
+import glob
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+PACKAGES = sorted(os.path.basename(os.path.dirname(p))
+                  for p in glob.glob(os.path.join(ROOT, 'src', '*', 'package.xml')))
+
+
+def console_scripts(setup_py):
+    """(name, module) of each console_scripts entry declared in a setup.py."""
+    tree = ast.parse(open(setup_py).read())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for k, v in zip(node.keys, node.values):
+                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
+                    for e in v.elts:
+                        name, target = (s.strip() for s in e.value.split('='))
+                        yield name, target.split(':')[0]
+
+
+def test_every_package_is_built_and_indexed(colcon_install):
+    assert PACKAGES == ['fish_bridge', 'fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker']
+    for pkg in PACKAGES:
+        prefix = os.path.join(colcon_install, pkg)
+        assert os.path.isfile(os.path.join(prefix, 'share', 'ament_index', 'resource_index', 'packages', pkg))
+        assert os.path.isfile(os.path.join(prefix, 'share', pkg, 'package.xml'))
+
+
+def test_every_console_script_lands_in_lib_pkg(colcon_install, ros_env):
+    found = 0
+    for pkg in PACKAGES:
+        for exe, module in console_scripts(os.path.join(ROOT, 'src', pkg, 'setup.py')):
+            path = os.path.join(colcon_install, pkg, 'lib', pkg, exe)
+            assert os.access(path, os.X_OK), f'{path} missing or not executable'
+            r = subprocess.run([sys.executable, '-c', f'import {module}'], env=ros_env, capture_output=True,
+                               text=True, timeout=60)
+            assert r.returncode == 0, f'{module} does not import from the install: {r.stderr[-2000:]}'
+            found += 1
+    assert found >= 5  # fdm_sim_node, collect_dataset, gmpc_node, path_publisher, train_fdm
+
+
+def test_shipped_model_is_installed(colcon_install):
+    site = glob.glob(os.path.join(colcon_install, 'fish_core', 'lib', 'python3*', 'site-packages',
+                                  'fish_core', 'data'))
+    assert site and {'fdm.pt', 'transitions.npz'} <= set(os.listdir(site[0]))
