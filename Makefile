@@ -32,6 +32,10 @@ test: build
 	$(VENV)/bin/ruff check --quiet .
 	$(PY) -m pytest
 
+# Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores).
+results: build
+	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md
+
 # Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it.
 fdm: $(REQ_STAMP)
 	PYTHONPATH=src/fish_core:src/fish_fdm_sim $(PY) -m fish_fdm_sim.collect --out src/fish_core/fish_core/data/transitions.npz
