@@ -44,6 +44,19 @@ def test_sim_graph_reaches_the_path_end_from_above(tmp_path, colcon_install, dom
         assert 'Traceback' not in (out / 'logs' / f'{name}.log').read_text()
 
 
+def test_real_time_factor_paces_the_plant(tmp_path, colcon_install, domain_id):
+    """On the plant, paced at 2x real time: sim time runs at most twice as fast as the wall clock."""
+    t0 = time.monotonic()
+    r, out = run_sim(tmp_path, colcon_install, domain_id, '--model', 'plant', '--max-steps', '3',
+                     '--real-time-factor', '2.0', '--set', 'gmpc_node.iterations=10')
+    wall = time.monotonic() - t0
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['end_reason'] == 'step_budget' and summary['steps'] == 3
+    assert summary['sim_s'] > 1.2            # three steps of >= 0.4 s
+    assert wall > summary['sim_s'] / 2.0
+
+
 def test_run_sim_rejects_bad_arguments(tmp_path, colcon_install, domain_id):
     r, _ = run_sim(tmp_path, colcon_install, domain_id, '--start', '0.1,nan,0', timeout=60)
     assert r.returncode == 2 and '--start' in r.stderr
