@@ -63,7 +63,8 @@ class GmpcSolver:
         self.fdm = fdm
         self.config = config or GmpcConfig()
         c = self.config
-        self._w = torch.tensor(c.cost_weights, dtype=torch.float32)
+        self._dtype = next(fdm.parameters()).dtype  # float32 as trained; float64 for gradient checks
+        self._w = torch.tensor(c.cost_weights, dtype=self._dtype)
         self._lo = float(normalize_action(c.on_time_min_ms))
         self._hi = float(normalize_action(c.on_time_max_ms))
 
@@ -105,9 +106,9 @@ class GmpcSolver:
         init = self.initial_actions() if initial_actions_ms is None else np.asarray(initial_actions_ms, float)
         if init.shape != (c.horizon, 2) or not np.all(np.isfinite(init)):
             raise ValueError(f'initial actions must be finite, shape ({c.horizon}, 2), got {init.shape}')
-        path_t = torch.as_tensor(path, dtype=torch.float32)
-        s0 = torch.as_tensor(state_world, dtype=torch.float32)
-        a = torch.as_tensor(normalize_action(self.clip_actions(init)), dtype=torch.float32).clone()
+        path_t = torch.as_tensor(path, dtype=self._dtype)
+        s0 = torch.as_tensor(state_world, dtype=self._dtype)
+        a = torch.as_tensor(normalize_action(self.clip_actions(init)), dtype=self._dtype).clone()
         a.requires_grad_(True)
         opt = torch.optim.AdamW([a], lr=c.learning_rate, weight_decay=c.weight_decay)
         history = []

@@ -1,0 +1,96 @@
+"""fast and faithful G-MPC solve the same problem: exact GetRef, autograd-checked gradient, close costs."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from fish_core import assets, fdm
+from fish_core.path import bezier_path, get_ref
+from fish_core.units import pose_si_to_paper
+from fish_gmpc.gmpc import GmpcConfig, GmpcSolver
+from fish_gmpc.gmpc_fast import FastGmpcSolver, _nearest, _reference
+from fish_gmpc.solvers import make_solver
+
+PATH_MM = np.ascontiguousarray(pose_si_to_paper(bezier_path()))
+
+
+@pytest.fixture(scope='module')
+def model():
+    return fdm.load(assets.shipped(assets.FDM))
+
+
+def random_states(n, seed):
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(0, 600, n), rng.uniform(0, 600, n), rng.uniform(-7, 7, n),
+                            rng.normal(0, 15, (n, 2)), rng.normal(0, 0.3, n)])
+
+
+@pytest.mark.parametrize('wh', [0.0, 100.0, 1e5])
+def test_block_getref_equals_the_full_scan(model, wh):
+    solver = FastGmpcSolver(model, GmpcConfig(heading_weight=wh))
+    blocks = solver._blocks(PATH_MM)
+    rng = np.random.default_rng(1)
+    for s in random_states(400, 2):
+        expect = get_ref(PATH_MM, s[:3], 50.0, wh)
+        hint = int(rng.integers(0, len(PATH_MM)))
+        i_near = _nearest(PATH_MM, *blocks, s[0], s[1], s[2], wh, hint)
+        i_ref = _reference(PATH_MM, *blocks, s[0], s[1], i_near, 50.0, hint)
+        assert (i_near, i_ref) == expect
+
+
+def test_gradient_matches_autograd(model):
+    model64 = copy.deepcopy(model).double()
+    config = GmpcConfig(iterations=1)
+    fast = FastGmpcSolver(model, config)
+    faithful = GmpcSolver(model64, config)
+    rng = np.random.default_rng(3)
+    for s in random_states(6, 4):
+        s[:2] = rng.uniform(80, 480, 2)
+        actions = rng.uniform(200, 900, (10, 2))
+        cost, grad, refs, states = fast.rollout(s, PATH_MM, actions)
+        a = torch.tensor(fdm.normalize_action(actions), requires_grad=True)
+        j, torch_states, torch_refs = faithful._rollout(torch.tensor(s), a, PATH_MM, torch.tensor(PATH_MM))
+        j.backward()
+        assert list(refs) == torch_refs
+        np.testing.assert_allclose(cost, float(j.detach()), rtol=1e-10)
+        np.testing.assert_allclose(states, torch.stack(torch_states).detach().numpy(), rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(grad, a.grad.numpy(), rtol=1e-7, atol=1e-9 * np.abs(a.grad.numpy()).max())
+
+
+@pytest.mark.parametrize('state', [(100.0, 450.0, 0.0, 0.0, 0.0, 0.0), (100.0, 400.0, 0.0, 12.0, 0.0, 0.0),
+                                   (300.0, 380.0, -0.3, 15.0, 1.0, -0.1), (480.0, 250.0, -1.3, 14.0, 0.0, 0.0)])
+def test_fast_cost_close_to_faithful(model, state):
+    """Fast from a cold start only (no warm start to help it) against Algorithm 1 with N = 1000:
+    within 5 % on fixed states (bench/gmpc_speed.py measures the closed-loop median)."""
+    state = np.array(state)
+    faithful = make_solver('faithful', model).solve(state, PATH_MM)
+    fast = make_solver('fast', model).solve(state, PATH_MM)
+    assert faithful.iterations == 1000
+    assert fast.cost <= 1.05 * faithful.cost
+    assert fast.iterations <= 1000
+    assert np.all((fast.actions_ms >= 200.0) & (fast.actions_ms <= 900.0))
+
+
+def test_warm_start_is_used_and_never_worse_than_cold(model):
+    solver = FastGmpcSolver(model, GmpcConfig(iterations=1000, tolerance=1e-4))
+    s = np.array([100.0, 450.0, 0.0, 0.0, 0.0, 0.0])
+    first = solver.solve(s, PATH_MM)
+    nxt = first.plan[1].copy()
+    cold_only = FastGmpcSolver(model, solver.config, cold_restart=False).solve(nxt, PATH_MM)
+    both = solver.solve(nxt, PATH_MM, GmpcSolver.shift(first.actions_ms))
+    assert both.extra['starts'] == 2
+    assert both.cost <= cold_only.cost + 1e-9
+
+
+def test_faithful_mode_is_algorithm_1(model):
+    faithful = make_solver('faithful', model, iterations=3, tolerance=0.5)
+    assert faithful.config.tolerance == 0.0
+    s = np.array([100.0, 450.0, 0.0, 0.0, 0.0, 0.0])
+    warm = np.full((10, 2), 800.0)
+    # a warm start passed in is ignored: the cold start (550 ms) is used
+    np.testing.assert_allclose(faithful.solve(s, PATH_MM, warm).initial_cost,
+                               faithful.solve(s, PATH_MM).initial_cost)
+    with pytest.raises(ValueError, match='mode'):
+        make_solver('quick', model)
