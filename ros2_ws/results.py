@@ -38,7 +38,8 @@ def cases():
 def run_case(name, look, model, start, out_root, domain_id, extra):
     out = os.path.join(out_root, name)
     cmd = [sys.executable, RUN_SIM, '--controller', 'gmpc', '--model', model, '--start', start, '--out', out,
-           '--domain-id', str(domain_id), '--quiet', '--set', f'gmpc_node.lookahead={LOOKAHEADS[look]}', *extra]
+           '--domain-id', str(domain_id), '--quiet', '--set', 'gmpc_node.mode=faithful',
+           '--set', f'gmpc_node.lookahead={LOOKAHEADS[look]}', *extra]
     t0 = time.monotonic()
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     summary_file = os.path.join(out, 'summary.json')

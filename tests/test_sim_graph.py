@@ -14,10 +14,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_SIM = os.path.join(ROOT, 'ros2_ws', 'run_sim.py')
 pytestmark = pytest.mark.integration
 
-# A quicker G-MPC than the paper's N = 1000 cold start (that one runs in `make results`): warm
-# start and N = 100. Look-ahead 20 mm, within one step's reach of this robot (docs/results.md).
-FAST_GMPC = ['--set', 'gmpc_node.iterations=100', '--set', 'gmpc_node.warm_start=true',
-             '--set', 'gmpc_node.lookahead=0.02']
+# gmpc_node's default fast mode (the faithful N = 1000 runs are `make results`), look-ahead 20 mm,
+# within one step's reach of this robot (docs/results.md).
+FAST_GMPC = ['--set', 'gmpc_node.mode=fast', '--set', 'gmpc_node.lookahead=0.02']
 
 
 def run_sim(tmp_path, colcon_install, domain_id, *extra, timeout=300):
@@ -85,13 +84,15 @@ class Probe:
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.path_pub = self.node.create_publisher(Path, 'fish/path', latched)
         self.odom_pub = self.node.create_publisher(Odometry, 'fish/odom', reliable)
-        self.commands, self.errors = [], []
+        self.commands, self.errors, self.solves = [], [], []
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(list(m.data)),
                                       reliable)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, reliable)
 
     def on_diag(self, msg):
         self.errors += [s.message for s in msg.status if s.level == s.ERROR]
+        self.solves += [(ord(s.level), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
+                        if any(kv.key == 'solve_ms' for kv in s.values)]
 
     def spin(self, seconds, until=None):
         end = time.monotonic() + seconds
@@ -112,10 +113,13 @@ class Probe:
 
 
 @pytest.fixture
-def lone_gmpc(tmp_path, ros_env):
+def lone_gmpc(tmp_path, ros_env, request):
+    """gmpc_node alone with the parameters of the test's `gmpc_params` mark, and a Probe."""
     import fish_launch
+    mark = request.node.get_closest_marker('gmpc_params')
+    values = mark.args[0] if mark else {'iterations': 5}
     params = tmp_path / 'p.yaml'
-    params.write_text('gmpc_node:\n  ros__parameters:\n    iterations: 5\n')
+    params.write_text('gmpc_node:\n  ros__parameters:\n' + ''.join(f'    {k}: {v}\n' for k, v in values.items()))
     probe = Probe(ros_env)
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
         graph.start('fish_gmpc', 'gmpc_node')
@@ -161,3 +165,33 @@ def test_malformed_path_or_nan_state_gets_an_error_and_no_command(lone_gmpc):
     b, d = probe.commands[0]
     assert 0.2 <= b <= 0.9 and 0.2 <= d <= 0.9
     assert not graph.dead()
+
+
+@pytest.mark.gmpc_params({'mode': 'fast'})
+def test_diagnostics_report_each_solve(lone_gmpc):
+    from fish_core.msg_conv import make_path
+    from fish_core.path import bezier_path
+    probe, _ = lone_gmpc
+    probe.path_pub.publish(make_path(bezier_path()))
+    probe.spin(1.0)
+    probe.odom_pub.publish(odometry())
+    assert probe.spin(30, lambda: probe.solves)
+    level, message, values = probe.solves[0]
+    assert values['mode'] == 'fast' and int(values['iterations']) > 0 and float(values['cost']) > 0
+    assert float(values['solve_ms']) < 1000 * sum(float(v) for v in values['on_time_s'].split(','))
+    assert level == 0 and message == 'solved'
+
+
+@pytest.mark.gmpc_params({'mode': 'faithful', 'iterations': 300, 'on_time_min': 0.2, 'on_time_max': 0.25})
+def test_a_solve_longer_than_its_step_is_reported(lone_gmpc):
+    """Faithful with 300 iterations takes ~2 s here; the step it plans lasts at most 0.5 s."""
+    from fish_core.msg_conv import make_path
+    from fish_core.path import bezier_path
+    probe, _ = lone_gmpc
+    probe.path_pub.publish(make_path(bezier_path()))
+    probe.spin(1.0)
+    probe.odom_pub.publish(odometry())
+    assert probe.spin(60, lambda: probe.solves)
+    level, message, values = probe.solves[0]
+    assert level == 1 and message == 'solve overran the step'  # WARN
+    assert float(values['solve_ms']) > 500 and len(probe.commands) == 1

@@ -22,6 +22,7 @@ gmpc_node:
   ros__parameters:
     use_sim_time: true
     fdm_file: ''
+    mode: fast                 # fast: compiled, warm-started; faithful: Algorithm 1 exactly (~8 s a step)
     horizon: 10                # Table 2
     iterations: 1000
     learning_rate: 0.005
@@ -32,7 +33,8 @@ gmpc_node:
     on_time_min: 0.2
     on_time_max: 0.9
     initial_on_time: [0.55, 0.55]
-    warm_start: false
-    tolerance: 0.0
-    patience: 10
+    warm_start: true           # fast mode only, as are cold_restart, tolerance and patience
+    cold_restart: true
+    tolerance: 0.0001
+    patience: 50
     goal_tolerance: 0.025

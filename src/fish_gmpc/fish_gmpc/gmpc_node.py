@@ -35,6 +35,8 @@ from fish_core.ros_node import ConfigError, declare, run
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, pose_si_to_paper, s_to_ms, state_si_to_paper
 
 from .gmpc import GmpcConfig, GmpcSolver
+from .gmpc_fast import warm_up
+from .solvers import FAST_DEFAULTS, make_solver
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -43,6 +45,8 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 def declare_gmpc_parameters(node):
     """Declare the G-MPC parameters (Table 2 defaults) and return their values by name."""
     d = {}
+    d['mode'] = declare(node, 'mode', 'fast', "solver: 'fast' (compiled, warm-started, early stop) or "
+                        "'faithful' (Algorithm 1 exactly: eager autograd, cold start, all N iterations)")
     d['horizon'] = declare(node, 'horizon', 10, 'prediction horizon H (steps)', 1, 100, read_only=True)
     d['iterations'] = declare(node, 'iterations', 1000, 'optimisation iterations N per step', 0, 100000)
     d['learning_rate'] = declare(node, 'learning_rate', 0.005, 'AdamW learning rate on normalised actions',
@@ -56,26 +60,34 @@ def declare_gmpc_parameters(node):
     d['on_time_max'] = declare(node, 'on_time_max', 0.9, 'longest on-time the solver may choose (s)', 0.0, 2.0)
     d['initial_on_time'] = declare(node, 'initial_on_time', [0.55, 0.55],
                                    'cold-start action (left, right) in s for every horizon step')
-    d['warm_start'] = declare(node, 'warm_start', False,
-                              'start from the previous solution shifted by one step instead of cold')
-    d['tolerance'] = declare(node, 'tolerance', 0.0, 'early stop when the cost falls by less than this share '
-                             'over `patience` iterations; 0 runs all N (Algorithm 1)', 0.0, 1.0)
-    d['patience'] = declare(node, 'patience', 10, 'window of the early stop (iterations)', 1, 10000)
+    d['warm_start'] = declare(node, 'warm_start', True, 'fast mode: start from the previous solution shifted '
+                              'by one step')
+    d['cold_restart'] = declare(node, 'cold_restart', True, 'fast mode: also solve from the cold start and keep '
+                                'the lower cost')
+    d['tolerance'] = declare(node, 'tolerance', FAST_DEFAULTS['tolerance'], 'fast mode: early stop when the best '
+                             'cost falls by less than this share over `patience` iterations; 0 runs all N',
+                             0.0, 1.0)
+    d['patience'] = declare(node, 'patience', FAST_DEFAULTS['patience'], 'fast mode: window of the early stop '
+                            '(iterations)', 1, 10000)
     return d
 
 
-def config_from_parameters(p):
-    """SI parameters -> GmpcConfig in the paper's units (mm, ms; w_h in mm^2/rad^2)."""
+def solver_from_parameters(model, p):
+    """SI parameters -> a solver of the chosen mode, configured in the paper's units (mm, ms)."""
     try:
-        return GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
+        config = GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
                           weight_decay=p['weight_decay'], lookahead_mm=m_to_mm(p['lookahead']),
                           heading_weight=m_to_mm(m_to_mm(p['heading_weight'])),
                           cost_weights=tuple(p['cost_weights']), on_time_min_ms=s_to_ms(p['on_time_min']),
                           on_time_max_ms=s_to_ms(p['on_time_max']),
                           initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
-                          tolerance=p['tolerance'], patience=p['patience'])
+                            tolerance=p['tolerance'], patience=p['patience'])
+        solver = make_solver(p['mode'], model, config)
     except (ValueError, TypeError) as e:
         raise ConfigError(f'invalid G-MPC parameters: {e}') from e
+    if p['mode'] == 'fast':
+        solver.cold_restart = p['cold_restart']
+    return solver
 
 
 class GmpcNode(Node):
@@ -84,14 +96,20 @@ class GmpcNode(Node):
         fdm_file = declare(self, 'fdm_file', '', 'FDM model file; empty: the shipped one', read_only=True)
         self.params = declare_gmpc_parameters(self)
         self.goal_tolerance = declare(self, 'goal_tolerance', 0.025, 'stop commanding once within this '
-                                      'distance of the path end (m); 0 never stops', 0.0, 1.0)
+                                      'distance of the path end (m); 0 never stops', 0.0, 1.0,
+                                      read_only=True)
         gate_tol = declare(self, 'step_end_tolerance', 0.005, 'odometry this much before the expected step '
                            'end still counts as the step end (s)', 0.0, 1.0, read_only=True)
         try:
             model = fdm.load(fdm_file or assets.shipped(assets.FDM))
         except fdm.ModelError as e:
             raise ConfigError(str(e)) from e
-        self.solver = GmpcSolver(model, config_from_parameters(self.params))
+        if self.params['mode'] == 'fast':
+            self.get_logger().info('loading the fast G-MPC kernels (the very first start compiles them, ~10 s)')
+            seconds, compiled = warm_up()
+            self.get_logger().info(f'G-MPC kernels {"compiled" if compiled else "loaded from cache"} in '
+                                   f'{seconds:.1f} s')
+        self.solver = solver_from_parameters(model, self.params)
         self.gate = StepGate(gate_tol)
         self.path_si = None
         self.path_mm = None
@@ -109,21 +127,20 @@ class GmpcNode(Node):
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         c = self.solver.config
-        self.get_logger().info(f'G-MPC H={c.horizon} N={c.iterations} L={c.lookahead_mm} mm, '
-                               f'on-times [{c.on_time_min_ms}, {c.on_time_max_ms}] ms, warm_start '
-                               f'{self.params["warm_start"]}, FDM {fdm_file or "shipped"}')
+        self.get_logger().info(f'G-MPC {self.params["mode"]}: H={c.horizon} N={c.iterations} L={c.lookahead_mm} mm, '
+                               f'on-times [{c.on_time_min_ms}, {c.on_time_max_ms}] ms, FDM {fdm_file or "shipped"}')
 
     def on_set_parameters(self, changes):
         from rcl_interfaces.msg import SetParametersResult
         p = dict(self.params)
         p.update({c.name: c.value for c in changes if c.name in p})
         try:
-            config = config_from_parameters(p)
+            solver = solver_from_parameters(self.solver.fdm, p)
         except ConfigError as e:
             return SetParametersResult(successful=False, reason=str(e))
         with self.busy:
             self.params = p
-            self.solver = GmpcSolver(self.solver.fdm, config)
+            self.solver = solver
             self.previous = None
         return SetParametersResult(successful=True)
 
@@ -163,7 +180,8 @@ class GmpcNode(Node):
 
     def plan(self, stamp_ns, state_si, path_si, path_mm):
         try:
-            init = GmpcSolver.shift(self.previous) if self.params['warm_start'] and self.previous is not None else None
+            warm = self.params['mode'] == 'fast' and self.params['warm_start'] and self.previous is not None
+            init = GmpcSolver.shift(self.previous) if warm else None
             t0 = time.perf_counter()
             result = self.solver.solve(state_si_to_paper(state_si), path_mm, init)
             solve_ms = (time.perf_counter() - t0) * 1e3
@@ -176,8 +194,15 @@ class GmpcNode(Node):
             self.ref_pub.publish(make_pose_stamped(stamp_ns, path_si[result.reference_index]))
             plan = pose_paper_to_si(result.plan[:, :3])
             self.plan_pub.publish(make_path(plan, stamp_ns, TANK_FRAME))
-            self.publish_diagnostics(DiagnosticStatus.OK, 'solved', {
-                'step': self.steps, 'solve_ms': f'{solve_ms:.1f}', 'iterations': result.iterations,
+            step_s = left + right
+            overrun = solve_ms * 1e-3 > step_s
+            if overrun:
+                self.get_logger().warning(f'solve took {solve_ms:.0f} ms, longer than the {step_s * 1e3:.0f} ms step '
+                                          'it plans: too slow for the real robot', throttle_duration_sec=10.0)
+            self.publish_diagnostics(DiagnosticStatus.WARN if overrun else DiagnosticStatus.OK,
+                                     'solve overran the step' if overrun else 'solved', {
+                'mode': self.params['mode'], 'step': self.steps, 'solve_ms': f'{solve_ms:.2f}',
+                'iterations': result.iterations,
                 'cost': f'{result.cost:.6g}', 'initial_cost': f'{result.initial_cost:.6g}',
                 'on_time_s': f'{left:.4f},{right:.4f}', 'reference_index': result.reference_index,
                 'nearest_index': result.nearest_index, 'state_stamp_ns': stamp_ns})
