@@ -10,7 +10,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 OUT ?= out
 
-.PHONY: sim test build fdm results clean
+.PHONY: sim test build fdm results bench clean
 
 $(REQ_STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ test: build
 # Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores).
 results: build
 	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md
+
+# Every benchmark in bench/, each writing bench/results/<name>.json (not part of the tests).
+bench: build
+	mkdir -p bench/results
+	set -e; for b in bench/*.py; do echo "== $$b"; $(PY) $$b --json bench/results/$$(basename $$b .py).json; done
 
 # Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it.
 fdm: $(REQ_STAMP)
