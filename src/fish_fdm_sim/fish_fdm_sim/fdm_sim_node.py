@@ -45,11 +45,12 @@ class FdmSimNode(Node):
                        read_only=True)
         twist = declare(self, 'initial_twist', [0.0, 0.0, 0.0], 'start body twist v_x, v_y (m/s), omega (rad/s)',
                         read_only=True)
-        self.rtf = declare(self, 'real_time_factor', 0.0, 'sim seconds per wall second; 0 = no pacing', 0.0, 100.0)
+        self.rtf = declare(self, 'real_time_factor', 0.0, 'sim seconds per wall second; 0 = no pacing', 0.0, 100.0,
+                           read_only=True)
         clock_rate = declare(self, 'clock_rate', 50.0, 'wall rate (Hz) of /clock ticks inside a paced step',
                              1.0, 1000.0, read_only=True)
-        self.min_on, self.max_on = (declare(self, 'on_time_min', 0.0, 'shortest on-time accepted (s)', 0.0, 2.0),
-                                    declare(self, 'on_time_max', 1.5, 'longest on-time accepted (s)', 0.0, 2.0))
+        self.min_on = declare(self, 'on_time_min', 0.0, 'shortest on-time accepted (s)', 0.0, 2.0, read_only=True)
+        self.max_on = declare(self, 'on_time_max', 1.5, 'longest on-time accepted (s)', 0.0, 2.0, read_only=True)
         idle = declare(self, 'idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry '
                        '(same stamp) this often (wall s), so a late or restarted controller gets a state',
                        0.05, 60.0, read_only=True)
