@@ -1,0 +1,140 @@
+"""The shell every path-following controller node shares (gmpc_node, ilc_node).
+
+It subscribes to fish/odom and fish/path, validates both, applies the planning rule
+(fish_core.planning), stops at the path end, hands each step to the controller's compute() on a
+worker thread (so the node's other callbacks are served while it runs), publishes the command and
+the reference point, and reports every step and every rejected input on /diagnostics. A solve
+longer than the step it plans is a WARN. Subclasses implement compute().
+"""
+
+import concurrent.futures
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from .msg_conv import (
+    MessageError,
+    diagnostic_status,
+    make_coil_command,
+    make_pose_stamped,
+    odometry_to_state,
+    path_to_points,
+)
+from .path import reached_end
+from .planning import StepGate
+from .ros_node import declare
+from .units import pose_si_to_paper
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ControllerNode(Node):
+    def __init__(self, name):
+        super().__init__(name)
+        self.goal_tolerance = declare(self, 'goal_tolerance', 0.025, 'stop commanding once within this '
+                                      'distance of the path end (m); 0 never stops', 0.0, 1.0, read_only=True)
+        gate_tol = declare(self, 'step_end_tolerance', 0.005, 'odometry this much before the expected step '
+                           'end still counts as the step end (s)', 0.0, 1.0, read_only=True)
+        self.gate = StepGate(gate_tol)
+        self.path_si = None
+        self.path_mm = None
+        self.busy = threading.Lock()
+        self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self.steps = 0
+        self.done = False
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
+        self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+
+    def start_listening(self):
+        """Subscribe to path and odometry; call once the subclass is configured."""
+        self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
+        self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
+
+    # --- to implement -------------------------------------------------------------------
+    def compute(self, stamp_ns, state_si, path_si, path_mm):
+        """One control step: return (left_s, right_s, reference_index, diagnostic values dict)."""
+        raise NotImplementedError
+
+    def path_changed(self):
+        """Called after a new valid path arrived (e.g. to drop a warm start)."""
+
+    # --- shell --------------------------------------------------------------------------
+    def on_path(self, msg):
+        try:
+            points = path_to_points(msg)
+        except MessageError as e:
+            keep = 'keeping the previous path' if self.path_si is not None else 'no command until a valid path'
+            self.report_error(f'rejected path: {e}; {keep}')
+            return
+        # a running step keeps the path it was given; the next one uses this
+        self.path_si = points
+        self.path_mm = pose_si_to_paper(points)
+        self.done = False
+        self.path_changed()
+        self.get_logger().info(f'path with {len(points)} points')
+
+    def on_odom(self, msg):
+        try:
+            stamp_ns, state = odometry_to_state(msg)
+        except MessageError as e:
+            self.report_error(f'rejected odometry: {e}; no command')
+            return
+        if self.path_mm is None or self.done or not self.gate.ready(stamp_ns):
+            return
+        if self.goal_tolerance > 0 and reached_end(self.path_si, state[:2], self.goal_tolerance):
+            self.done = True
+            self.get_logger().info(f'path end reached after {self.steps} steps; no further commands')
+            self.publish_diagnostics(DiagnosticStatus.OK, 'path end reached', {'steps': self.steps})
+            return
+        if self.cmd_pub.get_subscription_count() == 0:
+            self.get_logger().warning('nobody subscribes to fish/coil_cmd yet; holding', throttle_duration_sec=5.0)
+            return
+        if not self.busy.acquire(blocking=False):
+            return  # still computing; the next fresh odometry will be used
+        self.pool.submit(self._step, stamp_ns, state, self.path_si, self.path_mm)
+
+    def _step(self, stamp_ns, state_si, path_si, path_mm):
+        try:
+            t0 = time.perf_counter()
+            left, right, ref_index, values = self.compute(stamp_ns, state_si, path_si, path_mm)
+            solve_ms = (time.perf_counter() - t0) * 1e3
+            send_ns = max(self.get_clock().now().nanoseconds, stamp_ns)
+            self.gate.commanded(send_ns, left, right)
+            self.cmd_pub.publish(make_coil_command(left, right))
+            self.steps += 1
+            self.ref_pub.publish(make_pose_stamped(stamp_ns, path_si[ref_index]))
+            step_s = left + right
+            overrun = solve_ms * 1e-3 > step_s
+            if overrun:
+                self.get_logger().warning(f'solve took {solve_ms:.0f} ms, longer than the {step_s * 1e3:.0f} ms '
+                                          'step it plans: too slow for the real robot', throttle_duration_sec=10.0)
+            self.publish_diagnostics(DiagnosticStatus.WARN if overrun else DiagnosticStatus.OK,
+                                     'solve overran the step' if overrun else 'solved', {
+                                         'step': self.steps, 'solve_ms': f'{solve_ms:.3f}', **values,
+                                         'on_time_s': f'{left:.4f},{right:.4f}', 'reference_index': ref_index,
+                                         'state_stamp_ns': stamp_ns})
+        except Exception as e:  # a failed step must not kill the node silently
+            self.report_error(f'control step failed: {e!r}; no command')
+        finally:
+            self.busy.release()
+
+    def report_error(self, text):
+        self.get_logger().error(text)
+        self.publish_diagnostics(DiagnosticStatus.ERROR, text, {'steps': self.steps})
+
+    def publish_diagnostics(self, level, message, values):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [diagnostic_status(f'{self.get_name()}: controller', self.get_name(), level, message, values)]
+        self.diag_pub.publish(arr)
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
