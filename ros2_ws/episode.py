@@ -147,6 +147,7 @@ def wait_for_episode(node, monitor, graph, timeout_s, stall_s):
     while rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.05)
         if monitor.end_reason:
+            drain_diagnostics(node, monitor)
             return monitor.end_reason
         dead = graph.dead()
         if dead:
@@ -162,6 +163,14 @@ def wait_for_episode(node, monitor, graph, timeout_s, stall_s):
             return monitor.end_reason
     monitor.end_reason = 'interrupted'
     return monitor.end_reason
+
+
+def drain_diagnostics(node, monitor, timeout_s=2.0):
+    """Topics are not ordered with each other: the last step's diagnostics may come after the
+    odometry that ended the episode. Wait (briefly) until every command has its solve time."""
+    deadline = time.monotonic() + timeout_s
+    while len(monitor.solve_ms) < len(monitor.commands) and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.02)
 
 
 def write_outputs(out_dir, monitor, info, wall_s, title):
