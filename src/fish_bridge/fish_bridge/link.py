@@ -1,0 +1,297 @@
+"""The bridge's link logic: validation, send / ack / retry, stop and watchdog. No ROS, no I/O.
+
+LinkCore is a state machine driven by the caller with explicit times (seconds on a monotonic
+clock), so it is tested with a fake clock; serial_link.SerialLink runs it against a real port.
+The rules, in docs/protocol.md:
+
+- One request is in flight at a time. It is (re)transmitted with the same seq until the robot
+  ACKs it or 1 + max_retries attempts each went ack_timeout without an ACK; then it is reported
+  failed. Every request ends in exactly one Outcome: nothing is dropped without one.
+- A newer command supersedes one still in flight (reported failed, 'superseded'): a late command
+  is worth less than the fresh one. A stop supersedes a command; a command supersedes a watchdog
+  stop (the controller is back); nothing supersedes an e-stop, and while it is latched commands
+  are refused (LinkRefused) until release().
+- The watchdog sends a stop when no command was submitted for watchdog_s while the robot may be
+  running (a command was sent since the last stop the robot acknowledged). A stop that fails is
+  tried again one watchdog period later, until one is acknowledged.
+"""
+
+import collections
+import math
+from dataclasses import dataclass, replace
+
+from . import protocol
+from .protocol import Ack, AckStatus, Command, Stop
+
+ACKED = 'acked'
+FAILED = 'failed'
+DRY_RUN = 'dry_run'
+STOP_REASONS = ('watchdog', 'e-stop', 'shutdown', 'request')
+
+
+class CommandError(ValueError):
+    """A command that must not be forwarded (NaN, wrong length, out of range)."""
+
+
+class LinkRefused(RuntimeError):
+    """The link does not take commands now (e-stop latched, link closed)."""
+
+
+def check_on_times(left_s, right_s, on_time_min, on_time_max, clamp=False):
+    """Validate (b, d) in s against [on_time_min, on_time_max].
+
+    Returns (left_s, right_s, note): note is '' when the values were in range, else what clamping
+    changed (only when clamp is True; otherwise out-of-range values raise CommandError).
+    """
+    values = (float(left_s), float(right_s))
+    if not all(math.isfinite(v) for v in values):
+        raise CommandError(f'on-times must be finite, got {list(values)}')
+    out, notes = [], []
+    for side, v in zip(('left', 'right'), values):
+        if on_time_min <= v <= on_time_max:
+            out.append(v)
+            continue
+        if not clamp:
+            raise CommandError(f'{side} on-time {v} s outside [{on_time_min}, {on_time_max}] s')
+        c = min(max(v, on_time_min), on_time_max)
+        notes.append(f'{side} {v} s clamped to {c} s')
+        out.append(c)
+    return out[0], out[1], '; '.join(notes)
+
+
+@dataclass
+class Request:
+    seq: int
+    kind: str                  # 'command' | 'stop'
+    left_ms: int | None
+    right_ms: int | None
+    reason: str                # why a stop was sent (STOP_REASONS); '' for commands
+    submitted_at: float
+    frame: bytes
+    attempts: int = 0
+    not_written: int = 0       # attempts the port could not take (disconnected)
+    first_sent_at: float | None = None
+    last_sent_at: float | None = None
+    deadline: float | None = None
+    order: int = 0             # submission order (seq wraps at 65536, this does not)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How one request ended. result: 'acked', 'failed' or 'dry_run'; detail says why."""
+
+    seq: int
+    kind: str
+    left_ms: int | None
+    right_ms: int | None
+    reason: str
+    result: str
+    detail: str
+    robot_status: int | None
+    attempts: int
+    submitted_at: float
+    first_sent_at: float | None
+    sent_at: float | None      # the last attempt before the outcome (the one an ACK most likely answers)
+    acked_at: float | None
+
+    @property
+    def rtt_s(self):
+        """Write of the last attempt to its ACK; None unless acked."""
+        if self.acked_at is None or self.sent_at is None:
+            return None
+        return self.acked_at - self.sent_at
+
+
+@dataclass(frozen=True)
+class LateAck:
+    """An ACK for a request already reported failed: the robot did get it (after all)."""
+
+    seq: int
+    kind: str
+    status: int
+    previous_detail: str
+    at: float
+
+
+class LinkCore:
+    def __init__(self, ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0, dry_run=False, first_seq=0):
+        if ack_timeout_s <= 0 or max_retries < 0 or watchdog_s <= 0:
+            raise ValueError('ack_timeout_s and watchdog_s must be > 0 and max_retries >= 0')
+        self.ack_timeout_s = float(ack_timeout_s)
+        self.max_retries = int(max_retries)
+        self.watchdog_s = float(watchdog_s)
+        self.dry_run = dry_run
+        self.next_seq = first_seq & 0xFFFF
+        self.inflight = None
+        self.estop_latched = False
+        self.robot_may_run = False          # a command went out since the last acknowledged stop
+        self.watchdog_from = None           # time the watchdog period runs from
+        self.recent = collections.OrderedDict()   # seq -> (Outcome, order) of the last resolved requests
+        self.order = 0
+        self.last_command_order = -1
+        self._tx = []
+        self._outcomes = []
+        self._late = []
+        self.counts = collections.Counter()
+
+    # --- requests -----------------------------------------------------------------------------
+    def submit_command(self, left_ms, right_ms, now):
+        """Queue a command for transmission now; returns its seq. LinkRefused while e-stopped."""
+        if self.estop_latched:
+            self.counts['refused'] += 1
+            raise LinkRefused('e-stop is latched: command refused (call the e-stop release service)')
+        msg = Command(self._take_seq(), int(left_ms), int(right_ms))
+        frame = protocol.encode(msg)                      # validates the ms range
+        req = Request(msg.seq, 'command', msg.left_ms, msg.right_ms, '', now, frame)
+        self.counts['commands'] += 1
+        self.watchdog_from = now
+        if self.inflight is not None:
+            self._resolve(self.inflight, FAILED, f'superseded by seq {msg.seq}', None, now)
+        self._start(req, now)
+        return msg.seq
+
+    def submit_stop(self, now, reason='request'):
+        """Send a stop now (it supersedes a command in flight); returns its seq."""
+        if reason not in STOP_REASONS:
+            raise ValueError(f'unknown stop reason {reason!r}')
+        if reason == 'e-stop':
+            self.estop_latched = True
+        cur = self.inflight
+        if cur is not None and cur.kind == 'stop':
+            if reason == 'e-stop' and cur.reason != 'e-stop':
+                cur.reason = 'e-stop'
+            return cur.seq                                # already on its way: keep retrying that one
+        msg = Stop(self._take_seq())
+        req = Request(msg.seq, 'stop', None, None, reason, now, protocol.encode(msg))
+        self.counts['stops'] += 1
+        if cur is not None:
+            self._resolve(cur, FAILED, f'cancelled by {reason} stop seq {msg.seq}', None, now)
+        self._start(req, now)
+        return msg.seq
+
+    def release_estop(self):
+        was = self.estop_latched
+        self.estop_latched = False
+        return was
+
+    # --- events -------------------------------------------------------------------------------
+    def on_message(self, msg, now):
+        """A decoded frame from the robot."""
+        if not isinstance(msg, Ack):
+            self.counts['unexpected_frames'] += 1      # e.g. our own frames echoed back by loop://
+            return
+        cur = self.inflight
+        if cur is not None and msg.seq == cur.seq:
+            if msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
+                detail = 'ok' if msg.status == AckStatus.OK else 'duplicate: executed on an earlier attempt'
+                if cur.kind == 'stop':
+                    self.robot_may_run = False
+                self._resolve(cur, ACKED, detail, msg.status, now)
+            else:
+                name = AckStatus(msg.status).name.lower() if msg.status in AckStatus._value2member_map_ \
+                    else f'status {msg.status}'
+                self._resolve(cur, FAILED, f'robot refused it: {name}', msg.status, now)
+            return
+        old, order = self.recent.get(msg.seq, (None, None))
+        if old is None:
+            self.counts['unknown_acks'] += 1
+        elif old.result == FAILED and old.robot_status is None and msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
+            self.counts['late_acks'] += 1
+            self._late.append(LateAck(msg.seq, old.kind, msg.status, old.detail, now))
+            self.recent[msg.seq] = (replace(old, robot_status=msg.status), order)  # report once
+            if old.kind == 'stop' and order > self.last_command_order:
+                self.robot_may_run = False                 # it stopped, and nothing was sent after the stop
+        else:
+            self.counts['stale_acks'] += 1                 # an ACK for a retry of something already acked
+
+    def note_not_written(self, seq):
+        """The I/O layer could not write the last transmission of seq (port down)."""
+        if self.inflight is not None and self.inflight.seq == seq:
+            self.inflight.not_written += 1
+        self.counts['not_written'] += 1
+
+    def poll(self, now):
+        """Advance the timers: ack timeouts, retries, the watchdog."""
+        cur = self.inflight
+        if cur is not None and cur.deadline is not None and now >= cur.deadline:
+            if cur.attempts < 1 + self.max_retries:
+                self.counts['retries'] += 1
+                self._transmit(cur, now)
+            else:
+                down = f' ({cur.not_written} not written: port down)' if cur.not_written else ''
+                self._resolve(cur, FAILED, f'no ack after {cur.attempts} attempts{down}', None, now)
+                if cur.kind == 'stop':
+                    self.watchdog_from = now               # try again one watchdog period later
+        deadline = self.watchdog_deadline()
+        if deadline is not None and now >= deadline:
+            self.counts['watchdog_stops'] += 1
+            self.submit_stop(now, 'watchdog')
+
+    def watchdog_deadline(self):
+        if not self.robot_may_run or self.watchdog_from is None or self.dry_run:
+            return None
+        if self.inflight is not None and self.inflight.kind == 'stop':
+            return None
+        return self.watchdog_from + self.watchdog_s
+
+    def next_deadline(self):
+        """Earliest time poll() has something to do, or None."""
+        times = [t for t in (self.inflight.deadline if self.inflight else None, self.watchdog_deadline())
+                 if t is not None]
+        return min(times) if times else None
+
+    # --- output for the I/O layer -----------------------------------------------------------
+    def take_transmissions(self):
+        """[(seq, frame bytes)] to write now, in order."""
+        tx, self._tx = self._tx, []
+        return tx
+
+    def take_outcomes(self):
+        out, self._outcomes = self._outcomes, []
+        return out
+
+    def take_late_acks(self):
+        late, self._late = self._late, []
+        return late
+
+    def has_output(self):
+        return bool(self._tx or self._outcomes or self._late)
+
+    # --- internals ----------------------------------------------------------------------------
+    def _take_seq(self):
+        seq = self.next_seq
+        self.next_seq = (seq + 1) & 0xFFFF
+        return seq
+
+    def _start(self, req, now):
+        req.order = self.order
+        self.order += 1
+        if self.dry_run:
+            self._resolve(req, DRY_RUN, 'dry run: no port', None, now, track=False)
+            return
+        self.inflight = req
+        if req.kind == 'command':
+            self.robot_may_run = True
+            self.last_command_order = req.order
+        self._transmit(req, now)
+
+    def _transmit(self, req, now):
+        req.attempts += 1
+        req.first_sent_at = now if req.first_sent_at is None else req.first_sent_at
+        req.last_sent_at = now
+        req.deadline = now + self.ack_timeout_s
+        self.counts['transmissions'] += 1
+        self._tx.append((req.seq, req.frame))
+
+    def _resolve(self, req, result, detail, robot_status, now, track=True):
+        out = Outcome(req.seq, req.kind, req.left_ms, req.right_ms, req.reason, result, detail, robot_status,
+                      req.attempts, req.submitted_at, req.first_sent_at, req.last_sent_at,
+                      now if result == ACKED else None)
+        self.counts[result] += 1
+        self._outcomes.append(out)
+        if self.inflight is req:
+            self.inflight = None
+        if track:
+            self.recent[req.seq] = (out, req.order)
+            while len(self.recent) > 256:
+                self.recent.popitem(last=False)

@@ -1,0 +1,215 @@
+"""LinkCore, the send / ack / retry / watchdog state machine, on a fake clock (no I/O, no ROS)."""
+
+import pytest
+
+from fish_bridge import protocol
+from fish_bridge.link import ACKED, DRY_RUN, FAILED, CommandError, LinkCore, LinkRefused, check_on_times
+from fish_bridge.protocol import Ack, AckStatus, Command, Stop
+
+
+def sent(core):
+    """Decoded frames the core asked to write."""
+    return [protocol.decode_frame(frame[1:-1]) for _, frame in core.take_transmissions()]
+
+
+def test_command_acked_on_first_attempt():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0)
+    seq = core.submit_command(500, 300, now=10.0)
+    assert sent(core) == [Command(seq, 500, 300)]
+    core.on_message(Ack(seq, AckStatus.OK), now=10.004)
+    (out,) = core.take_outcomes()
+    assert (out.result, out.attempts, out.left_ms, out.right_ms) == (ACKED, 1, 500, 300)
+    assert out.rtt_s == pytest.approx(0.004)
+    assert core.inflight is None and core.next_deadline() == pytest.approx(12.0)   # only the watchdog is left
+
+
+def test_retries_with_the_same_seq_then_reports_failed():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=2, watchdog_s=2.0)
+    seq = core.submit_command(400, 400, now=0.0)
+    frames = sent(core)
+    for t in (0.049, 0.050, 0.099, 0.100, 0.149):
+        core.poll(t)
+        frames += sent(core)
+        assert core.take_outcomes() == []
+    assert frames == [Command(seq, 400, 400)] * 3             # 1 + max_retries, same seq each time
+    core.poll(0.1501)
+    (out,) = core.take_outcomes()
+    assert out.result == FAILED and out.attempts == 3 and 'no ack after 3 attempts' in out.detail
+    assert sent(core) == []
+
+
+def test_ack_for_a_retry_and_duplicate_status_count_as_acked():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3)
+    seq = core.submit_command(300, 600, now=0.0)
+    core.poll(0.05)                                             # first ACK lost: retry
+    core.on_message(Ack(seq, AckStatus.DUPLICATE), now=0.06)  # the robot had executed the first one
+    (out,) = core.take_outcomes()
+    assert out.result == ACKED and out.attempts == 2 and 'duplicate' in out.detail
+    core.on_message(Ack(seq, AckStatus.OK), now=0.07)         # the first attempt's delayed ACK: stale
+    assert core.take_outcomes() == [] and core.counts['stale_acks'] == 1
+
+
+def test_robot_refusal_is_failed_without_retry():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3)
+    seq = core.submit_command(2000, 100, now=0.0)
+    sent(core)
+    core.on_message(Ack(seq, AckStatus.OUT_OF_RANGE), now=0.01)
+    (out,) = core.take_outcomes()
+    assert out.result == FAILED and 'out_of_range' in out.detail and out.robot_status == AckStatus.OUT_OF_RANGE
+    core.poll(1.0)
+    assert sent(core) == []
+
+
+def test_newer_command_supersedes_one_in_flight():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3)
+    a = core.submit_command(200, 200, now=0.0)
+    b = core.submit_command(300, 300, now=0.01)
+    (out,) = core.take_outcomes()
+    assert out.seq == a and out.result == FAILED and f'superseded by seq {b}' in out.detail
+    assert sent(core) == [Command(a, 200, 200), Command(b, 300, 300)]
+    # a late ACK for the superseded one is reported: the robot did execute it
+    core.on_message(Ack(a, AckStatus.OK), now=0.02)
+    (late,) = core.take_late_acks()
+    assert late.seq == a and 'superseded' in late.previous_detail
+    core.on_message(Ack(a, AckStatus.OK), now=0.03)             # reported once only
+    assert core.take_late_acks() == []
+    core.on_message(Ack(b, AckStatus.OK), now=0.02)
+    assert [o.result for o in core.take_outcomes()] == [ACKED]
+
+
+def test_unknown_and_non_ack_frames_are_ignored():
+    core = LinkCore()
+    seq = core.submit_command(500, 500, now=0.0)
+    core.on_message(Command(seq, 500, 500), now=0.001)          # our own frame echoed (loop://)
+    core.on_message(Ack(seq + 100, AckStatus.OK), now=0.002)
+    assert core.take_outcomes() == []
+    assert core.counts['unexpected_frames'] == 1 and core.counts['unknown_acks'] == 1
+
+
+def test_seq_wraps_at_16_bits():
+    core = LinkCore(first_seq=0xFFFF)
+    assert core.submit_command(1, 1, 0.0) == 0xFFFF
+    assert core.submit_command(1, 1, 0.0) == 0
+
+
+def test_watchdog_stops_exactly_one_period_after_the_last_command():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0)
+    assert core.next_deadline() is None                         # nothing sent yet: nothing to stop
+    seq = core.submit_command(900, 900, now=5.0)
+    core.on_message(Ack(seq, AckStatus.OK), now=5.003)
+    sent(core)
+    core.poll(6.999)
+    assert sent(core) == []
+    assert core.next_deadline() == pytest.approx(7.0)
+    core.poll(7.0)
+    (stop,) = sent(core)
+    assert isinstance(stop, Stop)
+    core.on_message(Ack(stop.seq, AckStatus.OK), now=7.002)
+    (_, out) = [o for o in core.take_outcomes()]
+    assert out.kind == 'stop' and out.reason == 'watchdog' and out.result == ACKED
+    core.poll(100.0)                                            # acknowledged: no further stops
+    assert sent(core) == [] and core.next_deadline() is None
+
+
+def test_watchdog_is_rearmed_by_each_command():
+    core = LinkCore(watchdog_s=1.0)
+    for k in range(5):
+        seq = core.submit_command(300, 300, now=0.8 * k)
+        core.on_message(Ack(seq, AckStatus.OK), now=0.8 * k + 0.001)
+        core.poll(0.8 * k + 0.79)
+    assert all(isinstance(m, Command) for m in sent(core))
+    core.poll(0.8 * 4 + 1.0)
+    assert isinstance(sent(core)[-1], Stop)
+
+
+def test_failed_stop_is_tried_again_a_watchdog_period_later():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=1, watchdog_s=1.0)
+    seq = core.submit_command(500, 500, now=0.0)
+    core.on_message(Ack(seq, AckStatus.OK), now=0.001)
+    sent(core)
+    t = 1.0
+    core.poll(t)
+    first = sent(core)[0]
+    core.poll(t + 0.0501)                                       # retry
+    core.poll(t + 0.1002)                                       # failed
+    assert [o.result for o in core.take_outcomes()][-1] == FAILED
+    assert core.next_deadline() == pytest.approx(t + 0.1002 + 1.0)
+    core.poll(t + 1.1002)
+    second = [m for m in sent(core) if isinstance(m, Stop)][-1]
+    assert second.seq != first.seq
+    core.on_message(Ack(second.seq, AckStatus.OK), now=t + 1.101)
+    core.poll(50.0)
+    assert not [m for m in sent(core) if isinstance(m, Stop) and m.seq not in (first.seq, second.seq)]
+
+
+def test_late_ack_of_a_failed_stop_means_the_robot_stopped():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=0, watchdog_s=1.0)
+    seq = core.submit_command(500, 500, now=0.0)
+    core.on_message(Ack(seq, AckStatus.OK), now=0.001)
+    core.poll(1.0)
+    stop = [m for m in sent(core) if isinstance(m, Stop)][0]
+    core.poll(1.0501)                                           # no ack: failed
+    core.on_message(Ack(stop.seq, AckStatus.OK), now=1.06)     # ...but it got there
+    assert len(core.take_late_acks()) == 1
+    assert core.next_deadline() is None                         # no need to stop again
+
+
+def test_stop_supersedes_a_command_and_estop_latches():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3)
+    cmd = core.submit_command(500, 500, now=0.0)
+    stop = core.submit_stop(now=0.01, reason='e-stop')
+    (out,) = core.take_outcomes()
+    assert out.seq == cmd and out.result == FAILED and 'e-stop' in out.detail
+    with pytest.raises(LinkRefused, match='e-stop'):
+        core.submit_command(500, 500, now=0.02)
+    assert core.submit_stop(now=0.03, reason='watchdog') == stop  # the stop in flight is kept
+    core.on_message(Ack(stop, AckStatus.OK), now=0.04)
+    assert core.take_outcomes()[0].reason == 'e-stop'
+    assert core.release_estop() is True
+    assert core.submit_command(500, 500, now=0.05) != stop
+
+
+def test_command_supersedes_a_watchdog_stop_but_not_an_estop():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=1.0)
+    core.submit_command(500, 500, now=0.0)
+    core.poll(1.0)                                              # no ACK at all: watchdog stop cancels it
+    outs = core.take_outcomes()
+    assert outs[0].result == FAILED and 'watchdog' in outs[0].detail
+    core.submit_command(600, 600, now=1.01)
+    out = core.take_outcomes()[0]
+    assert out.kind == 'stop' and out.result == FAILED and 'superseded' in out.detail
+
+
+def test_dry_run_reports_every_request_and_sends_nothing():
+    core = LinkCore(dry_run=True)
+    core.submit_command(500, 500, now=0.0)
+    core.submit_stop(now=0.1, reason='shutdown')
+    assert sent(core) == []
+    assert [(o.kind, o.result) for o in core.take_outcomes()] == [('command', DRY_RUN), ('stop', DRY_RUN)]
+    core.poll(100.0)
+    assert core.next_deadline() is None
+
+
+def test_not_written_attempts_are_named_in_the_failure():
+    core = LinkCore(ack_timeout_s=0.05, max_retries=1)
+    seq = core.submit_command(500, 500, now=0.0)
+    core.note_not_written(seq)
+    core.poll(0.05)
+    core.note_not_written(seq)
+    core.poll(0.1001)
+    (out,) = core.take_outcomes()
+    assert 'no ack after 2 attempts (2 not written: port down)' == out.detail
+
+
+def test_check_on_times():
+    assert check_on_times(0.5, 0.3, 0.0, 1.5) == (0.5, 0.3, '')
+    with pytest.raises(CommandError, match='left on-time 2.0 s outside'):
+        check_on_times(2.0, 0.3, 0.0, 1.5)
+    with pytest.raises(CommandError, match='right on-time -0.1 s outside'):
+        check_on_times(0.5, -0.1, 0.0, 1.5)
+    with pytest.raises(CommandError, match='finite'):
+        check_on_times(float('nan'), 0.3, 0.0, 1.5)
+    with pytest.raises(CommandError, match='finite'):
+        check_on_times(0.3, float('inf'), 0.0, 1.5, clamp=True)   # clamping never applies to NaN / inf
+    left, right, note = check_on_times(2.0, -0.1, 0.0, 1.5, clamp=True)
+    assert (left, right) == (1.5, 0.0) and 'left 2.0 s clamped to 1.5 s' in note and 'right' in note
