@@ -1,0 +1,492 @@
+"""The robot side of the radio link, emulated: firmware protocol handling, fault injection, a pty
+(or 127.0.0.1 TCP) endpoint that can be unplugged and replugged, and a driver for the reference
+plant so the bridge can take part in closed-loop runs. No ROS here (robot_emulator.py is the node).
+
+    emu = RobotEmulator('/tmp/robot', Faults(drop=0.1, seed=1))   # bridge_node port: /tmp/robot
+    emu.start(); ...; emu.unplug(); emu.replug(); ...; emu.close()
+
+The bridge opens `link_path`, a symlink to the slave side of a pty pair whose master the
+emulator holds (like a USB dongle's /dev/ttyUSB0 or /dev/serial/by-id/... link). unplug() closes
+the pty and removes the symlink, so the bridge's pyserial reads and writes fail with EIO and
+reopening fails with ENOENT, as when a dongle is pulled; replug() makes a new pty and points the
+symlink at it.
+"""
+
+import copy
+import dataclasses
+import os
+import random
+import select
+import socket
+import threading
+import time
+import tty
+from dataclasses import dataclass
+
+from . import protocol
+from .protocol import Ack, AckStatus, Command, Stop
+
+FIRMWARE_MAX_ON_TIME_MS = 1500
+
+
+# --- firmware --------------------------------------------------------------------------------
+class Firmware:
+    """Protocol handling of the robot's firmware: ACK every valid frame, run each command once.
+
+    A frame with the same type, seq and payload as the last one accepted is a retry (its ACK was
+    lost or late): it is acknowledged DUPLICATE and not executed again. on_command(left_ms,
+    right_ms, now) and on_stop(now) are called for what is executed.
+    """
+
+    def __init__(self, max_on_time_ms=FIRMWARE_MAX_ON_TIME_MS, on_command=None, on_stop=None):
+        self.max_on_time_ms = int(max_on_time_ms)
+        self.on_command = on_command
+        self.on_stop = on_stop
+        self.last_accepted = None
+
+    def handle(self, msg, now):
+        """A decoded frame -> the Ack to send (None for frames that get no ACK)."""
+        if isinstance(msg, Command):
+            key = ('command', msg.seq, msg.left_ms, msg.right_ms)
+            if key == self.last_accepted:
+                return Ack(msg.seq, AckStatus.DUPLICATE)
+            if msg.left_ms > self.max_on_time_ms or msg.right_ms > self.max_on_time_ms:
+                return Ack(msg.seq, AckStatus.OUT_OF_RANGE)
+            self.last_accepted = key
+            if self.on_command is not None:
+                self.on_command(msg.left_ms, msg.right_ms, now)
+            return Ack(msg.seq, AckStatus.OK)
+        if isinstance(msg, Stop):
+            key = ('stop', msg.seq)
+            if key == self.last_accepted:
+                return Ack(msg.seq, AckStatus.DUPLICATE)
+            self.last_accepted = key
+            if self.on_stop is not None:
+                self.on_stop(now)
+            return Ack(msg.seq, AckStatus.OK)
+        return None                                     # an ACK sent to the robot: ignored
+
+    @staticmethod
+    def refuse(error):
+        """The ACK for a frame with a valid CRC the firmware cannot take (other version, type)."""
+        if isinstance(error, protocol.VersionError):
+            return Ack(error.seq, AckStatus.BAD_VERSION)
+        if isinstance(error, protocol.UnsupportedError):
+            return Ack(error.seq, AckStatus.UNSUPPORTED)
+        return None
+
+
+# --- faults ----------------------------------------------------------------------------------
+@dataclass
+class Faults:
+    """Seeded fault injection, decided frame by frame in each direction.
+
+    drop and corrupt apply to every frame, independently, both to what the robot receives and to
+    the ACKs it sends (a corrupted frame has one random bit flipped). delay applies to ACKs: with
+    that probability an ACK leaves delay_min_s..delay_max_s (uniform) late.
+    """
+
+    drop: float = 0.0
+    corrupt: float = 0.0
+    delay: float = 0.0
+    delay_min_s: float = 0.0
+    delay_max_s: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ('drop', 'corrupt', 'delay'):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f'{name} probability must be in [0, 1], got {v}')
+        if not 0.0 <= self.delay_min_s <= self.delay_max_s:
+            raise ValueError(f'need 0 <= delay_min_s <= delay_max_s, got {self.delay_min_s}, {self.delay_max_s}')
+        self.rng = random.Random(self.seed)
+
+    def fate(self, direction):
+        """('pass' | 'drop' | 'corrupt', delay_s); four draws per frame, whatever the outcome."""
+        r_drop, r_corrupt, r_delay, r_amount = (self.rng.random() for _ in range(4))
+        delay = 0.0
+        if direction == 'tx' and r_delay < self.delay:
+            delay = self.delay_min_s + r_amount * (self.delay_max_s - self.delay_min_s)
+        if r_drop < self.drop:
+            return 'drop', delay
+        if r_corrupt < self.corrupt:
+            return 'corrupt', delay
+        return 'pass', delay
+
+    def flip_bit(self, data):
+        data = bytearray(data)
+        i = self.rng.randrange(len(data))
+        data[i] ^= 1 << self.rng.randrange(8)
+        return bytes(data)
+
+
+@dataclass(frozen=True)
+class Event:
+    """One thing the emulator saw or did, for tests and benchmarks (times on time.monotonic)."""
+
+    at: float
+    what: str           # rx: executed duplicate refused dropped corrupted | tx: sent dropped corrupted
+    kind: str           # command | stop | ack | ?
+    seq: int | None
+    left_ms: int | None = None
+    right_ms: int | None = None
+    status: int | None = None
+    delay_s: float = 0.0
+
+
+# --- the emulator ---------------------------------------------------------------------------
+class RobotEmulator:
+    """Firmware + faults on a pty (link_path) or a 127.0.0.1 TCP port (tcp_port, 0 = any free)."""
+
+    def __init__(self, link_path=None, faults=None, firmware=None, tcp_port=None, clock=time.monotonic):
+        if (link_path is None) == (tcp_port is None):
+            raise ValueError('give exactly one of link_path (pty) or tcp_port (127.0.0.1)')
+        self.link_path = link_path
+        self.tcp_port = tcp_port
+        self.faults = faults or Faults()
+        self.firmware = firmware or Firmware()
+        self.clock = clock
+        self.events = []
+        self.lock = threading.Lock()
+        self.splitter = protocol.FrameSplitter()
+        self.master = self.slave = None
+        self.listener = self.conn = None
+        self.plugged = False
+        self.delayed = []                 # (due, bytes)
+        self.calls = []                   # (fn, done Event) to run on the I/O thread
+        self.wake_r, self.wake_w = os.pipe()
+        self.thread = None
+        self.closing = False
+        self.error = None
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self):
+        self._plug()
+        self.thread = threading.Thread(target=self._run, name='robot-emulator', daemon=True)
+        self.thread.start()
+        return self
+
+    def close(self):
+        if self.thread is not None:
+            self.closing = True
+            os.write(self.wake_w, b'x')
+            self.thread.join(timeout=5.0)
+            self.thread = None
+        self._unplug()
+        for fd in (self.wake_r, self.wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.wake_r = self.wake_w = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    @property
+    def url(self):
+        """What to give bridge_node as its port parameter."""
+        if self.link_path is not None:
+            return self.link_path
+        return f'socket://127.0.0.1:{self.tcp_port}'
+
+    def unplug(self):
+        """The dongle is pulled: the pty closes and its path disappears (TCP: the connection drops)."""
+        self._call(self._unplug)
+
+    def replug(self):
+        """The dongle is back: a new pty behind the same path (TCP: listening again)."""
+        self._call(self._plug)
+
+    # --- what happened -------------------------------------------------------------------------
+    def snapshot(self):
+        with self.lock:
+            return list(self.events)
+
+    def executed(self):
+        """[(at, seq, left_ms, right_ms)] of commands run, in order."""
+        return [(e.at, e.seq, e.left_ms, e.right_ms) for e in self.snapshot() if e.what == 'executed'
+                and e.kind == 'command']
+
+    def stops(self):
+        """[(at, seq)] of stops received and executed (retries of the same stop excluded)."""
+        return [(e.at, e.seq) for e in self.snapshot() if e.what == 'executed' and e.kind == 'stop']
+
+    def count(self, what, kind=None):
+        return sum(1 for e in self.snapshot() if e.what == what and (kind is None or e.kind == kind))
+
+    # --- endpoint ------------------------------------------------------------------------------
+    def _plug(self):
+        if self.plugged:
+            return
+        if self.link_path is not None:
+            master, slave = os.openpty()
+            tty.setraw(slave)                       # no echo or line editing, as a serial port
+            os.set_blocking(master, False)          # never stall on a full buffer: such writes are lost
+            tmp = f'{self.link_path}.{os.getpid()}.tmp'
+            if os.path.lexists(tmp):
+                os.remove(tmp)
+            os.symlink(os.ttyname(slave), tmp)
+            os.replace(tmp, self.link_path)
+            self.master, self.slave = master, slave
+        else:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind(('127.0.0.1', self.tcp_port))
+            sock.listen(1)
+            self.tcp_port = sock.getsockname()[1]
+            self.listener = sock
+        self.splitter.reset()
+        self.plugged = True
+
+    def _unplug(self):
+        if not self.plugged:
+            return
+        self.plugged = False
+        if self.link_path is not None:
+            try:
+                os.remove(self.link_path)
+            except FileNotFoundError:
+                pass
+        for attr in ('master', 'slave'):
+            fd = getattr(self, attr)
+            if fd is not None:
+                os.close(fd)
+                setattr(self, attr, None)
+        for attr in ('conn', 'listener'):
+            s = getattr(self, attr)
+            if s is not None:
+                s.close()
+                setattr(self, attr, None)
+        self.delayed.clear()
+
+    def _call(self, fn):
+        if self.thread is None:
+            fn()
+            return
+        done = threading.Event()
+        with self.lock:
+            self.calls.append((fn, done))
+        os.write(self.wake_w, b'x')
+        if not done.wait(timeout=5.0):
+            raise RuntimeError('robot emulator thread did not respond')
+
+    def _io_fd(self):
+        if self.master is not None:
+            return self.master
+        if self.conn is not None:
+            return self.conn.fileno()
+        return None
+
+    # --- the I/O thread ----------------------------------------------------------------------
+    def _run(self):
+        try:
+            while not self.closing:
+                now = self.clock()
+                timeout = 0.2
+                if self.delayed:
+                    timeout = max(0.0, min(d for d, _ in self.delayed) - now)
+                fds = [self.wake_r]
+                io_fd = self._io_fd()
+                if io_fd is not None:
+                    fds.append(io_fd)
+                if self.listener is not None and self.conn is None:
+                    fds.append(self.listener.fileno())
+                ready, _, _ = select.select(fds, [], [], timeout)
+                if self.wake_r in ready:
+                    os.read(self.wake_r, 1024)
+                    with self.lock:
+                        calls, self.calls = self.calls, []
+                    for fn, done in calls:
+                        fn()
+                        done.set()
+                    continue                        # the descriptors may have changed
+                if self.listener is not None and self.listener.fileno() in ready:
+                    self.conn, _ = self.listener.accept()
+                    self.conn.setblocking(False)
+                    self.splitter.reset()
+                if io_fd is not None and io_fd in ready:
+                    self._read(io_fd)
+                self._send_due(self.clock())
+        except Exception as e:  # keep the cause for the test or node that owns the emulator
+            self.error = e
+            raise
+
+    def _read(self, fd):
+        try:
+            data = os.read(fd, 4096)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b''
+        if not data:                                # TCP peer gone (a pty master keeps its slave open)
+            if self.conn is not None:
+                self.conn.close()
+                self.conn = None
+            return
+        now = self.clock()
+        for chunk in self.splitter.feed(data):
+            self._receive(chunk, now)
+
+    def _receive(self, chunk, now):
+        fate, _ = self.faults.fate('rx')
+        if fate == 'drop':
+            self._log(Event(now, 'dropped', '?', None))
+            return
+        if fate == 'corrupt':
+            chunk = self.faults.flip_bit(chunk)
+        try:
+            msg = protocol.decode_frame(chunk)
+        except protocol.FrameError as e:
+            ack = self.firmware.refuse(e)
+            self._log(Event(now, 'refused' if ack else 'corrupted', '?', getattr(e, 'seq', None)))
+            if ack is not None:
+                self._send(ack, now)
+            return
+        with self.lock:
+            ack = self.firmware.handle(msg, now)
+        kind = 'command' if isinstance(msg, Command) else 'stop' if isinstance(msg, Stop) else 'ack'
+        what = 'ignored' if ack is None else {AckStatus.OK: 'executed', AckStatus.DUPLICATE: 'duplicate'}.get(
+            ack.status, 'refused')
+        self._log(Event(now, what, kind, msg.seq, getattr(msg, 'left_ms', None), getattr(msg, 'right_ms', None),
+                        None if ack is None else int(ack.status)))
+        if ack is not None:
+            self._send(ack, now)
+
+    def _send(self, ack, now):
+        fate, delay = self.faults.fate('tx')
+        wire = protocol.encode(ack)
+        if fate == 'drop':
+            self._log(Event(now, 'ack_dropped', 'ack', ack.seq, status=int(ack.status)))
+            return
+        if fate == 'corrupt':
+            wire = wire[:1] + self.faults.flip_bit(wire[1:-1]) + wire[-1:]
+        self._log(Event(now, 'ack_corrupted' if fate == 'corrupt' else 'ack_sent', 'ack', ack.seq,
+                        status=int(ack.status), delay_s=delay))
+        if delay > 0.0:
+            self.delayed.append((now + delay, wire))
+        else:
+            self._write(wire)
+
+    def _send_due(self, now):
+        due = [w for d, w in self.delayed if d <= now]
+        if due:
+            self.delayed = [(d, w) for d, w in self.delayed if d > now]
+            for wire in due:
+                self._write(wire)
+
+    def _write(self, wire):
+        fd = self._io_fd()
+        if fd is None:
+            return
+        try:
+            os.write(fd, wire)
+        except (BlockingIOError, OSError):
+            self._log(Event(self.clock(), 'write_failed', 'ack', None))
+
+    def _log(self, event):
+        with self.lock:
+            self.events.append(event)
+
+
+# --- the plant behind the firmware --------------------------------------------------------
+@dataclass(frozen=True)
+class StepDone:
+    started_at: float
+    end_at: float
+    left_s: float
+    right_s: float
+    duration_s: float
+    pose: tuple           # measured (x, y, yaw), tank frame
+    twist: tuple          # measured body twist
+    true_pose: tuple
+    true_twist: tuple
+    stopped: bool         # cut short by a stop
+
+
+class PlantDriver:
+    """Runs the firmware's commands on a Plant in wall-clock time (fish_fdm_sim's reference plant).
+
+    A command starts a step now (or when the running one ends: commands queue); the step's motion
+    is computed at once but reported by poll() only when its duration (link delay + b + d) has
+    passed. A stop cuts the running step at the moment it arrives (the step is recomputed with the
+    on-times truncated to the time elapsed) and drops queued commands. Thread-safe.
+    """
+
+    def __init__(self, plant, pose, twist=(0.0, 0.0, 0.0)):
+        self.plant = plant
+        self.lock = threading.Lock()
+        measured = plant.reset(pose, twist)
+        self.pose, self.twist = (tuple(float(v) for v in x) for x in measured)
+        self.true_pose = tuple(float(v) for v in plant.state.pose())
+        self.true_twist = tuple(float(v) for v in plant.state.twist())
+        self.queue = []
+        self.running = None               # (started_at, left_s, right_s, snapshot, StepResult)
+        self.done = []
+        self.steps = 0
+
+    def command(self, left_s, right_s, now):
+        with self.lock:
+            self.queue.append((float(left_s), float(right_s)))
+            if self.running is None:
+                self._start_next(now)
+
+    def stop(self, now):
+        with self.lock:
+            self.queue.clear()
+            if self.running is None:
+                return
+            started, left, right, snapshot, result = self.running
+            if now >= started + result.duration_s:
+                return                    # it had ended; poll() will report it
+            elapsed = now - started
+            delay = snapshot.params.link_delay_s
+            cut_left = min(left, max(0.0, elapsed - delay))
+            cut_right = min(right, max(0.0, elapsed - delay - left))
+            self.plant = snapshot
+            self.running = (started, cut_left, cut_right, None, self.plant.step(cut_left, cut_right))
+            self._finish(now, stopped=True)
+
+    def poll(self, now):
+        """Steps that have ended by now, oldest first."""
+        with self.lock:
+            while self.running is not None and now >= self.running[0] + self.running[4].duration_s:
+                end = self.running[0] + self.running[4].duration_s
+                self._finish(end, stopped=False)
+                self._start_next(end)
+            done, self.done = self.done, []
+            return done
+
+    @property
+    def busy(self):
+        with self.lock:
+            return self.running is not None or bool(self.queue)
+
+    def _start_next(self, now):
+        if not self.queue:
+            return
+        left, right = self.queue.pop(0)
+        snapshot = copy.deepcopy(self.plant)
+        self.running = (now, left, right, snapshot, self.plant.step(left, right))
+
+    def _finish(self, end_at, stopped):
+        started, left, right, _, r = self.running
+        self.running = None
+        self.steps += 1
+        self.pose = tuple(float(v) for v in r.measured_pose)
+        self.twist = tuple(float(v) for v in r.measured_twist)
+        self.true_pose = tuple(float(v) for v in r.pose)
+        self.true_twist = tuple(float(v) for v in r.twist)
+        self.done.append(StepDone(started, end_at, left, right, end_at - started, self.pose, self.twist,
+                                  self.true_pose, self.true_twist, stopped))
+
+
+def faults_from(**kw):
+    """Faults from keyword arguments, ignoring unknown keys (for parameter dictionaries)."""
+    names = {f.name for f in dataclasses.fields(Faults)}
+    return Faults(**{k: v for k, v in kw.items() if k in names})
