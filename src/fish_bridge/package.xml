@@ -3,11 +3,18 @@
 <package format="3">
   <name>fish_bridge</name>
   <version>0.1.0</version>
-  <description>Bridge from coil on-time commands to the robot's serial radio. No nodes yet.</description>
+  <description>Coil on-time commands to the robot's serial radio: COBS/CRC-16 wire protocol, acknowledged and retried link with watchdog and e-stop (bridge_node), and a robot-side emulator on a pty (robot_emulator).</description>
   <maintainer email="fish-robot@example.org">fish robot control maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>fish_core</exec_depend>
+  <exec_depend>fish_fdm_sim</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -12,6 +12,7 @@ reopening fails with ENOENT, as when a dongle is pulled; replug() makes a new pt
 symlink at it.
 """
 
+import collections
 import copy
 import dataclasses
 import os
@@ -126,7 +127,8 @@ class Event:
     """One thing the emulator saw or did, for tests and benchmarks (times on time.monotonic)."""
 
     at: float
-    what: str           # rx: executed duplicate refused dropped corrupted | tx: sent dropped corrupted
+    what: str           # received: executed duplicate refused ignored dropped corrupted;
+    #                     ACKs: ack_sent ack_dropped ack_corrupted write_failed
     kind: str           # command | stop | ack | ?
     seq: int | None
     left_ms: int | None = None
@@ -148,6 +150,8 @@ class RobotEmulator:
         self.firmware = firmware or Firmware()
         self.clock = clock
         self.events = []
+        self.counts = collections.Counter()   # (what, kind) -> number, kept however long the run
+        self.max_events = 200_000
         self.lock = threading.Lock()
         self.splitter = protocol.FrameSplitter()
         self.master = self.slave = None
@@ -391,7 +395,10 @@ class RobotEmulator:
 
     def _log(self, event):
         with self.lock:
+            self.counts[(event.what, event.kind)] += 1
             self.events.append(event)
+            if len(self.events) > self.max_events:
+                del self.events[:len(self.events) - self.max_events]
 
 
 # --- the plant behind the firmware --------------------------------------------------------

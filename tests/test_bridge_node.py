@@ -1,0 +1,294 @@
+"""bridge_node as a process against the robot emulator on a pty (in this process, ROS-free), each
+test on its own ROS domain with loopback-only discovery: normal flow, each fault kind, watchdog,
+e-stop, unplug/replug, invalid commands, clamping, shutdown and dry run."""
+
+import math
+import os
+import signal
+import time
+
+import pytest
+
+from fish_bridge.emulator import Faults, RobotEmulator
+
+pytestmark = pytest.mark.integration
+
+BASE = {'ack_timeout': 0.05, 'max_retries': 3, 'watchdog_period': 30.0, 'reconnect_period': 0.1,
+        'diagnostics_period': 0.2}
+
+
+def level(status):
+    """DiagnosticStatus.level as an int (0 OK, 1 WARN, 2 ERROR); rclpy gives a byte."""
+    return status.level if isinstance(status.level, int) else ord(status.level)
+
+
+class Probe:
+    """An in-test node: publishes fish/coil_cmd, records fish/coil_sent and /diagnostics, calls e-stop."""
+
+    def __init__(self, env):
+        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray
+        from std_srvs.srv import Trigger
+        self.rclpy, self.Float64MultiArray, self.Trigger = rclpy, Float64MultiArray, Trigger
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('probe', context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.cmd_pub = self.node.create_publisher(Float64MultiArray, 'fish/coil_cmd', reliable)
+        self.sent, self.diag = [], []
+        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, reliable)
+        self.estop = self.node.create_client(Trigger, 'fish/estop')
+        self.release = self.node.create_client(Trigger, 'fish/estop_release')
+
+    def on_sent(self, msg):
+        for s in msg.status:
+            v = {kv.key: kv.value for kv in s.values}
+            v['level'], v['stamp_ns'] = level(s), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self.sent.append(v)
+
+    def on_diag(self, msg):
+        for s in msg.status:
+            self.diag.append((level(s), s.name, s.message, {kv.key: kv.value for kv in s.values}))
+
+    def spin(self, seconds, until=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+            if until is not None and until():
+                return True
+        return False
+
+    def link_status(self):
+        return [d for d in self.diag if d[1] == 'bridge_node: link']
+
+    def wait_for_bridge(self, connected=True):
+        assert self.spin(30, lambda: self.node.count_subscribers('/fish/coil_cmd') > 0
+                         and self.node.count_publishers('/fish/coil_sent') > 0), 'bridge_node did not come up'
+        if connected:
+            assert self.spin(10, lambda: any(d[2] == 'connected' for d in self.link_status())), self.link_status()
+        self.spin(0.3)
+
+    def publish(self, data):
+        msg = self.Float64MultiArray()
+        msg.data = [float(v) for v in data]
+        self.cmd_pub.publish(msg)
+
+    def send(self, left_s, right_s, timeout=5.0):
+        """Publish one command and wait for its outcome on fish/coil_sent."""
+        n = len(self.sent)
+        self.publish([left_s, right_s])
+        assert self.spin(timeout, lambda: len(self.sent) > n), 'no outcome on fish/coil_sent'
+        return self.sent[n]
+
+    def call(self, client, timeout=5.0):
+        assert client.wait_for_service(timeout_sec=timeout)
+        future = client.call_async(self.Trigger.Request())
+        assert self.spin(timeout, future.done)
+        return future.result()
+
+    def errors(self, name='bridge_node: command'):
+        return [d[2] for d in self.diag if d[1] == name and d[0] == 2]
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def bridge(tmp_path, ros_env):
+    """start(faults=..., **params) -> (probe, emulator, node process); everything stopped afterwards."""
+    import yaml
+
+    import fish_launch
+    probe = Probe(ros_env)
+    emulators, graphs = [], []
+
+    def start(faults=None, emulator=True, **params):
+        emu = None
+        if emulator:
+            emu = RobotEmulator(str(tmp_path / 'robot'), faults).start()
+            emulators.append(emu)
+        p = {**BASE, 'port': str(tmp_path / 'robot'), **params}
+        path = tmp_path / 'bridge.yaml'
+        path.write_text(yaml.safe_dump({'bridge_node': {'ros__parameters': p}}))
+        graph = fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(path))
+        graphs.append(graph)
+        node = graph.start('fish_bridge', 'bridge_node')
+        probe.wait_for_bridge(connected=not p.get('dry_run', False))
+        return probe, emu, node
+
+    yield start
+    for g in graphs:
+        g.stop()
+    for e in emulators:
+        e.close()
+    probe.close()
+
+
+def executed(emu):
+    return [(b, d) for _, _, b, d in emu.executed()]
+
+
+def test_commands_are_forwarded_acked_and_reported(bridge):
+    probe, emu, node = bridge()
+    commands = [(0.2, 0.9), (0.55, 0.55), (0.9, 0.2), (0.3004, 0.4996), (1.5, 0.0)]
+    t0 = time.time_ns()
+    outs = [probe.send(b, d) for b, d in commands]
+    assert executed(emu) == [(200, 900), (550, 550), (900, 200), (300, 500), (1500, 0)]   # ms, rounded
+    assert [o['result'] for o in outs] == ['acked'] * 5 and all(o['attempts'] == '1' for o in outs)
+    assert [float(o['left_on_time_s']) for o in outs] == [0.2, 0.55, 0.9, 0.3, 1.5]
+    seqs = [int(o['seq']) for o in outs]
+    assert seqs == list(range(seqs[0], seqs[0] + 5)) and seqs == [s for _, s, _, _ in emu.executed()]
+    stamps = [o['stamp_ns'] for o in outs]
+    assert stamps == sorted(stamps) and t0 <= stamps[0] and stamps[-1] <= time.time_ns()
+    assert all(int(o['sent_ns']) <= int(o['acked_ns']) and 0 < float(o['rtt_ms']) < 50 for o in outs)
+    assert probe.spin(2, lambda: probe.link_status() and probe.link_status()[-1][3]['acked'] == '5')
+    assert probe.link_status()[-1][0] == 0 and emu.stops() == []
+
+
+FAULTS = {
+    'drop': Faults(drop=0.3, seed=1),
+    'corrupt': Faults(corrupt=0.3, seed=2),
+    'delay': Faults(delay=1.0, delay_min_s=0.06, delay_max_s=0.08, seed=3),   # every ACK after the timeout
+}
+
+
+@pytest.mark.parametrize('kind', sorted(FAULTS))
+def test_each_fault_kind_ends_in_acked_or_reported_failed(bridge, kind):
+    probe, emu, node = bridge(FAULTS[kind])
+    n = 12
+    outs = [probe.send(0.2 + 0.01 * i, 0.3) for i in range(n)]
+    probe.spin(0.3)                                           # late ACKs, if any, arrive
+    assert len(probe.sent) == n                               # one outcome per command, no more
+    ran = emu.executed()
+    ran_seqs = [s for _, s, _, _ in ran]
+    assert len(ran_seqs) == len(set(ran_seqs))                # retries never run a command twice
+    sent_ms = {int(o['seq']): (round(float(o['left_on_time_s']) * 1000), 300) for o in outs}
+    assert all(sent_ms[s] == (b, d) for _, s, b, d in ran)    # nothing runs that was not sent
+    acked = [int(o['seq']) for o in outs if o['result'] == 'acked']
+    assert set(acked) <= set(ran_seqs)
+    for o in outs:
+        assert o['result'] in ('acked', 'failed')
+        if o['result'] == 'failed':
+            assert o['level'] == 2 and 'no ack after 4 attempts' in o['detail']
+    assert any(int(o['attempts']) > 1 for o in outs)          # the fault did bite, and retries answered it
+    if kind == 'drop':
+        assert emu.count('dropped') > 0 and emu.count('ack_dropped') > 0
+    if kind == 'corrupt':
+        assert emu.count('corrupted') > 0 and emu.count('ack_corrupted') > 0
+        assert probe.spin(2, lambda: int(probe.link_status()[-1][3]['rx_errors']) > 0)
+    if kind == 'delay':
+        assert len(acked) == n and emu.count('duplicate') > 0  # the late ACK of attempt 1 is taken
+        assert probe.spin(2, lambda: int(probe.link_status()[-1][3]['stale_acks']) > 0)
+    failed = len(outs) - len(acked)
+    assert len(probe.errors()) >= failed
+
+
+def test_total_loss_reports_every_command_failed(bridge):
+    probe, emu, node = bridge(Faults(drop=1.0))
+    outs = [probe.send(0.5, 0.5) for _ in range(3)]
+    assert [o['result'] for o in outs] == ['failed'] * 3 and all(o['attempts'] == '4' for o in outs)
+    assert probe.spin(2, lambda: len(probe.errors()) >= 3)
+    assert all('failed: no ack after 4 attempts' in e for e in probe.errors())
+    assert emu.executed() == [] and emu.count('dropped') == 12
+
+
+def test_watchdog_stops_the_robot_when_the_controller_goes_silent(bridge):
+    probe, emu, node = bridge(watchdog_period=0.5)
+    for _ in range(4):                                        # a live controller: no stop
+        probe.send(0.2, 0.2)
+        probe.spin(0.3)
+    assert emu.stops() == []
+    t_last = time.monotonic()
+    probe.send(0.2, 0.2)
+    assert probe.spin(3, lambda: emu.stops())
+    (t_stop, seq), = emu.stops()
+    assert 0.5 <= t_stop - t_last < 0.5 + 0.15                # one period after the last command
+    assert probe.spin(2, lambda: any(s['kind'] == 'stop' for s in probe.sent))
+    stop = [s for s in probe.sent if s['kind'] == 'stop'][0]
+    assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked' and int(stop['seq']) == seq
+    probe.spin(1.2)
+    assert len(emu.stops()) == 1                              # acknowledged: sent once
+
+
+def test_estop_service_stops_and_latches_until_released(bridge):
+    probe, emu, node = bridge()
+    assert probe.send(0.4, 0.4)['result'] == 'acked'
+    res = probe.call(probe.estop)
+    assert res.success and 'acked' in res.message
+    assert len(emu.stops()) == 1
+    probe.publish([0.4, 0.4])
+    assert probe.spin(3, lambda: any('e-stop is latched' in e for e in probe.errors()))
+    assert len(executed(emu)) == 1
+    assert probe.call(probe.release).success
+    assert probe.send(0.3, 0.3)['result'] == 'acked'
+    assert executed(emu) == [(400, 400), (300, 300)]
+
+
+def test_unplugged_port_is_reported_and_reconnected(bridge):
+    probe, emu, node = bridge()
+    assert probe.send(0.3, 0.3)['result'] == 'acked'
+    emu.unplug()
+    assert probe.spin(5, lambda: probe.link_status()[-1][0] == 2)
+    assert 'disconnected' in probe.link_status()[-1][2]
+    out = probe.send(0.4, 0.4)
+    assert out['result'] == 'failed' and 'port down' in out['detail']
+    emu.replug()
+    assert probe.spin(5, lambda: probe.link_status()[-1][2] == 'connected')
+    assert probe.send(0.5, 0.5)['result'] == 'acked'
+    assert node.alive() and executed(emu) == [(300, 300), (500, 500)]
+    assert probe.link_status()[-1][3]['disconnects'] == '1'
+
+
+def test_invalid_commands_are_rejected_and_never_forwarded(bridge):
+    probe, emu, node = bridge()
+    bad = [[math.nan, 0.5], [0.5, math.inf], [0.5, 0.5, 0.5], [0.5], [], [2.0, 0.5], [0.5, -0.1]]
+    for data in bad:
+        probe.publish(data)
+    assert probe.spin(5, lambda: len(probe.errors()) >= len(bad)), probe.errors()
+    errors = probe.errors()
+    assert all('rejected command' in e and 'not forwarded' in e for e in errors)
+    assert sum('NaN or infinite' in e for e in errors) == 2
+    assert sum('needs 2 values' in e for e in errors) == 3
+    assert sum('outside [0.0, 1.5] s' in e for e in errors) == 2
+    probe.spin(0.5)
+    assert emu.executed() == [] and probe.sent == []
+    assert probe.send(0.5, 0.5)['result'] == 'acked'          # the checks above could have failed
+    assert executed(emu) == [(500, 500)]
+
+
+def test_clamping_only_where_the_parameter_says_so(bridge):
+    probe, emu, node = bridge(clamp_to_range=True, on_time_min=0.2, on_time_max=0.9)
+    out = probe.send(1.2, 0.1)
+    assert out['result'] == 'acked' and out['left_on_time_s'] == '0.900' and out['right_on_time_s'] == '0.200'
+    assert executed(emu) == [(900, 200)]
+    assert any(d[0] == 1 and 'clamped' in d[2] for d in probe.diag)
+    probe.publish([math.nan, 0.5])                            # never clamped
+    assert probe.spin(3, lambda: any('rejected command' in e for e in probe.errors()))
+    assert len(executed(emu)) == 1
+
+
+def test_shutdown_sends_stop(bridge):
+    probe, emu, node = bridge()
+    probe.send(0.5, 0.5)
+    node.signal(signal.SIGINT)
+    node.proc.wait(timeout=10)
+    assert node.proc.returncode == 0
+    assert len(emu.stops()) == 1
+    assert 'shutdown stop seq' in node.log_tail(5) and 'acked' in node.log_tail(5)
+
+
+def test_dry_run_needs_no_port(bridge):
+    probe, _, node = bridge(emulator=False, dry_run=True, port='')
+    out = probe.send(0.5, 0.25)
+    assert out['result'] == 'dry_run' and out['left_on_time_s'] == '0.500' and out['right_on_time_s'] == '0.250'
+    probe.publish([math.nan, 0.5])
+    assert probe.spin(3, lambda: probe.errors())
+    assert probe.spin(2, lambda: probe.link_status() and probe.link_status()[-1][2] == 'dry run: no port')
+    assert node.alive()
