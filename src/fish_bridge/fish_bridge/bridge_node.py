@@ -79,11 +79,11 @@ class BridgeNode(Node):
         self.create_service(Trigger, 'fish/estop', self.on_estop, callback_group=services)
         self.create_service(Trigger, 'fish/estop_release', self.on_estop_release, callback_group=services)
         self.create_timer(diag_period, self.publish_link_status, callback_group=MutuallyExclusiveCallbackGroup())
-        self.link.start()
         self.get_logger().info(
             f'bridge on {"no port (dry run)" if self.dry_run else self.port} at {baudrate} bit/s: ack timeout '
             f'{ack_timeout} s x {1 + max_retries} attempts, watchdog {self.watchdog_period} s, on-times '
             f'[{self.on_time_min}, {self.on_time_max}] s{" clamped" if self.clamp else ""}')
+        self.link.start()
 
     # --- commands in ------------------------------------------------------------------------
     def on_command(self, msg):

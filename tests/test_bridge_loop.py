@@ -1,0 +1,114 @@
+"""A short closed loop through the bridge: gmpc_node -> fish/coil_cmd -> bridge_node -> pty ->
+robot_emulator (reference plant) -> fish/odom -> gmpc_node, every node its own process, in wall-clock
+time, bounded. Own ROS domain, discovery on loopback only."""
+
+import os
+import signal
+import time
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.integration
+
+STEPS = 3
+
+
+class LoopProbe:
+    def __init__(self, env):
+        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('loop_probe', context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.commands, self.sent, self.odom = [], [], []
+        self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(
+            list(m.data)), qos)
+        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
+        self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, qos)
+
+    def on_sent(self, msg):
+        for s in msg.status:
+            v = {kv.key: kv.value for kv in s.values}
+            v['stamp_ns'] = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self.sent.append(v)
+
+    def on_odom(self, msg):
+        st = msg.header.stamp
+        self.odom.append((st.sec * 10**9 + st.nanosec, msg.pose.pose.position.x, msg.pose.pose.position.y))
+
+    def acked(self):
+        return [s for s in self.sent if s['kind'] == 'command' and s['result'] == 'acked']
+
+    def spin(self, seconds, until):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+            if until():
+                return True
+        return False
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):
+    import fish_launch
+    link = str(tmp_path / 'robot')
+    params = {
+        'robot_emulator': {'ros__parameters': {'link_path': link, 'plant': True, 'seed': 0,
+                                               'initial_pose': [0.10, 0.40, 0.0], 'idle_publish_period': 0.5}},
+        'bridge_node': {'ros__parameters': {'port': link, 'reconnect_period': 0.1}},
+        'path_publisher': {'ros__parameters': {'use_sim_time': False}},
+        'gmpc_node': {'ros__parameters': {'use_sim_time': False, 'iterations': 20, 'warm_start': True,
+                                          'lookahead': 0.02}},
+    }
+    params_file = tmp_path / 'loop.yaml'
+    params_file.write_text(yaml.safe_dump(params))
+    probe = LoopProbe(ros_env)
+    try:
+        with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
+            graph.start('fish_bridge', 'robot_emulator')
+            bridge = graph.start('fish_bridge', 'bridge_node')
+            graph.start('fish_gmpc', 'path_publisher')
+            graph.start('fish_gmpc', 'gmpc_node')
+            # STEPS acked commands and the odometry at the end of the last of them
+            def done():
+                acked = probe.acked()
+                if len(acked) < STEPS:
+                    return False
+                last = acked[STEPS - 1]
+                end = last['stamp_ns'] + round((float(last['left_on_time_s']) + float(last['right_on_time_s'])) * 1e9)
+                return any(t >= end for t, _, _ in probe.odom)
+            assert probe.spin(90, done), (probe.sent, probe.odom[-3:], [n.log_tail() for n in graph.nodes])
+            assert not graph.dead(), [n.log_tail() for n in graph.dead()]
+            bridge.signal(signal.SIGINT)              # the bridge first, so its shutdown stop meets the robot
+            bridge.proc.wait(timeout=10)
+            codes = graph.stop()
+        logs = {n.name: open(n.log_path).read() for n in graph.nodes}
+    finally:
+        probe.close()
+    acked = probe.acked()[:STEPS]
+    # what the controller asked for is what the robot got, in order, rounded to the wire's ms
+    assert [[round(v, 3) for v in c] for c in probe.commands[:STEPS]] == \
+        [[float(a['left_on_time_s']), float(a['right_on_time_s'])] for a in acked]
+    assert all(0.2 <= float(a['left_on_time_s']) <= 0.9 and 0.2 <= float(a['right_on_time_s']) <= 0.9 for a in acked)
+    # the robot swam: the plant moved forward from x = 0.10 m along the path's direction
+    start = probe.odom[0]
+    assert probe.odom[-1][1] - start[1] > 0.005, probe.odom
+    # a step's odometry comes after the step: stamped at least b + d after the command left the bridge
+    for a in acked:
+        end = a['stamp_ns'] + round((float(a['left_on_time_s']) + float(a['right_on_time_s'])) * 1e9)
+        assert any(t >= end for t, _, _ in probe.odom)
+    assert all(code == 0 for code in codes.values()), codes
+    assert all('Traceback' not in text for text in logs.values())
+    assert 'shutdown stop seq' in logs['bridge_node'] and 'acked' in logs['bridge_node'].splitlines()[-1]
