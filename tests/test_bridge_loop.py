@@ -12,6 +12,8 @@ import yaml
 pytestmark = pytest.mark.integration
 
 STEPS = 3
+BRIDGE_YAML = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'ros2_ws', 'params',
+                           'bridge.yaml')
 
 
 class LoopProbe:
@@ -64,14 +66,14 @@ class LoopProbe:
 def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):
     import fish_launch
     link = str(tmp_path / 'robot')
-    params = {
-        'robot_emulator': {'ros__parameters': {'link_path': link, 'plant': True, 'seed': 0,
-                                               'initial_pose': [0.10, 0.40, 0.0], 'idle_publish_period': 0.5}},
-        'bridge_node': {'ros__parameters': {'port': link, 'reconnect_period': 0.1}},
-        'path_publisher': {'ros__parameters': {'use_sim_time': False}},
-        'gmpc_node': {'ros__parameters': {'use_sim_time': False, 'iterations': 20, 'warm_start': True,
-                                          'lookahead': 0.02}},
-    }
+    with open(BRIDGE_YAML) as f:
+        params = yaml.safe_load(f)          # the shipped defaults, so the test also loads that file
+    params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.10, 0.40, 0.0],
+                                                       idle_publish_period=0.5)
+    params['bridge_node']['ros__parameters'].update(port=link, reconnect_period=0.1)
+    params['path_publisher'] = {'ros__parameters': {'use_sim_time': False}}
+    params['gmpc_node'] = {'ros__parameters': {'use_sim_time': False, 'iterations': 20, 'warm_start': True,
+                                               'lookahead': 0.02}}
     params_file = tmp_path / 'loop.yaml'
     params_file.write_text(yaml.safe_dump(params))
     probe = LoopProbe(ros_env)
