@@ -9,8 +9,8 @@ The rules, in docs/protocol.md:
   failed. Every request ends in exactly one Outcome: nothing is dropped without one.
 - A newer command supersedes one still in flight (reported failed, 'superseded'): a late command
   is worth less than the fresh one. A stop supersedes a command; a command supersedes a watchdog
-  stop (the controller is back); nothing supersedes an e-stop, and while it is latched commands
-  are refused (LinkRefused) until release().
+  stop (the controller is back) but no other stop: while an e-stop, shutdown or requested stop is
+  in flight, and while an e-stop is latched (until release()), commands are refused (LinkRefused).
 - The watchdog sends a stop when no command was submitted for watchdog_s while the robot may be
   running (a command was sent since the last stop the robot acknowledged). A stop that fails is
   tried again one watchdog period later, until one is acknowledged.
@@ -140,6 +140,10 @@ class LinkCore:
         if self.estop_latched:
             self.counts['refused'] += 1
             raise LinkRefused('e-stop is latched: command refused (call the e-stop release service)')
+        cur = self.inflight
+        if cur is not None and cur.kind == 'stop' and cur.reason != 'watchdog':
+            self.counts['refused'] += 1
+            raise LinkRefused(f'a {cur.reason} stop (seq {cur.seq}) is on its way: command refused')
         msg = Command(self._take_seq(), int(left_ms), int(right_ms))
         frame = protocol.encode(msg)                      # validates the ms range
         req = Request(msg.seq, 'command', msg.left_ms, msg.right_ms, '', now, frame)

@@ -43,12 +43,13 @@ class SerialLink:
         self.receiver = Receiver()
         self.outcomes = {}                 # seq -> Outcome, the last few hundred
         self.running = False
+        self.accepting = False
         self.closed = threading.Event()
         self.threads = []
 
     # --- lifecycle ------------------------------------------------------------------------------
     def start(self):
-        self.running = True
+        self.running = self.accepting = True
         targets = [self._schedule] if self.dry_run else [self._schedule, self._read]
         for fn in targets:
             t = threading.Thread(target=fn, name=f'bridge-{fn.__name__.strip("_")}', daemon=True)
@@ -62,6 +63,7 @@ class SerialLink:
         Returns the stop's Outcome (None when no stop was sent or it did not resolve in time).
         """
         outcome = None
+        self.accepting = False
         if stop and self.running:
             seq = self.stop('shutdown')
             core = self.core
@@ -87,8 +89,8 @@ class SerialLink:
     def command(self, left_ms, right_ms):
         """Submit a command (integer ms); returns its seq. LinkRefused when e-stopped or closed."""
         with self.cond:
-            if not self.running:
-                raise LinkRefused('link is closed')
+            if not (self.running and self.accepting):
+                raise LinkRefused('link is closed or closing')
             seq = self.core.submit_command(left_ms, right_ms, self.clock())
             self.cond.notify_all()
             return seq

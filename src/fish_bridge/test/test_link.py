@@ -169,7 +169,7 @@ def test_stop_supersedes_a_command_and_estop_latches():
     assert core.submit_command(500, 500, now=0.05) != stop
 
 
-def test_command_supersedes_a_watchdog_stop_but_not_an_estop():
+def test_command_supersedes_a_watchdog_stop_but_no_other_stop():
     core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=1.0)
     core.submit_command(500, 500, now=0.0)
     core.poll(1.0)                                              # no ACK at all: watchdog stop cancels it
@@ -178,6 +178,12 @@ def test_command_supersedes_a_watchdog_stop_but_not_an_estop():
     core.submit_command(600, 600, now=1.01)
     out = core.take_outcomes()[0]
     assert out.kind == 'stop' and out.result == FAILED and 'superseded' in out.detail
+    stop = core.submit_stop(now=1.02, reason='shutdown')
+    with pytest.raises(LinkRefused, match='shutdown stop'):
+        core.submit_command(700, 700, now=1.03)
+    core.on_message(Ack(stop, AckStatus.OK), now=1.04)
+    assert core.take_outcomes()[-1].result == ACKED
+    core.submit_command(700, 700, now=1.05)                    # the stop is through: commands flow again
 
 
 def test_dry_run_reports_every_request_and_sends_nothing():
