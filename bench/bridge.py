@@ -277,6 +277,8 @@ def main():
         'watchdog': {'period_ms': WATCHDOG_S * 1e3, 'frame_time_ms': round(frame_time_s * 1e3, 3),
                      'bound_ms': round(bound_ms, 3), 'trials': len(wd_pub),
                      'from_last_publish_ms': wd, 'from_bridge_receipt_ms': summary(wd_rx),
+                     'trials_from_last_publish_ms': [round(v * 1e3, 3) for v in wd_pub],
+                     'trials_from_bridge_receipt_ms': [round(v * 1e3, 3) for v in wd_rx],
                      'within_bound_from_last_publish': sum(1 for v in wd_pub if v * 1e3 <= bound_ms),
                      'within_bound_from_bridge_receipt': sum(1 for v in wd_rx if v * 1e3 <= bound_ms)},
         'latency': {'pty_round_trip_ms': summary(rtt), 'publish_to_bridge_ms': summary(to_bridge),

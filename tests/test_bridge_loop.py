@@ -72,8 +72,7 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
                                                        idle_publish_period=0.5)
     params['bridge_node']['ros__parameters'].update(port=link, reconnect_period=0.1)
     params['path_publisher'] = {'ros__parameters': {'use_sim_time': False}}
-    params['gmpc_node'] = {'ros__parameters': {'use_sim_time': False, 'iterations': 20, 'warm_start': True,
-                                               'lookahead': 0.02}}
+    params['gmpc_node'] = {'ros__parameters': {'use_sim_time': False, 'mode': 'fast', 'lookahead': 0.02}}
     params_file = tmp_path / 'loop.yaml'
     params_file.write_text(yaml.safe_dump(params))
     probe = LoopProbe(ros_env)
