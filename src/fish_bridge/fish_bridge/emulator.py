@@ -14,7 +14,6 @@ symlink at it.
 
 import collections
 import copy
-import dataclasses
 import os
 import random
 import select
@@ -492,8 +491,3 @@ class PlantDriver:
         self.done.append(StepDone(started, end_at, left, right, end_at - started, self.pose, self.twist,
                                   self.true_pose, self.true_twist, stopped))
 
-
-def faults_from(**kw):
-    """Faults from keyword arguments, ignoring unknown keys (for parameter dictionaries)."""
-    names = {f.name for f in dataclasses.fields(Faults)}
-    return Faults(**{k: v for k, v in kw.items() if k in names})
