@@ -45,6 +45,9 @@ class BridgeNode(Node):
         self.watchdog_period = declare(self, 'watchdog_period', 2.0, 'send stop when no command arrived for '
                                        'this long (s); default a little over the longest step, 0.9 + 0.9 s',
                                        0.05, 60.0, read_only=True)
+        lead = declare(self, 'watchdog_lead', 0.025, 'send the watchdog stop this much before watchdog_period '
+                       'runs out (s), so that it reaches the robot within watchdog_period of the controller\'s '
+                       'last command despite DDS delivery and thread wake-up delays', 0.0, 1.0, read_only=True)
         reconnect = declare(self, 'reconnect_period', 0.5, 'try to reopen a lost port this often (s)',
                             0.01, 60.0, read_only=True)
         self.on_time_min = declare(self, 'on_time_min', 0.0, 'shortest on-time forwarded (s)', 0.0, 60.0,
@@ -56,6 +59,8 @@ class BridgeNode(Node):
                              'wrong-length commands are always rejected', read_only=True)
         diag_period = declare(self, 'diagnostics_period', 1.0, 'publish the link status on /diagnostics this '
                               'often (s)', 0.1, 60.0, read_only=True)
+        if lead >= self.watchdog_period:
+            raise ConfigError(f'watchdog_lead {lead} s must be shorter than watchdog_period {self.watchdog_period} s')
         if self.on_time_min > self.on_time_max:
             raise ConfigError(f'on_time_min {self.on_time_min} s > on_time_max {self.on_time_max} s')
         if not self.dry_run and not self.port:
@@ -68,8 +73,8 @@ class BridgeNode(Node):
 
         self.sent_pub = self.create_publisher(DiagnosticArray, 'fish/coil_sent', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
-        core = LinkCore(ack_timeout_s=ack_timeout, max_retries=max_retries, watchdog_s=self.watchdog_period,
-                        dry_run=self.dry_run)
+        core = LinkCore(ack_timeout_s=ack_timeout, max_retries=max_retries,
+                        watchdog_s=self.watchdog_period - lead, dry_run=self.dry_run)
         self.link = SerialLink(self.port, core, baudrate=baudrate, reconnect_period_s=reconnect,
                                on_outcome=self.on_outcome, on_late_ack=self.on_late_ack, on_port=self.on_port)
         self.stop_budget_s = (1 + max_retries) * ack_timeout + 0.2
@@ -81,7 +86,8 @@ class BridgeNode(Node):
         self.create_timer(diag_period, self.publish_link_status, callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(
             f'bridge on {"no port (dry run)" if self.dry_run else self.port} at {baudrate} bit/s: ack timeout '
-            f'{ack_timeout} s x {1 + max_retries} attempts, watchdog {self.watchdog_period} s, on-times '
+            f'{ack_timeout} s x {1 + max_retries} attempts, watchdog {self.watchdog_period} s (stop sent '
+            f'{lead} s early), on-times '
             f'[{self.on_time_min}, {self.on_time_max}] s{" clamped" if self.clamp else ""}')
         self.link.start()
 
@@ -121,7 +127,7 @@ class BridgeNode(Node):
             self.last_rtt_ms = o.rtt_s * 1e3
         what = f'{o.kind} seq {o.seq}' + (f' [{o.left_ms}, {o.right_ms}] ms' if o.kind == 'command' else
                                            f' ({o.reason})')
-        if self.closing:                  # the ROS context is going: no rosout, no topics (close() prints)
+        if self.closing:                  # the node is being destroyed: no topics (close() prints)
             return
         benign = o.kind == 'stop' and o.detail.startswith('superseded')   # the controller came back
         if o.result == FAILED and not benign:
@@ -224,8 +230,9 @@ class BridgeNode(Node):
         self.diag_pub.publish(arr)
 
     def close(self):
-        self.closing = True
+        # the context is still up (fish_core.ros_node.run): the shutdown stop is reported on fish/coil_sent
         out = self.link.close(stop=True, timeout=self.stop_budget_s)
+        self.closing = True
         if out is None or out.result == FAILED:
             print(f'[bridge_node] shutdown stop not confirmed: {out.detail if out else "no outcome"}', flush=True)
         else:

@@ -31,22 +31,31 @@ def declare(node, name, default, description, lo=None, hi=None, read_only=False)
 
 
 def run(node_factory, args=None, multithreaded=False):
-    """rclpy.init, build the node, spin until SIGINT/SIGTERM, then destroy it and shut down.
+    """rclpy.init, build the node, spin until SIGINT/SIGTERM, then close, destroy and shut down.
 
-    A node may define close() for work on shutdown (it runs before destroy_node()).
+    The signals are handled here rather than by rclpy, so the context is still up when the node's
+    close() runs: a node can still publish on the way out (the bridge's final stop, for one).
     Returns the process exit status.
     """
+    import signal
+    import threading
+
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args if args is not None else sys.argv)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
     try:
         node = node_factory()
         executor = MultiThreadedExecutor(num_threads=4) if multithreaded else SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as e:
