@@ -9,6 +9,8 @@ import sys
 
 import pytest
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # tests/ros_probe.py
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WS = os.path.join(ROOT, 'ros2_ws')
 COLCON = os.path.join(os.path.dirname(sys.executable), 'colcon')
@@ -40,3 +42,21 @@ def ros_env(colcon_install, domain_id):
     env = fish_launch.ros_env(colcon_install, domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
+
+
+@pytest.fixture
+def lone_controller(tmp_path, ros_env, request):
+    """A controller node alone, named by the test's mark controller(package, executable, params), and a
+    ControllerProbe on its domain; both stopped afterwards."""
+    from ros_probe import ControllerProbe
+
+    import fish_launch
+    package, executable, values = request.node.get_closest_marker('controller').args
+    params = tmp_path / 'p.yaml'
+    params.write_text(f'{executable}:\n  ros__parameters:\n' + ''.join(f'    {k}: {v}\n' for k, v in values.items()))
+    probe = ControllerProbe(ros_env)
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
+        graph.start(package, executable)
+        probe.wait_for_controller()
+        yield probe, graph
+    probe.close()

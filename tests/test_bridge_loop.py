@@ -4,10 +4,10 @@ time, bounded. Own ROS domain, discovery on loopback only."""
 
 import os
 import signal
-import time
 
 import pytest
 import yaml
+from ros_probe import RosProbe, stamp_ns
 
 pytestmark = pytest.mark.integration
 
@@ -16,21 +16,13 @@ BRIDGE_YAML = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fil
                            'bridge.yaml')
 
 
-class LoopProbe:
+class LoopProbe(RosProbe):
     def __init__(self, env):
-        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-        import rclpy
+        super().__init__(env, 'loop_probe')
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64MultiArray
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('loop_probe', context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        qos = self.reliable
         self.commands, self.sent, self.odom = [], [], []
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(
             list(m.data)), qos)
@@ -40,27 +32,15 @@ class LoopProbe:
     def on_sent(self, msg):
         for s in msg.status:
             v = {kv.key: kv.value for kv in s.values}
-            v['stamp_ns'] = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            v['stamp_ns'] = stamp_ns(msg.header)
             self.sent.append(v)
 
     def on_odom(self, msg):
-        st = msg.header.stamp
-        self.odom.append((st.sec * 10**9 + st.nanosec, msg.pose.pose.position.x, msg.pose.pose.position.y))
+        self.odom.append((stamp_ns(msg.header), msg.pose.pose.position.x, msg.pose.pose.position.y))
 
     def acked(self):
         return [s for s in self.sent if s['kind'] == 'command' and s['result'] == 'acked']
 
-    def spin(self, seconds, until):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-            if until():
-                return True
-        return False
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.context)
 
 
 def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):

@@ -3,11 +3,11 @@ test on its own ROS domain with loopback-only discovery: normal flow, each fault
 e-stop, unplug/replug, invalid commands, clamping, shutdown and dry run."""
 
 import math
-import os
 import signal
 import time
 
 import pytest
+from ros_probe import RosProbe, level, stamp_ns
 
 from fish_bridge.emulator import Faults, RobotEmulator
 
@@ -17,28 +17,16 @@ BASE = {'ack_timeout': 0.05, 'max_retries': 3, 'watchdog_period': 30.0, 'reconne
         'diagnostics_period': 0.2}
 
 
-def level(status):
-    """DiagnosticStatus.level as an int (0 OK, 1 WARN, 2 ERROR); rclpy gives a byte."""
-    return status.level if isinstance(status.level, int) else ord(status.level)
-
-
-class Probe:
+class Probe(RosProbe):
     """An in-test node: publishes fish/coil_cmd, records fish/coil_sent and /diagnostics, calls e-stop."""
 
     def __init__(self, env):
-        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-        import rclpy
+        super().__init__(env)
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import Trigger
-        self.rclpy, self.Float64MultiArray, self.Trigger = rclpy, Float64MultiArray, Trigger
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('probe', context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.Float64MultiArray, self.Trigger = Float64MultiArray, Trigger
+        reliable = self.reliable
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, 'fish/coil_cmd', reliable)
         self.sent, self.diag = [], []
         self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, reliable)
@@ -49,20 +37,12 @@ class Probe:
     def on_sent(self, msg):
         for s in msg.status:
             v = {kv.key: kv.value for kv in s.values}
-            v['level'], v['stamp_ns'] = level(s), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            v['level'], v['stamp_ns'] = level(s), stamp_ns(msg.header)
             self.sent.append(v)
 
     def on_diag(self, msg):
         for s in msg.status:
             self.diag.append((level(s), s.name, s.message, {kv.key: kv.value for kv in s.values}))
-
-    def spin(self, seconds, until=None):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-            if until is not None and until():
-                return True
-        return False
 
     def link_status(self):
         return [d for d in self.diag if d[1] == 'bridge_node: link']
@@ -94,10 +74,6 @@ class Probe:
 
     def errors(self, name='bridge_node: command'):
         return [d[2] for d in self.diag if d[1] == name and d[0] == 2]
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture

@@ -1,0 +1,82 @@
+"""An in-test rclpy node with a context of its own, for the topic-level tests."""
+
+import os
+import time
+
+
+def level(status):
+    """DiagnosticStatus.level as an int (0 OK, 1 WARN, 2 ERROR); rclpy gives a byte."""
+    return status.level if isinstance(status.level, int) else ord(status.level)
+
+
+def stamp_ns(header):
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+
+class RosProbe:
+    """Joins the test's ROS domain (from the node processes' env) with its own rclpy context."""
+
+    def __init__(self, env, name='probe'):
+        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+        import rclpy
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+    def spin(self, seconds, until=None):
+        """Spin for up to `seconds`; True as soon as until() holds (False if it never did)."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+            if until is not None and until():
+                return True
+        return False
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+class ControllerProbe(RosProbe):
+    """Speaks to a lone controller node: publishes path and odometry, records its replies."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry, Path
+        from std_msgs.msg import Float64MultiArray
+        self.path_pub = self.node.create_publisher(Path, 'fish/path', self.latched)
+        self.odom_pub = self.node.create_publisher(Odometry, 'fish/odom', self.reliable)
+        self.commands, self.errors, self.solves = [], [], []
+        self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(list(m.data)),
+                                      self.reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
+
+    def on_diag(self, msg):
+        self.errors += [s.message for s in msg.status if level(s) == 2]
+        self.solves += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
+                        if any(kv.key == 'solve_ms' for kv in s.values)]
+
+    def wait_for_controller(self):
+        assert self.spin(60, lambda: self.node.count_subscribers('/fish/odom') > 0
+                         and self.node.count_publishers('/diagnostics') > 0), 'the controller did not come up'
+        self.spin(1.0)  # let the endpoints match
+
+    def publish_odometry(self, x=0.1, y=0.45, yaw=0.0):
+        from fish_core.msg_conv import make_odometry
+        self.odom_pub.publish(make_odometry(0, (x, y, yaw), (0.0, 0.0, 0.0)))
+
+    def publish_path(self, points=None):
+        from nav_msgs.msg import Path
+
+        from fish_core.msg_conv import make_path
+        from fish_core.path import bezier_path
+        self.path_pub.publish(Path() if points is not None and len(points) == 0
+                              else make_path(bezier_path() if points is None else points))
