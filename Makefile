@@ -10,7 +10,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 OUT ?= out
 
-.PHONY: sim test build fdm results bench clean
+.PHONY: sim test build fdm ilc results bench clean
 
 $(REQ_STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -46,6 +46,11 @@ fdm: $(REQ_STAMP)
 	PYTHONPATH=src/fish_core:src/fish_fdm_sim $(PY) -m fish_fdm_sim.collect --out src/fish_core/fish_core/data/transitions.npz
 	PYTHONPATH=src/fish_core $(PY) -m fish_core.fdm_train --data src/fish_core/fish_core/data/transitions.npz \
 	  --out src/fish_core/fish_core/data/fdm.pt
+
+# Regenerate the ILC: G-MPC demonstrations (27 grid starts), BC (Table 3) and DAgger; ~15 min.
+ilc: $(REQ_STAMP)
+	PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc $(PY) -m fish_ilc.train \
+	  --out-dir src/fish_ilc/fish_ilc/data
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log $(OUT)

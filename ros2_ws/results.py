@@ -1,11 +1,14 @@
 #!/usr/bin/env python3
-"""Regenerate docs/results.md: the paper's G-MPC table (Sec. 4.2) reproduced with the ROS graph.
+"""Regenerate docs/results.md: the paper's G-MPC and ILC results reproduced with this project.
 
-    python ros2_ws/results.py [--jobs 2] [--out out/results] [--doc docs/results.md]
+    python ros2_ws/results.py [--sections gmpc,ilc] [--jobs 2] [--out out/results] [--doc docs/results.md]
 
-Every case is one run_sim.py episode (separate node processes, its own ROS domain), G-MPC as in
-Algorithm 1 (cold start, N = 1000), on the learned-FDM simulation and on the reference plant,
-from the paper's three starts, with Table 2's look-ahead L = 50 mm and with L = 20 mm.
+- gmpc: every case is one run_sim.py episode (separate node processes, its own ROS domain), G-MPC as
+  in Algorithm 1 (cold start, N = 1000), on the learned-FDM simulation and on the reference plant,
+  from the paper's three starts, with Table 2's look-ahead L = 50 mm and with L = 20 mm (~25 min).
+- ilc: the paper's ILC case through the ROS graph (ilc_node, BC and DAgger), and G-MPC, BC and
+  DAgger in closed loop without ROS from the 27 grid starts and 20 starts off the grid (~2 min).
+A section not asked for keeps its last results (out/results/results.json).
 """
 
 import argparse
@@ -17,29 +20,44 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 from tqdm import tqdm
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 RUN_SIM = os.path.join(HERE, 'run_sim.py')
+sys.path.insert(0, HERE)
+import fish_launch  # noqa: E402
+
 PAPER_GMPC_MM = {'above': 13.16, 'on': 0.62, 'below': 11.13}
 STARTS = ('above', 'on', 'below')
 MODELS = ('fdm', 'plant')
 LOOKAHEADS = {'L50': 0.05, 'L20': 0.02}
+PAPER_ILC_MM = 4.60
+PAPER_ILC_START = (0.10, 0.40, 0.0)   # fish_ilc.demonstrations.PAPER_CASE (docs/method.md)
+ILC_DATA = os.path.join(ROOT, 'src', 'fish_ilc', 'fish_ilc', 'data')
 
 
-def cases():
-    for look in LOOKAHEADS:
-        for model in MODELS:
-            for start in STARTS:
-                yield f'gmpc_{look}_{model}_{start}', look, model, start
+def graph_cases(sections):
+    """(name, section, run_sim.py arguments) of every ROS-graph episode of the chosen sections."""
+    if 'gmpc' in sections:
+        for look, lookahead in LOOKAHEADS.items():
+            for model in MODELS:
+                for start in STARTS:
+                    yield (f'gmpc_{look}_{model}_{start}', 'gmpc',
+                           ['--controller', 'gmpc', '--model', model, '--start', start,
+                            '--set', 'gmpc_node.mode=faithful', '--set', f'gmpc_node.lookahead={lookahead}'])
+    if 'ilc' in sections:
+        for method, model_file in (('bc', 'ilc_bc.pt'), ('dagger', 'ilc_dagger.pt')):
+            for model in MODELS:
+                yield (f'ilc_{method}_{model}_paper', 'ilc',
+                       ['--controller', 'ilc', '--model', model, '--start', ','.join(map(str, PAPER_ILC_START)),
+                        '--set', f'ilc_node.model_file={os.path.join(ILC_DATA, model_file)}'])
 
 
-def run_case(name, look, model, start, out_root, domain_id, extra):
+def run_case(name, arguments, out_root, domain_id, extra):
     out = os.path.join(out_root, name)
-    cmd = [sys.executable, RUN_SIM, '--controller', 'gmpc', '--model', model, '--start', start, '--out', out,
-           '--domain-id', str(domain_id), '--quiet', '--set', 'gmpc_node.mode=faithful',
-           '--set', f'gmpc_node.lookahead={LOOKAHEADS[look]}', *extra]
+    cmd = [sys.executable, RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet', *extra]
     t0 = time.monotonic()
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     summary_file = os.path.join(out, 'summary.json')
@@ -94,44 +112,153 @@ def gmpc_section(results, fig_rel):
     return lines
 
 
+def ilc_in_process(fig_dir):
+    """G-MPC, BC and DAgger from the paper's case, the grid and off-grid starts; plots and a CSV."""
+    from fish_core.plot import plot_compare, plot_rmse_scatter
+    from fish_ilc import assets
+    from fish_ilc.demonstrations import load as load_demos
+    from fish_ilc.evaluate import run_all, start_sets
+    from fish_ilc.policy import load as load_ilc
+
+    runs, settings, path_m = run_all()
+    out = {'expert': {'mode': settings.mode, 'lookahead_m': settings.lookahead_m}, 'summary': {}}
+    starts = start_sets()
+    rows = ['model,controller,set,x_m,y_m,yaw_rad,rmse_mm,max_error_mm,steps,reached_end']
+    for model, by_ctrl in runs.items():
+        for ctrl, by_set in by_ctrl.items():
+            for set_name, items in by_set.items():
+                out['summary'].setdefault(model, {}).setdefault(ctrl, {})[set_name] = [s for s, _ in items]
+                for start, (summ, _) in zip(starts[set_name], items):
+                    rows.append(f'{model},{ctrl},{set_name},{start[0]:.4f},{start[1]:.4f},{start[2]:.4f},'
+                                f'{summ["rmse_mm"]:.3f},{summ["max_error_mm"]:.3f},{summ["steps"]},'
+                                f'{summ["reached_end"]}')
+        plot_compare(os.path.join(fig_dir, f'ilc_paper_case_{model}.png'), path_m,
+                     {c.upper() if c != 'gmpc' else 'G-MPC': by_ctrl[c]['paper'][0][1] for c in by_ctrl},
+                     f'paper ILC case {PAPER_ILC_START} on {model}')
+        ref = [s['rmse_mm'] for s, _ in by_ctrl['gmpc']['grid'] + by_ctrl['gmpc']['off_grid']]
+        others = {f'{c.upper()}': [s['rmse_mm'] for s, _ in by_ctrl[c]['grid'] + by_ctrl[c]['off_grid']]
+                  for c in ('bc', 'dagger')}
+        plot_rmse_scatter(os.path.join(fig_dir, f'ilc_vs_gmpc_{model}.png'), ref, others, 'G-MPC',
+                          f'47 starts (27 grid + 20 off-grid), {model}')
+    with open(os.path.join(fig_dir, 'ilc_per_start.csv'), 'w') as f:
+        f.write('\n'.join(rows) + '\n')
+    demos, _, _ = load_demos(assets.shipped(assets.DEMONSTRATIONS))
+    _, dagger = load_ilc(assets.shipped(assets.ILC_DAGGER))
+    out['demonstrations'] = int(len(demos['state']))
+    out['dagger'] = {'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations')}
+    return out
+
+
+def ilc_section(graph, ilc, fig_rel):
+    s = ilc['summary']
+
+    def agg(model, ctrl, set_name):
+        v = np.array([x['rmse_mm'] for x in s[model][ctrl][set_name]])
+        reached = sum(x['reached_end'] for x in s[model][ctrl][set_name])
+        return v, reached
+
+    lines = ['## ILC (Sec. 4.3)', '',
+             f"Demonstrations: G-MPC ({ilc['expert']['mode']} mode, L = {ilc['expert']['lookahead_m'] * 1000:.0f} mm) "
+             f"in closed loop on the FDM sim from the paper's 27 grid starts: {ilc['demonstrations']} "
+             f"(s_k, p_ref,k+1, a*_k) tuples. BC: Table 3 (2 layers, 8 units, AdamW lr 0.1, batch 32, 1000 "
+             f"epochs). DAgger: {ilc['dagger']['rounds']} rounds, each rolling the current ILC out from the grid "
+             f"and 27 seeded random starts and labelling every visited state with G-MPC; "
+             f"{ilc['dagger']['demonstrations']} tuples in the end. The look-ahead is 20 mm because the ILC "
+             'imitates G-MPC: with Table 2\'s 50 mm G-MPC itself is ~10 mm off on the path (G-MPC section).', '',
+             '### The paper\'s case', '',
+             'The paper gives its ILC example (Fig. 7, 4.60 mm) without the start; we take the on-path start '
+             f'{PAPER_ILC_START} (the only one of the paper\'s starts where a 4.6 mm RMSE is possible: the '
+             'others begin 50 mm off the path). "graph" is ilc_node in the ROS graph (run_sim.py), "loop" the '
+             'same controller without ROS; on the deterministic FDM sim they agree.', '',
+             '| controller | FDM sim RMSE, graph (mm) | FDM sim, loop (mm) | plant, graph (mm) | plant, loop (mm) '
+             '| paper (mm) |', '|---|---|---|---|---|---|']
+    for ctrl, label in (('gmpc', 'G-MPC (demonstrator)'), ('bc', 'ILC, BC'), ('dagger', 'ILC, DAgger')):
+        g_f = graph.get(f'ilc_{ctrl}_fdm_paper', {}).get('rmse_mm')
+        g_p = graph.get(f'ilc_{ctrl}_plant_paper', {}).get('rmse_mm')
+        paper = PAPER_ILC_MM if ctrl != 'gmpc' else '-'
+        lines.append(f"| {label} | {fmt(g_f)} | {fmt(agg('fdm', ctrl, 'paper')[0][0])} | {fmt(g_p)} "
+                     f"| {fmt(agg('plant', ctrl, 'paper')[0][0])} | {paper} |")
+    lines += ['', f'![paper case, FDM sim]({fig_rel}/ilc_paper_case_fdm.png) '
+              f'![paper case, plant]({fig_rel}/ilc_paper_case_plant.png)', '',
+              '### 27 grid starts and 20 starts off the grid', '',
+              'Off the grid: 20 seeded starts (seed 1000) in x 40-200 mm, y 320-480 mm, yaw ±20° (the grid spans '
+              'x 50-150, y 350-450, yaw ±10°); DAgger\'s own rollouts used other seeds. RMSE in mm.', '',
+              '| model | starts | controller | min | median | max | reached end | worst ratio to G-MPC |',
+              '|---|---|---|---|---|---|---|---|']
+    for model in MODELS:
+        for set_name, label in (('grid', 'grid (27)'), ('off_grid', 'off grid (20)')):
+            ref, _ = agg(model, 'gmpc', set_name)
+            for ctrl, clabel in (('gmpc', 'G-MPC'), ('bc', 'BC'), ('dagger', 'DAgger')):
+                v, reached = agg(model, ctrl, set_name)
+                ratio = '-' if ctrl == 'gmpc' else f'{np.max(v / ref):.2f}'
+                lines.append(f'| {model} | {label} | {clabel} | {fmt(v.min())} | {fmt(np.median(v))} '
+                             f'| {fmt(v.max())} | {reached}/{len(v)} | {ratio} |')
+    lines += ['', 'DAgger against BC, start by start:', '']
+    for model in MODELS:
+        for set_name in ('grid', 'off_grid'):
+            bc, _ = agg(model, 'bc', set_name)
+            dg, _ = agg(model, 'dagger', set_name)
+            worse = dg > bc
+            lines.append(f'- {model}, {set_name.replace("_", " ")}: DAgger lower on {int(np.sum(dg < bc))}/{len(bc)} '
+                         f'starts, higher on {int(np.sum(worse))} (by at most {fmt(np.max(dg - bc))} mm); mean '
+                         f'{fmt(dg.mean())} against {fmt(bc.mean())} mm.')
+    lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
+              f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '',
+              f'Every start: [{fig_rel}/ilc_per_start.csv]({fig_rel}/ilc_per_start.csv).', '']
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--sections', default='gmpc,ilc', help='comma-separated: gmpc, ilc')
     ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
     ap.add_argument('--out', default=os.path.join(ROOT, 'out', 'results'))
     ap.add_argument('--doc', default=os.path.join(ROOT, 'docs', 'results.md'))
-    ap.add_argument('--only', default='', help='run only cases whose name contains this text')
+    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text')
     ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     args = ap.parse_args(argv)
+    sections = [x.strip() for x in args.sections.split(',') if x.strip()]
+    unknown = set(sections) - {'gmpc', 'ilc'}
+    if unknown:
+        ap.error(f'unknown sections {sorted(unknown)}')
+    env = fish_launch.ros_env()
+    fish_launch.use_env_here(env)
     os.makedirs(args.out, exist_ok=True)
-    todo = [c for c in cases() if args.only in c[0]]
-    extra = [x for s in args.set for x in ('--set', s)]
-    results = {}
-    results_file = os.path.join(args.out, 'results.json')
-    if os.path.exists(results_file) and args.only:
-        with open(results_file) as f:
-            results = json.load(f)   # a partial rerun keeps the other cases
-    t0 = time.monotonic()
-    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_case, *c, args.out, args.domain_base + i, extra) for i, c in enumerate(todo)]
-        for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
-            name, summary = fut.result()
-            results[name] = summary
-            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
-                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
-    with open(results_file, 'w') as f:
-        json.dump(results, f, indent=2)
     fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
     os.makedirs(fig_dir, exist_ok=True)
-    for name in results:
+    results_file = os.path.join(args.out, 'results.json')
+    results = {'graph': {}, 'ilc': None}
+    if os.path.exists(results_file):
+        with open(results_file) as f:
+            old = json.load(f)             # sections not rerun keep their last results
+        results.update(old if 'graph' in old else {'graph': old})
+    todo = [c for c in graph_cases(sections) if args.only in c[0]]
+    extra = [x for s in args.set for x in ('--set', s)]
+    t0 = time.monotonic()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(run_case, name, arguments, args.out, args.domain_base + i, extra)
+                   for i, (name, _, arguments) in enumerate(todo)]
+        for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
+            name, summary = fut.result()
+            results['graph'][name] = summary
+            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+    if 'ilc' in sections:
+        results['ilc'] = ilc_in_process(fig_dir)
+    with open(results_file, 'w') as f:
+        json.dump(results, f, indent=2)
+    for name in results['graph']:
         png = os.path.join(args.out, name, 'trajectory.png')
         if os.path.exists(png):
             shutil.copy(png, os.path.join(fig_dir, f'{name}.png'))
     lines = ['# Results', '',
-             f'Generated by `make results` ({time.strftime("%Y-%m-%d")}, {len(todo)} episodes in '
-             f'{(time.monotonic() - t0) / 60:.1f} min on this machine). Every number below comes from '
-             '`ros2_ws/run_sim.py` runs of the ROS graph; per-run summaries are in out/results/.', '']
-    lines += gmpc_section(results, 'results')
+             f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
+             f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine). Per-run '
+             'summaries are in out/results/.', '']
+    lines += gmpc_section(results['graph'], 'results')
+    if results['ilc']:
+        lines += ilc_section(results['graph'], results['ilc'], 'results')
     with open(args.doc, 'w') as f:
         f.write('\n'.join(lines))
     print(f'wrote {args.doc}')

@@ -38,3 +38,11 @@ gmpc_node:
     tolerance: 0.0001
     patience: 50
     goal_tolerance: 0.025
+
+ilc_node:
+  ros__parameters:
+    use_sim_time: true
+    model_file: ''             # empty: the shipped DAgger-trained ILC (ilc_bc.pt beside it is plain BC)
+    lookahead: 0.0             # 0: the look-ahead the ILC was trained with
+    heading_weight: -1.0       # negative: the w_h the ILC was trained with
+    goal_tolerance: 0.025

@@ -3,11 +3,17 @@
 <package format="3">
   <name>fish_ilc</name>
   <version>0.1.0</version>
-  <description>Imitation-learning controller (ILC) that learns G-MPC's actions. No nodes yet.</description>
+  <description>Imitation-learning controller (ILC): G-MPC demonstrations, BC and DAgger training, ilc_node.</description>
   <maintainer email="fish-robot@example.org">fish robot control maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>fish_core</exec_depend>
+  <exec_depend>fish_fdm_sim</exec_depend>
+  <exec_depend>fish_gmpc</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -11,14 +11,16 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools'],
-    zip_safe=True,
+    package_data={package_name: ['data/*.npz', 'data/*.pt']},
+    zip_safe=False,
     maintainer='fish robot control maintainers',
     maintainer_email='fish-robot@example.org',
-    description="Imitation-learning controller (ILC) that learns G-MPC's actions. No nodes yet.",
+    description='Imitation-learning controller (ILC): G-MPC demonstrations, BC and DAgger training, ilc_node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'ilc_node = fish_ilc.ilc_node:main',
+            'train_ilc = fish_ilc.train:main',
         ],
     },
 )

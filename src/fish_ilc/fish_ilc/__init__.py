@@ -1,1 +1,1 @@
-"""Imitation-learning controller (ILC) that learns G-MPC's actions. No nodes yet."""
+"""Imitation-learning controller (ILC): G-MPC demonstrations, BC and DAgger training, ilc_node."""

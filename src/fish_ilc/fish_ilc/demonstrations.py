@@ -1,0 +1,219 @@
+"""G-MPC demonstrations for the ILC (Sec. 4.3), and the closed-loop rollouts DAgger needs. No ROS.
+
+G-MPC runs in closed loop on the learned-FDM simulation from a set of starts on the target path;
+at every step it records s_k (world, paper units), p_ref,k+1 (the GetRef point of s_k) and the
+first optimised action a*_k. Episodes run in parallel worker processes.
+
+Demonstration file (.npz, N records):
+
+| array     | shape  | units                       | meaning                                        |
+|-----------|--------|-----------------------------|------------------------------------------------|
+| state     | (N, 6) | mm, mm, rad, mm/s, mm/s, rad/s (tank frame) | s^W_k                             |
+| reference | (N, 3) | mm, mm, rad (tank frame)    | p_ref,k+1 chosen by GetRef at s_k               |
+| features  | (N, 6) | see fish_ilc.policy.FEATURES | the ILC's robot-frame input                   |
+| action    | (N, 2) | ms                          | a*_k, G-MPC's first action                      |
+| episode   | (N,)   | -                           | index into `starts`                             |
+| round     | (N,)   | -                           | 0: G-MPC's own episodes; r >= 1: DAgger round r |
+| starts    | (E, 3) | m, m, rad                   | the start pose of each episode                  |
+| meta      | ()     | JSON                        | FDM file and hash, G-MPC settings, path, seeds  |
+"""
+
+import concurrent.futures
+import json
+import math
+import multiprocessing
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from fish_core import dataset, fdm
+from fish_core.closed_loop import run_episode
+from fish_core.path import bezier_path
+from fish_core.units import m_to_mm, ms_to_s, pose_si_to_paper, state_si_to_paper
+from fish_fdm_sim.simulator import FdmRobot, PlantRobot
+from fish_gmpc.gmpc import GmpcSolver
+from fish_gmpc.solvers import make_solver
+
+from .policy import features
+
+FORMAT = 'fish-ilc-demos/1'
+# the paper's grid (Sec. 4.3): x 50-150 mm, y 350-450 mm in 50 mm steps, yaw -pi/18, 0, pi/18
+GRID_X = (0.05, 0.10, 0.15)
+GRID_Y = (0.35, 0.40, 0.45)
+GRID_YAW = (-math.pi / 18, 0.0, math.pi / 18)
+# starts off the grid: a wider box around it (m, m, rad)
+OFF_GRID_BOX = ((0.04, 0.20), (0.32, 0.48), (-math.pi / 9, math.pi / 9))
+PAPER_CASE = (0.10, 0.40, 0.0)   # the ILC example we compare with the paper's 4.60 mm (docs/method.md)
+
+
+def grid_starts():
+    return [(x, y, yaw) for x in GRID_X for y in GRID_Y for yaw in GRID_YAW]
+
+
+def random_starts(n, seed, box=OFF_GRID_BOX):
+    rng = np.random.default_rng(seed)
+    return [tuple(float(rng.uniform(lo, hi)) for lo, hi in box) for _ in range(n)]
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """The G-MPC that demonstrates (SI, as on gmpc_node's parameters)."""
+    fdm_file: str
+    mode: str = 'fast'
+    lookahead_m: float = 0.02
+    heading_weight_m2: float = 1e-4
+    max_steps: int = 150
+    goal_tolerance_m: float = 0.025
+
+    @property
+    def lookahead_mm(self):
+        return m_to_mm(self.lookahead_m)
+
+    @property
+    def heading_weight_mm2(self):
+        return m_to_mm(m_to_mm(self.heading_weight_m2))
+
+
+class GmpcExpert:
+    """G-MPC as a run_episode controller and as a labeller, warm-starting along a sequence."""
+
+    def __init__(self, model, path_mm, settings):
+        self.path_mm = path_mm
+        self.solver = make_solver(settings.mode, model, lookahead_mm=settings.lookahead_mm,
+                                  heading_weight=settings.heading_weight_mm2)
+        self.previous = None
+
+    def reset(self):
+        self.previous = None
+
+    def label(self, state_paper):
+        init = GmpcSolver.shift(self.previous) if self.previous is not None else None
+        r = self.solver.solve(state_paper, self.path_mm, init)
+        self.previous = r.actions_ms
+        return r.actions_ms[0].copy(), r.reference_index
+
+    def __call__(self, state_si):
+        s = state_si_to_paper(state_si)
+        action, i_ref = self.label(s)
+        b, d = ms_to_s(action)
+        return float(b), float(d), {'state': s, 'reference': self.path_mm[i_ref], 'action': action}
+
+
+class IlcController:
+    """A trained ILC as a run_episode controller (GetRef, then one forward pass)."""
+
+    def __init__(self, policy, path_mm, lookahead_mm, heading_weight_mm2):
+        self.policy, self.path_mm = policy, path_mm
+        self.lookahead_mm, self.heading_weight = lookahead_mm, heading_weight_mm2
+
+    def __call__(self, state_si):
+        s = state_si_to_paper(state_si)
+        action, i_ref = self.policy.act(s, self.path_mm, self.lookahead_mm, self.heading_weight)
+        b, d = ms_to_s(action)
+        return float(b), float(d), {'state': s, 'reference': self.path_mm[i_ref], 'action': action}
+
+
+# --- worker processes --------------------------------------------------------------------
+_WORKER = {}
+
+
+def _init_worker(settings):
+    import torch
+    torch.set_num_threads(1)
+    model = fdm.load(settings.fdm_file)
+    path_m = bezier_path()
+    _WORKER.update(settings=settings, model=model, path_m=path_m, path_mm=pose_si_to_paper(path_m),
+                   expert=GmpcExpert(model, pose_si_to_paper(path_m), settings))
+
+
+def _demo_episode(start):
+    """One G-MPC episode on the FDM sim from `start`: list of (state, reference, action) records."""
+    w = _WORKER
+    w['expert'].reset()
+    ep = run_episode(w['expert'], FdmRobot(w['model']), w['path_m'], start, w['settings'].max_steps,
+                     w['settings'].goal_tolerance_m)
+    return [(i['state'], i['reference'], i['action']) for i in ep.infos], ep.summary(w['path_m'])
+
+
+def _label_states(states_paper):
+    """G-MPC labels for a sequence of visited states, warm-starting along it."""
+    w = _WORKER
+    w['expert'].reset()
+    out = []
+    for s in states_paper:
+        action, i_ref = w['expert'].label(s)
+        out.append((s, w['path_mm'][i_ref], action))
+    return out
+
+
+def parallel_map(fn, items, settings, workers, desc):
+    """fn over items in `workers` spawned processes (in this process when workers <= 1), in order."""
+    if workers <= 1:
+        _init_worker(settings)
+        return [fn(x) for x in tqdm(items, desc=desc, unit='episode')]
+    ctx = multiprocessing.get_context('spawn')
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                                initargs=(settings,)) as pool:
+        futures = [pool.submit(fn, x) for x in items]
+        for _ in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc=desc, unit='episode'):
+            pass
+        return [f.result() for f in futures]
+
+
+def collect_demonstrations(starts, settings, workers=2):
+    """G-MPC episodes from every start: (records dict of arrays, per-episode summaries)."""
+    results = parallel_map(_demo_episode, starts, settings, workers, 'G-MPC demonstrations')
+    rows = [(ep, *r) for ep, (records, _) in enumerate(results) for r in records]
+    return to_arrays(rows, round_index=0), [s for _, s in results]
+
+
+def label_rollouts(state_sequences, settings, workers=2):
+    """DAgger's labelling: G-MPC's action at every state the ILC visited."""
+    results = parallel_map(_label_states, state_sequences, settings, workers, 'G-MPC labels')
+    return [(ep, *r) for ep, records in enumerate(results) for r in records]
+
+
+def to_arrays(rows, round_index):
+    """[(episode, state, reference, action)] -> dict of arrays of the demonstration file."""
+    ep = np.array([r[0] for r in rows], dtype=np.int64)
+    state = np.array([r[1] for r in rows], dtype=float).reshape(-1, 6)
+    ref = np.array([r[2] for r in rows], dtype=float).reshape(-1, 3)
+    action = np.array([r[3] for r in rows], dtype=float).reshape(-1, 2)
+    return {'state': state, 'reference': ref, 'features': features(state, ref).reshape(-1, 6),
+            'action': action, 'episode': ep, 'round': np.full(len(rows), round_index, dtype=np.int64)}
+
+
+def concat(a, b, episode_offset):
+    out = {k: np.concatenate([a[k], b[k]]) for k in a if k != 'episode'}
+    out['episode'] = np.concatenate([a['episode'], b['episode'] + episode_offset])
+    return out
+
+
+def save(filename, arrays, starts, settings, extra_meta=None):
+    meta = {'format': FORMAT, 'expert': asdict(settings), 'fdm_sha256': dataset.file_sha256(settings.fdm_file),
+            'path': 'paper_bezier', 'count': int(len(arrays['state'])), **(extra_meta or {})}
+    meta['expert']['fdm_file'] = settings.fdm_file.rsplit('/', 1)[-1]
+    with open(filename, 'wb') as f:
+        np.savez(f, starts=np.asarray(starts, dtype=float), meta=np.array(json.dumps(meta, sort_keys=True)),
+                 **arrays)
+
+
+def load(filename):
+    try:
+        with np.load(filename, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in ('state', 'reference', 'features', 'action', 'episode', 'round')}
+            return arrays, z['starts'], json.loads(str(z['meta']))
+    except (OSError, KeyError, ValueError) as e:
+        raise ValueError(f'cannot read ILC demonstrations {filename!r}: {e}') from e
+
+
+def evaluate(controller_factory, starts, model, path_m, model_name='fdm', seed=0, max_steps=150,
+             goal_tolerance=0.025):
+    """Closed-loop episodes of a controller from each start: list of (summary, episode)."""
+    out = []
+    for i, start in enumerate(starts):
+        robot = FdmRobot(model) if model_name == 'fdm' else PlantRobot(seed=seed + i)
+        ep = run_episode(controller_factory(), robot, path_m, start, max_steps, goal_tolerance)
+        out.append((ep.summary(path_m), ep))
+    return out

@@ -1,0 +1,55 @@
+"""Closed-loop evaluation of G-MPC, BC and DAgger from sets of starts, without ROS (for make results).
+
+The controllers are the ones the nodes run (fish_ilc.policy, fish_gmpc.solvers) on the robots
+fdm_sim_node runs (fish_fdm_sim.simulator); ros2_ws/results.py also runs the paper's case through
+the ROS graph to show both give the same figures.
+"""
+
+import numpy as np
+
+from fish_core import assets as core_assets
+from fish_core import fdm
+from fish_core.path import bezier_path
+from fish_core.units import pose_si_to_paper
+
+from . import assets, demonstrations
+from .policy import load
+
+OFF_GRID_SEED = 1000   # evaluation starts off the grid; DAgger trains on other seeds
+OFF_GRID_COUNT = 20
+
+
+def start_sets():
+    return {'paper': [demonstrations.PAPER_CASE], 'grid': demonstrations.grid_starts(),
+            'off_grid': demonstrations.random_starts(OFF_GRID_COUNT, OFF_GRID_SEED)}
+
+
+def controllers(model, path_mm):
+    """name -> (factory of a run_episode controller); the G-MPC is the demonstrator of the shipped ILC."""
+    _, bc = load(assets.shipped(assets.ILC_BC))
+    _, dagger = load(assets.shipped(assets.ILC_DAGGER))
+    e = bc.meta['expert']
+    settings = demonstrations.ExpertSettings(fdm_file=core_assets.shipped(core_assets.FDM), mode=e['mode'],
+                                             lookahead_m=e['lookahead_m'], heading_weight_m2=e['heading_weight_m2'])
+    look, wh = settings.lookahead_mm, settings.heading_weight_mm2
+    return {
+        'gmpc': lambda: demonstrations.GmpcExpert(model, path_mm, settings),
+        'bc': lambda: demonstrations.IlcController(bc, path_mm, look, wh),
+        'dagger': lambda: demonstrations.IlcController(dagger, path_mm, look, wh),
+    }, settings
+
+
+def run_all(seed=0):
+    """{model: {controller: {set: [(summary, trajectory (K, 2) m incl. start)]}}} and the expert settings."""
+    model = fdm.load(core_assets.shipped(core_assets.FDM))
+    path_m = bezier_path()
+    ctrls, settings = controllers(model, pose_si_to_paper(path_m))
+    out = {}
+    for model_name in ('fdm', 'plant'):
+        out[model_name] = {}
+        for name, factory in ctrls.items():
+            out[model_name][name] = {}
+            for set_name, starts in start_sets().items():
+                runs = demonstrations.evaluate(factory, starts, model, path_m, model_name, seed=seed)
+                out[model_name][name][set_name] = [(s, np.array([x[:2] for x in ep.states])) for s, ep in runs]
+    return out, settings, path_m
