@@ -91,6 +91,9 @@ class StepResult:
     measured_twist: np.ndarray
     wall_contact: bool           # the body touched a wall during the step
     stroke_rad: tuple = field(default=(0.0, 0.0))  # fin travel of the left and right phases
+    # only with step(..., sample_period_s=T): true state at the plant times k*T inside the step,
+    # (t_s (n,), pose (n, 3), twist (n, 3)), e.g. the capture times of a 30 Hz camera
+    samples: tuple = None
 
 
 class Plant:
@@ -117,28 +120,43 @@ class Plant:
         twist = s.twist() + n[3:] * (p.velocity_noise_m_s, p.velocity_noise_m_s, p.yaw_rate_noise_rad_s)
         return pose, twist
 
-    def step(self, left_on_time_s, right_on_time_s):
+    def step(self, left_on_time_s, right_on_time_s, sample_period_s=None):
+        """Run one control step; return the StepResult at its end.
+
+        With sample_period_s (s), the result also carries the true state at every plant time
+        k * sample_period_s (k integer) with t_start < t <= t_end, linearly interpolated between the
+        1 ms integration substeps. Sampling only observes: the step's outcome and the random
+        stream are the same with and without it.
+        """
         p = self.params
+        if sample_period_s is not None and not (math.isfinite(sample_period_s) and sample_period_s > 0.0):
+            raise ValueError(f'sample_period_s must be a positive number of seconds, got {sample_period_s!r}')
+        trace = None if sample_period_s is None else [(0.0, *self.state.pose(), *self.state.twist())]
         for name, t in (('left', left_on_time_s), ('right', right_on_time_s)):
             if not (math.isfinite(t) and 0.0 <= t <= p.max_on_time_s):
                 raise ValueError(f'{name} on-time {t!r} s is outside [0, {p.max_on_time_s}] s')
         delay = p.link_delay_s + p.link_jitter_s * self.rng.random()
         self.state.wall_contact = False
-        self._phase(delay, coil=0.0)
+        self._phase(delay, coil=0.0, trace=trace)
         f0 = self.state.fin
-        self._phase(left_on_time_s, coil=+1.0)
+        self._phase(left_on_time_s, coil=+1.0, trace=trace)
         f1 = self.state.fin
-        self._phase(right_on_time_s, coil=-1.0)
+        self._phase(right_on_time_s, coil=-1.0, trace=trace)
         f2 = self.state.fin
         duration = delay + left_on_time_s + right_on_time_s
+        t_start = self.time_s
         self.time_s += duration
         pose, twist = self.measure()
+        samples = None if trace is None else _resample(trace, t_start, self.time_s, sample_period_s)
         return StepResult(duration, self.state.pose(), self.state.twist(), pose, twist,
-                          self.state.wall_contact, (f1 - f0, f2 - f1))
+                          self.state.wall_contact, (f1 - f0, f2 - f1), samples)
 
     # --- integration -----------------------------------------------------------------------
-    def _phase(self, duration_s, coil):
-        """Integrate one coil phase (coil = +1 left, -1 right, 0 off) with semi-implicit Euler."""
+    def _phase(self, duration_s, coil, trace=None):
+        """Integrate one coil phase (coil = +1 left, -1 right, 0 off) with semi-implicit Euler.
+
+        trace, when given, gets (time since the step start, x, y, yaw, u, v, r) after each substep.
+        """
         p, s = self.params, self.state
         n = int(round(duration_s / p.dt_s))
         if n == 0:
@@ -152,6 +170,7 @@ class Plant:
         a_ou = math.exp(-dt / p.disturbance_time_s)
         b_ou = p.yaw_disturbance_std * math.sqrt(1.0 - a_ou * a_ou)
         noise = self.rng.standard_normal(n) * b_ou if b_ou > 0 else np.zeros(n)
+        t0 = trace[-1][0] if trace is not None else 0.0
         for i in range(n):
             target = coil * p.fin_hold_angle_rad if i >= dead_steps else 0.0
             # fin: damped torsional spring pulled towards the coil's hold angle (0 when off)
@@ -178,6 +197,8 @@ class Plant:
             s.y += (sn * s.u + c * s.v) * dt
             s.yaw += s.r * dt
             self._keep_inside()
+            if trace is not None:
+                trace.append((t0 + (i + 1) * dt, s.x, s.y, s.yaw, s.u, s.v, s.r))
 
     def _keep_inside(self):
         """Walls: the body centre stays body_radius from each wall; the normal velocity is lost."""
@@ -197,3 +218,15 @@ class Plant:
         if hit_y:
             vy = 0.0
         s.u, s.v = c * vx + sn * vy, -sn * vx + c * vy
+
+
+def _resample(trace, t_start, t_end, period):
+    """Substep trace -> (t, pose, twist) at the plant times k * period in (t_start, t_end]."""
+    k0 = math.floor(t_start / period) + 1
+    k1 = math.floor(t_end / period)
+    times = np.arange(k0, k1 + 1, dtype=float) * period
+    times = times[(times > t_start) & (times <= t_end)]
+    arr = np.asarray(trace, dtype=float)
+    local = arr[:, 0] * ((t_end - t_start) / arr[-1, 0]) if arr[-1, 0] > 0 else arr[:, 0]
+    values = np.stack([np.interp(times - t_start, local, arr[:, j]) for j in range(1, 7)], axis=-1)
+    return times, values[:, :3].reshape(-1, 3), values[:, 3:].reshape(-1, 3)

@@ -102,3 +102,32 @@ def test_walls_stop_the_body():
         touched |= p.step(0.6, 0.6).wall_contact
     assert touched
     assert p.state.x <= 0.6 - p.params.body_radius_m + 1e-12
+
+
+def test_sampling_inside_a_step_observes_without_changing_the_step():
+    """sample_period_s gives the state at k*T inside each step; the outcome and noise stay identical."""
+    plain, sampled = Plant(seed=3), Plant(seed=3)
+    for p in (plain, sampled):
+        p.reset((0.3, 0.3, 0.5))
+    period = 1.0 / 30.0
+    times, poses = [], []
+    for action in ((0.5, 0.4), (0.9, 0.2), (0.3, 0.8)):
+        a = plain.step(*action)
+        b = sampled.step(*action, sample_period_s=period)
+        for field_name in ('pose', 'twist', 'measured_pose', 'measured_twist'):
+            np.testing.assert_array_equal(getattr(a, field_name), getattr(b, field_name))
+        assert a.samples is None
+        t, pose, twist = b.samples
+        assert pose.shape == twist.shape == (len(t), 3)
+        times += list(t)
+        poses += list(pose)
+        # the last sample lies within one period of the step end and moves towards its end pose
+        assert sampled.time_s - period < t[-1] <= sampled.time_s
+        assert np.hypot(*(pose[-1, :2] - b.pose[:2])) < 0.1 * period + 1e-9  # < 0.1 m/s * T
+    k = np.array(times) / period
+    np.testing.assert_allclose(k, np.round(k), atol=1e-9)          # on the camera clock
+    np.testing.assert_allclose(np.diff(np.round(k)), 1.0)           # no frame lost or doubled at step edges
+    assert np.round(k[0]) == 1 and times[-1] <= sampled.time_s
+    assert np.ptp(np.array(poses)[:, 0]) > 0.005                    # the robot moved between samples
+    with pytest.raises(ValueError, match='sample_period_s'):
+        sampled.step(0.5, 0.5, sample_period_s=0.0)
