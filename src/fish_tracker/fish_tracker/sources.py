@@ -1,0 +1,199 @@
+"""Where frames come from: a camera device, a video file or a folder of images (OpenCV).
+
+No ROS here (the sensor_msgs/Image topic is handled in tracker_node through image_conv). Every
+source is opened and its first frame read when it is created, so a missing or corrupt file or an
+unreadable camera fails at once with a SourceError that says what is wrong.
+
+    source = open_source('camera:0')            # or '0', '/dev/video0', 'run.avi', 'frames/'
+    frame = source.read()                       # Frame or None at the end of a file or folder
+"""
+
+import contextlib
+import glob
+import os
+import re
+import time
+from dataclasses import dataclass
+
+import cv2
+
+IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.pgm', '.ppm')
+
+
+class SourceError(RuntimeError):
+    """A source that cannot be opened or read."""
+
+
+@dataclass
+class Frame:
+    image: object               # numpy array, BGR or grey
+    index: int                  # 0, 1, ... in reading order
+    media_time_s: float         # files and folders: time in the recording; cameras: nan
+    capture_ns: int = None      # cameras: wall-clock time the frame was grabbed (time.time_ns)
+
+
+@contextlib.contextmanager
+def quiet_opencv():
+    """Silence OpenCV's own warnings (we raise our own, clearer errors)."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
+def open_source(spec, fps=30.0, width=0, height=0):
+    """A source from its description: 'camera:N' or 'N' or '/dev/videoN', a video file, or a folder."""
+    spec = str(spec).strip()
+    m = re.fullmatch(r'(?:camera:)?(\d+)', spec)
+    if m:
+        return CameraSource(int(m.group(1)), width, height, fps)
+    if spec.startswith('/dev/video'):
+        return CameraSource(spec, width, height, fps)
+    if spec.startswith('camera:'):
+        raise SourceError(f'camera source {spec!r}: expected camera:N with a device index N')
+    if os.path.isdir(spec):
+        return FolderSource(spec, fps)
+    if os.path.isfile(spec):
+        return VideoSource(spec, fps)
+    raise SourceError(f'source {spec!r}: no such file or folder (and not a camera: use camera:N or /dev/videoN)')
+
+
+class VideoSource:
+    kind = 'video'
+    live = False
+
+    def __init__(self, path, fps=30.0):
+        self.path = path
+        if os.path.getsize(path) == 0:
+            raise SourceError(f'video {path!r} is empty (0 bytes)')
+        with quiet_opencv():
+            self.cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
+            ok = self.cap.isOpened()
+            first = self.cap.read()[1] if ok else None
+        if first is None:
+            self.cap.release()
+            raise SourceError(f'video {path!r} cannot be read: not a video OpenCV/FFmpeg can decode, or corrupt')
+        rate = self.cap.get(cv2.CAP_PROP_FPS)
+        self.fps = rate if rate and rate > 0 and rate < 1000 else float(fps)
+        count = self.cap.get(cv2.CAP_PROP_FRAME_COUNT)
+        self.frame_count = int(count) if count and count > 0 else None
+        self._pending = first
+        self.index = 0
+        self.description = f'video {path} ({self.fps:g} fps' + (f', {self.frame_count} frames)' if self.frame_count
+                                                                 else ')')
+        self.warning = ''
+
+    def read(self):
+        if self._pending is not None:
+            image, self._pending = self._pending, None
+        else:
+            with quiet_opencv():
+                ok, image = self.cap.read()
+            if not ok or image is None:
+                if self.frame_count is not None and self.index < self.frame_count - 1:
+                    self.warning = (f'video {self.path!r} ended after {self.index} of {self.frame_count} frames '
+                                    '(truncated or corrupt)')
+                return None
+        frame = Frame(image, self.index, self.index / self.fps)
+        self.index += 1
+        return frame
+
+    def close(self):
+        self.cap.release()
+
+
+class FolderSource:
+    kind = 'folder'
+    live = False
+
+    def __init__(self, path, fps=30.0):
+        self.path = path
+        self.files = sorted(f for f in glob.glob(os.path.join(path, '*')) if f.lower().endswith(IMAGE_EXTENSIONS))
+        if not self.files:
+            raise SourceError(f'folder {path!r} has no images ({", ".join(IMAGE_EXTENSIONS)})')
+        if not fps > 0:
+            raise SourceError(f'folder {path!r}: frame rate must be positive, got {fps}')
+        self.fps = float(fps)
+        self.position = 0
+        self.skipped = []
+        with quiet_opencv():
+            first = cv2.imread(self.files[0], cv2.IMREAD_UNCHANGED)
+        if first is None:
+            raise SourceError(f'image {self.files[0]!r} cannot be read (corrupt or not an image)')
+        self.description = f'folder {path} ({len(self.files)} images at {self.fps:g} fps)'
+        self.warning = ''
+
+    def read(self):
+        """Next image; an unreadable one is skipped (listed in `skipped`), its time slot stays empty."""
+        while self.position < len(self.files):
+            i = self.position
+            self.position += 1
+            with quiet_opencv():
+                image = cv2.imread(self.files[i], cv2.IMREAD_UNCHANGED)
+            if image is None:
+                self.skipped.append(self.files[i])
+                self.warning = f'{len(self.skipped)} unreadable image(s) skipped, last {self.files[i]!r}'
+                continue
+            if image.ndim == 3 and image.shape[2] == 4:
+                image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+            return Frame(image, i, i / self.fps)
+        return None
+
+    def close(self):
+        pass
+
+
+class CameraSource:
+    kind = 'camera'
+    live = True
+
+    def __init__(self, device, width=0, height=0, fps=30.0, first_frame_timeout_s=5.0):
+        self.device = device
+        name = device if isinstance(device, str) else f'/dev/video{device}'
+        with quiet_opencv():
+            self.cap = cv2.VideoCapture(device, cv2.CAP_V4L2)
+            ok = self.cap.isOpened()
+            if ok:
+                if width and height:
+                    self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
+                    self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
+                if fps:
+                    self.cap.set(cv2.CAP_PROP_FPS, fps)
+        if not ok:
+            self.cap.release()
+            raise SourceError(f'camera {name} cannot be opened: no such device, no permission, or in use')
+        deadline = time.monotonic() + first_frame_timeout_s
+        first = None
+        while first is None and time.monotonic() < deadline:
+            with quiet_opencv():
+                ok, first = self.cap.read()
+            if not ok:
+                first = None
+                time.sleep(0.05)
+        if first is None:
+            self.cap.release()
+            raise SourceError(f'camera {name} opened but gave no frame within {first_frame_timeout_s:g} s')
+        self._pending = (first, time.time_ns())
+        self.index = 0
+        h, w = first.shape[:2]
+        self.description = f'camera {name} ({w}x{h} at {self.cap.get(cv2.CAP_PROP_FPS):g} fps requested {fps:g})'
+        self.warning = ''
+
+    def read(self):
+        """Next frame, stamped with the wall-clock time it was grabbed; SourceError if the camera fails."""
+        if self._pending is not None:
+            (image, stamp), self._pending = self._pending, None
+        else:
+            with quiet_opencv():
+                ok, image = self.cap.read()
+            stamp = time.time_ns()
+            if not ok or image is None:
+                raise SourceError(f'camera {self.device} stopped delivering frames after {self.index}')
+        frame = Frame(image, self.index, float('nan'), stamp)
+        self.index += 1
+        return frame
+
+    def close(self):
+        self.cap.release()
