@@ -14,11 +14,15 @@ setup(
     zip_safe=True,
     maintainer='fish robot control maintainers',
     maintainer_email='fish-robot@example.org',
-    description="Overhead-camera tracker publishing the robot's Odometry. No nodes yet.",
+    description="Overhead-camera tracker: ArUco marker detection refined by pattern alignment, pixel->tank "
+                "calibration, a constant-velocity Kalman filter, tracker_node publishing the robot's Odometry, "
+                "and a synthetic overhead camera for tests and benchmarks.",
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'tracker_node = fish_tracker.tracker_node:main',
+            'calibrate_camera = fish_tracker.calibrate_camera:main',
+            'render_camera = fish_tracker.render_camera:main',
         ],
     },
 )

@@ -117,7 +117,8 @@ def load(path):
         with open(path) as f:
             d = yaml.safe_load(f)
     except (OSError, yaml.YAMLError) as e:
-        raise CalibrationError(f'calibration file {path!r} is not valid YAML: {e}') from e
+        reason = ' '.join(str(e).split())
+        raise CalibrationError(f'calibration file {path!r} is not valid YAML: {reason}') from e
     if not isinstance(d, dict) or d.get('format') != FORMAT:
         raise CalibrationError(f'calibration file {path!r} is not a {FORMAT} file')
     try:

@@ -1,0 +1,183 @@
+"""render_camera: the synthetic overhead camera along a plant trajectory, to files or live on a topic.
+
+    render_camera --out run/ --seconds 20 --seed 0              # run/video.avi + ground truth
+    render_camera --out run/ --seconds 5 --format images        # run/frames/000000.png ...
+    render_camera --topic --seconds 0 --seed 3                  # live: image_raw + fish/ground_truth
+
+Writes into --out: the frames (video.avi, FFV1 lossless by default, or MJPG like a USB camera;
+or frames/*.png), ground_truth.csv (the plant's true pose at each frame's capture time, frame k at
+t = k / fps, and what hid the marker), camera_info.yaml (the camera's intrinsics, as
+camera_calibration would write them), calibration_frame.png (the empty tank, for
+calibrate_camera) and scene.yaml (every setting of the rendering).
+
+With --topic it publishes sensor_msgs/Image (bgr8, frame_id camera) on image_raw and the true
+pose on fish/ground_truth (nav_msgs/Odometry), paced at --rate times real time; stamps are the
+capture times (the node clock at the start + t).
+"""
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+import time
+
+import cv2
+import yaml
+from tqdm import tqdm
+
+from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples, truth_row, write_truth
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog='render_camera', description=__doc__.split('\n\n')[0])
+    p.add_argument('--out', help='output folder (required unless --topic)')
+    p.add_argument('--seconds', type=float, default=20.0, help='length of the run (s); 0 with --topic: forever')
+    p.add_argument('--seed', type=int, default=0, help='seed of the trajectory, the noise and the events')
+    p.add_argument('--fps', type=float, default=30.0, help='frame rate (Hz)')
+    p.add_argument('--format', choices=('video', 'images'), default='video')
+    p.add_argument('--codec', choices=('FFV1', 'MJPG'), default='FFV1', help='video codec: FFV1 lossless, MJPG lossy')
+    p.add_argument('--start', help='start pose x,y,yaw (m, m, rad); default: seeded random near the centre')
+    p.add_argument('--clean', action='store_true', help='an ideal camera: no blur, noise, lighting or occlusions')
+    p.add_argument('--no-occlusions', action='store_true', help='no hand or shadow passes')
+    p.add_argument('--topic', action='store_true', help='publish live on image_raw instead of writing files')
+    p.add_argument('--rate', type=float, default=1.0, help='--topic: pace at this multiple of real time')
+    a = p.parse_args(argv)
+    if not a.topic and not a.out:
+        p.error('--out is required (or --topic)')
+    if not (a.fps > 0 and math.isfinite(a.fps)):
+        p.error('--fps must be positive')
+    if a.seconds < 0 or (a.seconds == 0 and not a.topic):
+        p.error('--seconds must be positive (0 only with --topic)')
+    if a.start:
+        try:
+            a.start = tuple(float(v) for v in a.start.split(','))
+            assert len(a.start) == 3 and all(math.isfinite(v) for v in a.start)
+        except (ValueError, AssertionError):
+            p.error(f'--start must be x,y,yaw, got {a.start!r}')
+    return a
+
+
+def make_camera(args):
+    effects = EffectsConfig()
+    if args.clean:
+        effects = effects.clean()
+    elif args.no_occlusions:
+        effects = effects.without_occlusions()
+    return SyntheticCamera(SceneConfig(), effects, seed=args.seed)
+
+
+def write_side_files(out, cam, args):
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, 'camera_info.yaml'), 'w') as f:
+        yaml.safe_dump(cam.intrinsics.to_camera_info(), f, sort_keys=False, default_flow_style=None)
+    scene = {'scene': _plain(dataclasses.asdict(cam.scene)), 'effects': _plain(dataclasses.asdict(cam.effects)),
+             'seed': args.seed, 'fps': args.fps, 'seconds': args.seconds, 'start': args.start,
+             'camera_centre_m': [float(v) for v in cam.camera.centre],
+             'events': [dataclasses.asdict(e) for e in cam.events_between(0.0, max(args.seconds, 0.0))]}
+    with open(os.path.join(out, 'scene.yaml'), 'w') as f:
+        yaml.safe_dump(_plain(scene), f, sort_keys=False, default_flow_style=None)
+    image, _ = cam.render(0.0, None)
+    cv2.imwrite(os.path.join(out, 'calibration_frame.png'), image)
+
+
+def render_files(args):
+    cam = make_camera(args)
+    out = args.out
+    write_side_files(out, cam, args)
+    n = int(math.floor(args.seconds * args.fps + 1e-9)) + 1
+    w, h = cam.scene.width, cam.scene.height
+    writer = None
+    if args.format == 'video':
+        path = os.path.join(out, 'video.avi')
+        writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*args.codec), args.fps, (w, h))
+        if not writer.isOpened():
+            print(f'[fatal] cannot write {path} with codec {args.codec}', file=sys.stderr)
+            return 1
+    else:
+        os.makedirs(os.path.join(out, 'frames'), exist_ok=True)
+    rows = []
+    samples = plant_samples(args.fps, args.seed, args.start)
+    for k in tqdm(range(n), desc='rendering', unit='frame', disable=not sys.stderr.isatty()):
+        t, pose, twist = next(samples)
+        image, info = cam.render(t, pose, twist)
+        if writer is not None:
+            writer.write(image)
+        else:
+            cv2.imwrite(os.path.join(out, 'frames', f'{k:06d}.png'), image)
+        rows.append(truth_row(k, t, pose, twist, info))
+    if writer is not None:
+        writer.release()
+    write_truth(os.path.join(out, 'ground_truth.csv'), rows)
+    print(f'wrote {n} frames ({args.seconds:g} s at {args.fps:g} Hz) and ground_truth.csv to {out}')
+    return 0
+
+
+def publish_live(args):
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    from fish_core.msg_conv import make_odometry
+
+    from .image_conv import array_to_image
+
+    cam = make_camera(args)
+    if args.out:
+        write_side_files(args.out, cam, args)
+    rclpy.init()
+    node = rclpy.create_node('render_camera')
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    image_pub = node.create_publisher(Image, 'image_raw', reliable)
+    truth_pub = node.create_publisher(Odometry, 'fish/ground_truth', reliable)
+    rows, frames = [], 0
+    origin_ns = node.get_clock().now().nanoseconds
+    wall0 = time.monotonic()
+    try:
+        for k, (t, pose, twist) in enumerate(plant_samples(args.fps, args.seed, args.start)):
+            if args.seconds and t > args.seconds + 1e-9:
+                break
+            image, info = cam.render(t, pose, twist)
+            delay = wall0 + t / args.rate - time.monotonic() if args.rate > 0 else 0.0
+            if delay > 0:
+                time.sleep(delay)
+            stamp = origin_ns + int(round(t * 1e9))
+            image_pub.publish(array_to_image(image, stamp, 'camera'))
+            truth_pub.publish(make_odometry(stamp, pose, twist))
+            rows.append(truth_row(k, t, pose, twist, info))
+            frames += 1
+            rclpy.spin_once(node, timeout_sec=0.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if args.out:
+            write_truth(os.path.join(args.out, 'ground_truth.csv'), rows)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f'published {frames} frames on image_raw', file=sys.stderr)
+    return 0
+
+
+def _plain(v):
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if hasattr(v, 'item'):
+        return v.item()
+    return v
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        return publish_live(args) if args.topic else render_files(args)
+    except OSError as e:
+        print(f'[fatal] {e}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
