@@ -17,6 +17,10 @@ from dataclasses import dataclass
 
 import cv2
 
+# FFmpeg's own decoder messages ("slice count 0 is invalid", ...) would reach stderr past OpenCV's
+# logging; our SourceError and warnings say what happened (set the variable to see them again)
+os.environ.setdefault('OPENCV_FFMPEG_LOGLEVEL', '-8')
+
 IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.pgm', '.ppm')
 
 

@@ -146,8 +146,10 @@ class SyntheticCamera:
 
     SUPERSAMPLE = 4
 
-    def __init__(self, scene=None, effects=None, seed=0):
+    def __init__(self, scene=None, effects=None, seed=0, events=None):
+        """events: a fixed list of Event (occlusions, light dips) instead of the seeded schedule."""
         self.scene = scene or SceneConfig()
+        self.fixed_events = None if events is None else list(events)
         self.effects = effects or EffectsConfig()
         self.seed = int(seed)
         self.camera = self.scene.camera()
@@ -176,14 +178,12 @@ class SyntheticCamera:
     # --- public ------------------------------------------------------------------------------
     def render(self, t_s, pose, twist=(0.0, 0.0, 0.0)):
         """The frame captured at t_s (the middle of the exposure), BGR uint8, and its FrameInfo."""
-        e = self.effects
         info = FrameInfo(t_s=float(t_s))
         albedo = self.albedo.copy()
         if pose is not None:
             pose = np.asarray(pose, dtype=float)
             self._draw_robot(albedo, pose, np.asarray(twist, dtype=float))
             info.marker_px = self.marker_pixels(pose)
-        light = self._lighting(t_s)
         info.light_gain = self._gain(t_s)
         events = self.events_at(t_s)
         hand = np.zeros(albedo.shape[:2], np.float32)
@@ -197,21 +197,66 @@ class SyntheticCamera:
         if hand.any():
             skin = np.array([0.50, 0.62, 0.82], np.float32) * (0.9 + 0.1 * self._vn[..., None])
             albedo += hand[..., None] * (skin - albedo)
-        if shade.any():
+        image = self._expose(albedo, t_s, shade if shade.any() else None)
+        if pose is not None:
+            info.hand_cover, info.hand_cover_max = self._coverage(hand, info.marker_px)
+            info.shadow = self._coverage(shade, info.marker_px)[0] * self.effects.shadow_depth
+        return image, info
+
+    def render_checkerboard(self, t_s, rotation, origin, cols=9, rows=6, square_m=0.03):
+        """A frame of a flat checkerboard held in view (for an intrinsic calibration), no robot.
+
+        The board's inner corners are cols x rows, squares square_m; board point (bx, by, 0) is at
+        tank point rotation @ (bx, by, 0) + origin. Returns (image, (rows*cols, 3) true corners).
+        """
+        s = self.SUPERSAMPLE
+        h, w = self.scene.height, self.scene.width
+        albedo = self.albedo.copy()
+        r, o = np.asarray(rotation, float), np.asarray(origin, float)
+        n = r[:, 2]
+        margin = square_m
+        bx0, by0 = -square_m - margin, -square_m - margin
+        bx1, by1 = cols * square_m + margin, rows * square_m + margin
+        corners3 = o + np.array([[bx, by, 0.0] for bx in (bx0, bx1) for by in (by0, by1)]) @ r.T
+        px = self.camera.project(corners3)
+        u0, v0 = np.clip(np.floor(px.min(axis=0)).astype(int) - 1, 0, (w, h))
+        u1, v1 = np.clip(np.ceil(px.max(axis=0)).astype(int) + 2, 0, (w, h))
+        su = u0 - 0.5 + (np.arange((u1 - u0) * s) + 0.5) / s
+        sv = v0 - 0.5 + (np.arange((v1 - v0) * s) + 0.5) / s
+        uu, vv = np.meshgrid(su, sv)
+        d = self.camera.rays(self.intrinsics.normalized(np.column_stack([uu.ravel(), vv.ravel()])))
+        c = self.camera.centre
+        lam = ((o - c) @ n) / (d @ n)
+        local = (c + lam[:, None] * d - o) @ r
+        bx, by = local[:, 0], local[:, 1]
+        on = (lam > 0) & (bx >= bx0) & (bx <= bx1) & (by >= by0) & (by <= by1)
+        ix, iy = np.floor(bx / square_m).astype(int), np.floor(by / square_m).astype(int)
+        black = on & (ix >= -1) & (ix <= cols - 1) & (iy >= -1) & (iy <= rows - 1) & ((ix + iy) % 2 == 0)
+        roi = cv2.resize(albedo[v0:v1, u0:u1], ((u1 - u0) * s, (v1 - v0) * s), interpolation=cv2.INTER_NEAREST)
+        flat = roi.reshape(-1, 3)
+        flat[on] = 0.88
+        flat[black] = 0.06
+        albedo[v0:v1, u0:u1] = cv2.resize(roi, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)
+        grid = np.array([[(i + 1) * square_m, (j + 1) * square_m, 0.0] for j in range(rows) for i in range(cols)])
+        grid[:, :2] -= square_m
+        return self._expose(albedo, t_s, None), o + grid @ r.T
+
+    def _expose(self, albedo, t_s, shade):
+        """Light, lens blur and sensor noise: albedo (H, W, 3) -> 8-bit BGR frame."""
+        e = self.effects
+        light = self._lighting(t_s)
+        if shade is not None:
             light = light * (1.0 - e.shadow_depth * shade)
         img = albedo * (light * e.white_dn)[..., None]
         if e.glare_dn > 0:
-            img += (e.glare_dn * info.light_gain * self._glare)[..., None]
+            img += (e.glare_dn * self._gain(t_s) * self._glare)[..., None]
         if e.psf_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), e.psf_sigma_px)
         if e.read_noise_dn > 0 or e.shot_noise_dn > 0:
             rng = np.random.default_rng([self.seed, 7, int(round(t_s * 1e6)) & 0x7FFFFFFFFFFF])
             sigma = np.sqrt(e.read_noise_dn ** 2 + e.shot_noise_dn * np.clip(img, 0.0, None))
             img += sigma * _unit_noise(rng, img.shape)
-        if pose is not None:
-            info.hand_cover, info.hand_cover_max = self._coverage(hand, info.marker_px)
-            info.shadow = self._coverage(shade, info.marker_px)[0] * e.shadow_depth
-        return np.clip(img + 0.5, 0, 255).astype(np.uint8), info
+        return np.clip(img + 0.5, 0, 255).astype(np.uint8)
 
     def marker_pixels(self, pose):
         """(4, 2) distorted pixel positions of the robot marker's corners at pose (OpenCV order)."""
@@ -239,6 +284,8 @@ class SyntheticCamera:
 
     # --- schedule ------------------------------------------------------------------------------
     def _events(self, block):
+        if self.fixed_events is not None:
+            return [ev for ev in self.fixed_events if block * BLOCK_S <= ev.t0 < (block + 1) * BLOCK_S]
         if block < 0:
             return []
         if block not in self._blocks:

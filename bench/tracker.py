@@ -1,0 +1,314 @@
+#!/usr/bin/env python3
+"""Tracker benchmark on the synthetic overhead camera (issue 5): accuracy, frame rate, re-acquisition.
+
+    .venv/bin/python bench/tracker.py --json bench/results/tracker.json
+
+What it does (bench/README.md, "## tracker"):
+
+1. Lens: renders 15 views of a 9 x 6 checkerboard held under the camera and calibrates the
+   intrinsics from them (cv2.findChessboardCornersSB, cv2.calibrateCamera with k3 fixed, as ROS
+   camera_calibration does by default). The tracker never sees the renderer's true lens.
+2. Per seed: renders the empty tank, calibrates pixel -> tank from the four corner markers with
+   those intrinsics and a marker-plane height measured 1 mm wrong (a ruler's accuracy); then
+   drives the reference plant with random on-times for --seconds, renders every frame at 30 Hz
+   (perspective, distortion, motion and lens blur, noise, lighting changes, hand and shadow
+   occlusions) and tracks it (fish_tracker.tracking.Tracker, the core of tracker_node).
+3. Accuracy against the plant's true pose at each frame's capture time, over every published
+   frame: position, heading, body velocity, yaw rate. Re-acquisition: for every time a hand hid
+   the marker completely, the frames from the first frame it is fully visible again to the first
+   published pose (0 = that very frame). Also: the same frames through MJPEG (q 90, a USB
+   camera's compression), and with ideal knowledge (true lens and plane height).
+4. Frame rate on one core (process pinned to one CPU, cv2.setNumThreads(1)): tracker time per
+   frame on a stored 300-frame stretch that includes a hand occlusion, median of 5 passes.
+"""
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+for _pkg in ('fish_core', 'fish_fdm_sim', 'fish_tracker'):
+    sys.path.insert(0, os.path.join(ROOT, 'src', _pkg))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from fish_tracker import calibration  # noqa: E402
+from fish_tracker.camera_model import Intrinsics  # noqa: E402
+from fish_tracker.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples  # noqa: E402
+from fish_tracker.tracking import Tracker, TrackerConfig, angle_error  # noqa: E402
+
+TARGETS = {'position_rmse_mm': 1.0, 'heading_rmse_deg': 1.0, 'fps': 60.0, 'reacquire_frames': 3}
+FPS = 30.0
+PLANE_HEIGHT_ERROR_M = 0.001
+JPEG_QUALITY = 90
+VISIBLE = 0.02          # hand opacity below this everywhere on the marker: fully visible
+HIDDEN = 0.98           # mean hand opacity above this over the marker: fully hidden
+
+
+def calibrate_lens(seed, views=15, cols=9, rows=6, square=0.03):
+    """Intrinsics from rendered checkerboard views, as a lab would get them."""
+    cam = SyntheticCamera(SceneConfig(), EffectsConfig().without_occlusions(), seed=seed)
+    rng = np.random.default_rng([seed, 21])
+    objp = np.array([[i * square, j * square, 0.0] for j in range(rows) for i in range(cols)], np.float32)
+    obj, img = [], []
+    w, h = cam.scene.width, cam.scene.height
+    for v in range(views):
+        for _ in range(50):
+            dist = rng.uniform(0.40, 0.65)
+            target = cam.camera.centre + np.array([rng.uniform(-0.35, 0.35) * dist, rng.uniform(-0.25, 0.25) * dist,
+                                                   -dist])
+            axis, tilt, spin = rng.uniform(-math.pi, math.pi), rng.uniform(0, math.radians(35)), rng.uniform(-3.2, 3.2)
+            rot = cv2.Rodrigues(tilt * np.array([math.cos(axis), math.sin(axis), 0.0]))[0] @ \
+                cv2.Rodrigues(np.array([0.0, 0.0, spin]))[0]
+            origin = target - rot @ np.array([(cols - 1) * square / 2, (rows - 1) * square / 2, 0.0])
+            outline = origin + np.array([[x, y, 0.0] for x in (-2 * square, (cols + 1) * square)
+                                         for y in (-2 * square, (rows + 1) * square)]) @ rot.T
+            px = cam.camera.project(outline)
+            if np.all(px > 5) and np.all(px[:, 0] < w - 5) and np.all(px[:, 1] < h - 5):
+                break
+        frame, _ = cam.render_checkerboard(100.0 + v, rot, origin, cols, rows, square)
+        ok, corners = cv2.findChessboardCornersSB(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), (cols, rows),
+                                                  flags=cv2.CALIB_CB_ACCURACY)
+        if ok:
+            obj.append(objp)
+            img.append(corners.astype(np.float32))
+    rms, k, d, _, _ = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=cv2.CALIB_FIX_K3)
+    truth = cam.intrinsics
+    info = {'views_used': len(obj), 'views_rendered': views, 'rms_px': float(rms),
+            'focal_px': [float(k[0, 0]), float(k[1, 1])], 'principal_point_px': [float(k[0, 2]), float(k[1, 2])],
+            'distortion': [float(v) for v in d.ravel()[:5]],
+            'true_focal_px': float(truth.camera_matrix[0, 0]),
+            'true_principal_point_px': [float(truth.camera_matrix[0, 2]), float(truth.camera_matrix[1, 2])],
+            'true_distortion': [float(v) for v in truth.dist_coeffs]}
+    return Intrinsics(w, h, k, d.ravel()), info
+
+
+class Run:
+    """One tracker over one stream of frames, with its errors against the truth."""
+
+    def __init__(self, name, cal):
+        self.name = name
+        self.tracker = Tracker(cal, TrackerConfig())
+        self.rows = []          # per frame: published, errors..., visible/hidden flags
+        self.times = []
+
+    def step(self, image, stamp_ns, pose, twist, info):
+        t0 = time.perf_counter()
+        r = self.tracker.process(image, stamp_ns)
+        self.times.append(time.perf_counter() - t0)
+        row = {'publish': r.publish, 'visible': info.hand_cover_max < VISIBLE, 'hidden': info.hand_cover > HIDDEN,
+               'event': r.event, 'search': r.search}
+        if r.publish:
+            row['pos'] = float(np.hypot(*(r.pose[:2] - pose[:2])))
+            row['yaw'] = float(angle_error(r.pose[2], pose[2]))
+            row['vel'] = float(np.hypot(*(r.twist[:2] - twist[:2])))
+            row['rate'] = float(r.twist[2] - twist[2])
+            row['meas_pos'] = float(np.hypot(*(r.measurement[:2] - pose[:2])))
+            row['meas_yaw'] = float(angle_error(r.measurement[2], pose[2]))
+            row['pos_std'] = float(np.hypot(*r.pose_std[:2]))
+        self.rows.append(row)
+
+
+def rms(values):
+    return float(math.sqrt(statistics.fmean(v * v for v in values))) if values else float('nan')
+
+
+def summarise(rows):
+    pub = [r for r in rows if r['publish']]
+    # velocity excluding the first 10 frames of each track (velocity unknown when a track starts)
+    since, settled = 10 ** 9, []
+    for r in rows:
+        since = 0 if r['event'] in ('acquired', 'reacquired', 'restarted') else since + 1
+        if r['publish'] and since >= 10:
+            settled.append(r['vel'])
+    reacq, k = [], 0
+    while k < len(rows):
+        if rows[k]['hidden']:
+            j = k
+            while j < len(rows) and not rows[j]['visible']:
+                j += 1
+            m = next((m for m in range(j, len(rows)) if rows[m]['publish']), None)
+            if j < len(rows):
+                reacq.append(m - j if m is not None else None)
+            k = j
+        k += 1
+    visible = [r for r in rows if r['visible']]
+    return {
+        'frames': len(rows), 'published': len(pub),
+        'visible_frames': len(visible), 'visible_published': sum(r['publish'] for r in visible),
+        'hidden_frames': sum(r['hidden'] for r in rows),
+        'published_while_hidden': sum(r['publish'] and r['hidden'] for r in rows),
+        'position_rmse_mm': rms([r['pos'] for r in pub]) * 1000,
+        'position_max_mm': max((r['pos'] for r in pub), default=float('nan')) * 1000,
+        'heading_rmse_deg': math.degrees(rms([r['yaw'] for r in pub])),
+        'heading_max_deg': math.degrees(max((abs(r['yaw']) for r in pub), default=float('nan'))),
+        'velocity_rmse_mm_s': rms([r['vel'] for r in pub]) * 1000,
+        'velocity_rmse_settled_mm_s': rms(settled) * 1000,
+        'yaw_rate_rmse_deg_s': math.degrees(rms([r['rate'] for r in pub])),
+        'measurement_position_rmse_mm': rms([r['meas_pos'] for r in pub]) * 1000,
+        'measurement_heading_rmse_deg': math.degrees(rms([r['meas_yaw'] for r in pub])),
+        'reported_position_std_mm_median': statistics.median(r['pos_std'] for r in pub) * 1000 if pub else None,
+        'occlusions': len(reacq), 'reacquire_frames_each': reacq,
+        'reacquire_frames_max': max((v for v in reacq if v is not None), default=None),
+        'never_reacquired': sum(v is None for v in reacq),
+    }
+
+
+def time_tracker(cal, frames, stamps, passes=5):
+    """Frames per second of Tracker.process on stored frames: median over passes (one core)."""
+    rates, per_frame = [], []
+    for _ in range(passes):
+        tr = Tracker(cal, TrackerConfig())
+        ts = []
+        for img, st in zip(frames, stamps):
+            t0 = time.perf_counter()
+            tr.process(img, st)
+            ts.append(time.perf_counter() - t0)
+        rates.append(len(ts) / sum(ts))
+        per_frame += ts
+    return {'fps_median_of_passes': statistics.median(rates), 'passes': passes, 'frames_per_pass': len(frames),
+            'frame_ms_median': statistics.median(per_frame) * 1e3,
+            'frame_ms_p99': float(np.percentile(per_frame, 99)) * 1e3, 'frame_ms_max': max(per_frame) * 1e3}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--json', help='write the results here')
+    p.add_argument('--seconds', type=float, default=60.0, help='length of each synthetic run (s)')
+    p.add_argument('--seeds', default='1,2', help='comma-separated seeds of the runs')
+    a = p.parse_args(argv)
+    seeds = [int(s) for s in a.seeds.split(',')]
+    cv2.setNumThreads(1)
+    cpu = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpu})
+    t_start = time.time()
+    print('calibrating the lens from rendered checkerboard views ...', file=sys.stderr)
+    lens, lens_info = calibrate_lens(seeds[0])
+    runs = {'synthetic': [], 'mjpeg_q90': [], 'ideal_knowledge': []}
+    timing_frames, timing_stamps, timing_cal, cal_info = None, None, None, []
+    n = int(math.floor(a.seconds * FPS + 1e-9)) + 1
+    for seed in seeds:
+        cam = SyntheticCamera(SceneConfig(), EffectsConfig(), seed=seed)
+        empty, _ = cam.render(0.0, None)
+        true_h = cam.scene.robot_top_m
+        cal = calibration.from_aruco(empty, true_h + PLANE_HEIGHT_ERROR_M, lens)
+        ideal = calibration.from_aruco(empty, true_h, cam.intrinsics)
+        cal_info.append({'seed': seed, 'reprojection_rms_px': cal.reprojection_rms_px,
+                         'markers_found': cal.notes.get('markers_found'),
+                         'plane_error_rmse_mm': _plane_error(cam, cal) * 1000,
+                         'ideal_plane_error_rmse_mm': _plane_error(cam, ideal) * 1000})
+        hand = [e for e in cam.events_between(0.0, a.seconds) if e.kind == 'hand']
+        first = max(0, int(hand[0].t0 * FPS) - 150) if hand else 0
+        window = (first, first + 300)
+        main_run, jpeg_run, ideal_run = Run('synthetic', cal), Run('mjpeg_q90', cal), Run('ideal', ideal)
+        stored = []
+        samples = plant_samples(FPS, seed)
+        for k in tqdm(range(n), desc=f'seed {seed}', unit='frame', file=sys.stderr, mininterval=2.0):
+            t, pose, twist = next(samples)
+            image, info = cam.render(t, pose, twist)
+            stamp = int(round(t * 1e9))
+            main_run.step(image, stamp, pose, twist, info)
+            ideal_run.step(image, stamp, pose, twist, info)
+            ok, jpg = cv2.imencode('.jpg', image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            jpeg_run.step(cv2.imdecode(jpg, cv2.IMREAD_COLOR), stamp, pose, twist, info)
+            if timing_frames is None and window[0] <= k < window[1]:
+                stored.append((image, stamp))
+        if timing_frames is None:
+            timing_frames, timing_stamps, timing_cal = [f for f, _ in stored], [s for _, s in stored], cal
+        runs['synthetic'].append(main_run)
+        runs['mjpeg_q90'].append(jpeg_run)
+        runs['ideal_knowledge'].append(ideal_run)
+    print('timing on one core ...', file=sys.stderr)
+    timing = time_tracker(timing_cal, timing_frames, timing_stamps)
+    inline = [t for r in runs['synthetic'] for t in r.times]
+    timing['inline_frame_ms_median_all_frames'] = statistics.median(inline) * 1e3
+    timing['inline_fps_all_frames'] = len(inline) / sum(inline)
+    empty_frames = timing_frames[:100]
+    det = Tracker(timing_cal, TrackerConfig()).detector
+    full = []
+    for img in empty_frames:
+        t0 = time.perf_counter()
+        det.detect(img, expected_side_px=14.0)
+        full.append(time.perf_counter() - t0)
+    timing['whole_frame_search_ms_median'] = statistics.median(full) * 1e3
+
+    summary = {name: summarise([row for r in rs for row in r.rows]) for name, rs in runs.items()}
+    per_seed = {name: [dict(seed=s, **summarise(r.rows)) for s, r in zip(seeds, rs)] for name, rs in runs.items()}
+    main_s = summary['synthetic']
+    result = {
+        'position_rmse_mm': main_s['position_rmse_mm'],
+        'heading_rmse_deg': main_s['heading_rmse_deg'],
+        'velocity_rmse_mm_s': main_s['velocity_rmse_mm_s'],
+        'fps': timing['fps_median_of_passes'],
+        'reacquire_frames': main_s['reacquire_frames_max'],
+        'targets': TARGETS,
+        'meets_targets': {
+            'position_rmse_mm': main_s['position_rmse_mm'] <= TARGETS['position_rmse_mm'],
+            'heading_rmse_deg': main_s['heading_rmse_deg'] <= TARGETS['heading_rmse_deg'],
+            'fps': timing['fps_median_of_passes'] >= TARGETS['fps'],
+            'reacquire_frames': (main_s['reacquire_frames_max'] is not None and main_s['never_reacquired'] == 0
+                                 and main_s['reacquire_frames_max'] <= TARGETS['reacquire_frames'])},
+        'definitions': {
+            'position_rmse_mm': 'RMS over every published frame of |filtered position - true position|',
+            'heading_rmse_deg': 'RMS of the wrapped heading error over every published frame',
+            'velocity_rmse_mm_s': 'RMS of |filtered body velocity (v_x, v_y) - true|, every published frame, '
+                                  'including the first frames of each (re)started track',
+            'fps': 'frames / tracker time (Tracker.process) on one pinned core, 640x480, a 300-frame stretch with a '
+                   'hand occlusion, median of 5 passes',
+            'reacquire_frames': 'worst case over all full hand occlusions: frames from the first frame the marker '
+                                'is fully visible again to the first published pose (0 = that frame)'},
+        'summary': summary,
+        'per_seed': per_seed,
+        'timing': timing,
+        'lens_calibration': lens_info,
+        'tank_calibration': cal_info,
+        'setup': {'seeds': seeds, 'seconds_per_seed': a.seconds, 'fps_camera': FPS,
+                  'plane_height_error_m': PLANE_HEIGHT_ERROR_M, 'jpeg_quality': JPEG_QUALITY,
+                  'image_size': [640, 480], 'marker_size_m': SceneConfig().marker_size_m,
+                  'visible_below': VISIBLE, 'hidden_above': HIDDEN},
+        'machine': {'python': platform.python_version(), 'opencv': cv2.__version__, 'numpy': np.__version__,
+                    'cpu': platform.processor() or platform.machine(), 'pinned_cpu': cpu,
+                    'cv2_threads': cv2.getNumThreads()},
+        'wall_s': time.time() - t_start,
+        'command': 'bench/tracker.py ' + ' '.join(argv if argv is not None else sys.argv[1:]),
+    }
+    text = json.dumps(result, indent=2, default=_json_default)
+    if a.json:
+        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
+        with open(a.json, 'w') as f:
+            f.write(text + '\n')
+    s = main_s
+    print(f"position RMSE {s['position_rmse_mm']:.3f} mm (target <= 1), heading RMSE {s['heading_rmse_deg']:.3f} deg "
+          f"(<= 1), velocity RMSE {s['velocity_rmse_mm_s']:.2f} mm/s, {timing['fps_median_of_passes']:.0f} fps on one "
+          f"core (>= 60), re-acquired within {s['reacquire_frames_max']} frames (<= 3) over {s['occlusions']} "
+          f"occlusions; {s['published']}/{s['frames']} frames published; {result['wall_s']:.0f} s")
+    return 0
+
+
+def _plane_error(cam, cal):
+    """RMS error (m) of the calibration over a grid on the true marker plane."""
+    g = np.stack(np.meshgrid(np.linspace(0.03, 0.57, 12), np.linspace(0.03, 0.57, 12)), -1).reshape(-1, 2)
+    px = cam.camera.project(np.column_stack([g, np.full(len(g), cam.scene.robot_top_m)]))
+    return float(np.sqrt(np.mean(np.sum((cal.pixels_to_tank(px) - g) ** 2, axis=1))))
+
+
+def _json_default(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.bool_):
+        return bool(v)
+    raise TypeError(type(v))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
