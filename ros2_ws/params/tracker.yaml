@@ -14,10 +14,10 @@ tracker_node:
     exit_at_end: true
     camera_latency: 0.0            # s, cameras: exposure-to-grab delay
     lost_timeout: 0.3              # s without a detection -> lost (WARN on /diagnostics)
-    position_noise: 0.0001         # m, per-frame measurement noise
+    position_noise: 0.00005        # m, per-frame measurement noise
     heading_noise: 0.003           # rad
-    acceleration_noise: 0.01       # m^2/s^3, filter process noise
-    yaw_acceleration_noise: 0.5    # rad^2/s^3
+    acceleration_noise: 0.0001     # m^2/s^3, filter process noise
+    yaw_acceleration_noise: 0.2    # rad^2/s^3
     min_correlation: 0.8
     template_blur: 0.7             # px
     diagnostics_period: 1.0        # s

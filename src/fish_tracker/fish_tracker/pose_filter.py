@@ -19,15 +19,16 @@ from fish_core.frames import wrap_angle
 
 @dataclass(frozen=True)
 class FilterConfig:
-    # defaults chosen on the synthetic camera, seed 7 (the benchmark reports other seeds): there the
-    # per-frame noise is ~0.03 mm and ~0.1 deg; the measurement noise is set above it for real cameras
-    position_std_m: float = 0.0001        # measurement noise of one frame's marker position
+    # defaults chosen on the synthetic camera, seed 7 (the benchmark reports other seeds), for a low
+    # velocity error with a reported covariance that is not optimistic: the per-frame noise there is
+    # ~0.02-0.03 mm and ~0.1 deg; position_std_m sits above it, the gate leaves room for noisier cameras
+    position_std_m: float = 0.00005       # measurement noise of one frame's marker position
     yaw_std_rad: float = 0.003            # measurement noise of one frame's heading
-    accel_psd: float = 0.01               # q of x and y, m^2/s^3 (white-noise acceleration)
-    yaw_accel_psd: float = 0.5            # q of yaw, rad^2/s^3
+    accel_psd: float = 1e-4               # q of x and y, m^2/s^3 (white-noise acceleration)
+    yaw_accel_psd: float = 0.2            # q of yaw, rad^2/s^3
     initial_speed_std_m_s: float = 0.05   # velocity uncertainty when a track starts
     initial_yaw_rate_std_rad_s: float = 1.0
-    gate_chi2: float = 16.27              # Mahalanobis gate, chi^2 with 3 dof at 99.9 %
+    gate_chi2: float = 30.0               # Mahalanobis gate on (x, y, yaw) (chi^2, 3 dof: 99.9 % is 16.3)
 
 
 class PoseFilter:

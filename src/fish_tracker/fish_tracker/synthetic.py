@@ -154,6 +154,7 @@ class SyntheticCamera:
         self.seed = int(seed)
         self.camera = self.scene.camera()
         self.intrinsics = self.camera.intrinsics
+        self._check_view()
         static = _static_scene(self.scene)
         self.albedo = static['albedo']              # (H, W, 3) float32, distorted image
         # (H, W, 2) tank x, y where each pixel's ray meets the robot plane, float32 relative to the tank centre
@@ -173,7 +174,6 @@ class SyntheticCamera:
         self._glare = np.exp(-((u - gu) ** 2 + (v - gv) ** 2) / (2.0 * self.effects.glare_sigma_px ** 2))
         self._glare = self._glare.astype(np.float32)
         self._blocks = {}
-        self._check_view()
 
     # --- public ------------------------------------------------------------------------------
     def render(self, t_s, pose, twist=(0.0, 0.0, 0.0)):
@@ -184,7 +184,7 @@ class SyntheticCamera:
             pose = np.asarray(pose, dtype=float)
             self._draw_robot(albedo, pose, np.asarray(twist, dtype=float))
             info.marker_px = self.marker_pixels(pose)
-        info.light_gain = self._gain(t_s)
+        info.light_gain = self.light_gain(t_s)
         events = self.events_at(t_s)
         hand = np.zeros(albedo.shape[:2], np.float32)
         shade = np.zeros(albedo.shape[:2], np.float32)
@@ -249,7 +249,7 @@ class SyntheticCamera:
             light = light * (1.0 - e.shadow_depth * shade)
         img = albedo * (light * e.white_dn)[..., None]
         if e.glare_dn > 0:
-            img += (e.glare_dn * self._gain(t_s) * self._glare)[..., None]
+            img += (e.glare_dn * self.light_gain(t_s) * self._glare)[..., None]
         if e.psf_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), e.psf_sigma_px)
         if e.read_noise_dn > 0 or e.shot_noise_dn > 0:
@@ -292,7 +292,8 @@ class SyntheticCamera:
             self._blocks[block] = _block_events(self.effects, self.seed, block)
         return self._blocks[block]
 
-    def _gain(self, t_s):
+    def light_gain(self, t_s):
+        """Global light level at t_s (1 = nominal): slow drift times any light dip."""
         e = self.effects
         g = 1.0 + e.light_drift * math.sin(2.0 * math.pi * t_s / e.light_drift_period_s + 0.7 * self.seed)
         block = int(math.floor(t_s / BLOCK_S))
@@ -308,7 +309,7 @@ class SyntheticCamera:
         e = self.effects
         phi = 2.0 * math.pi * t_s / 40.0
         grad = 1.0 + e.light_gradient * (math.cos(phi) * self._un + math.sin(phi) * self._vn)
-        return (self._gain(t_s) * self._vignette * grad).astype(np.float32)
+        return (self.light_gain(t_s) * self._vignette * grad).astype(np.float32)
 
     # --- robot -------------------------------------------------------------------------------
     def _draw_robot(self, albedo, pose, twist):
@@ -552,19 +553,20 @@ def _static_scene(scene):
     blotches = cv2.GaussianBlur(tex_rng.standard_normal((128, 128)).astype(np.float32), (0, 0), 6.0)
     blotches /= np.abs(blotches).max()
     bits = {m.marker_id: marker_bits(scene.dictionary, m.marker_id) for m in scene.corner_markers}
+    # normalised image coordinates of every pixel centre; the sub-samples' come from this smooth map
+    # (cv2.resize puts its samples exactly at the sub-sample centres)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    norm = cam.intrinsics.normalized(np.column_stack([u.ravel(), v.ravel()])).reshape(h, w, 2)
     rows = 32
     for r0 in range(0, h, rows):
         r1 = min(h, r0 + rows)
-        su = -0.5 + (np.arange(w * s) + 0.5) / s
-        sv = r0 - 0.5 + (np.arange((r1 - r0) * s) + 0.5) / s
-        uu, vv = np.meshgrid(su, sv)
-        norm = cam.intrinsics.normalized(np.column_stack([uu.ravel(), vv.ravel()]))
-        col = _shade_rays(scene, cam, cam.rays(norm), blotches, bits)
+        lo, hi = max(0, r0 - 1), min(h, r1 + 1)                   # one row of context for the interpolation
+        sub = cv2.resize(norm[lo:hi], (w * s, (hi - lo) * s), interpolation=cv2.INTER_LINEAR)
+        sub = sub[(r0 - lo) * s:(r0 - lo) * s + (r1 - r0) * s].reshape(-1, 2)
+        col = _shade_rays(scene, cam, cam.rays(sub), blotches, bits)
         col = col.reshape((r1 - r0) * s, w * s, 3).astype(np.float32)
         albedo[r0:r1] = cv2.resize(col, (w, r1 - r0), interpolation=cv2.INTER_AREA)
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    norm = cam.intrinsics.normalized(np.column_stack([u.ravel(), v.ravel()]))
-    plane = cam.on_plane(norm, scene.robot_top_m).reshape(h, w, 2)
+    plane = cam.on_plane(norm.reshape(-1, 2), scene.robot_top_m).reshape(h, w, 2)
     return {'albedo': albedo, 'robot_plane': plane}
 
 
@@ -575,48 +577,58 @@ def _shade_rays(scene, cam, d, blotches, bits):
     depth = np.full(n, np.inf)
     colour = np.zeros((n, 3))
     size, t, hw, zw = scene.tank_size_m, scene.wall_thickness_m, scene.wall_height_m, scene.water_depth_m
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
 
     def hit_z(z):
-        lam = (z - c[2]) / d[:, 2]
-        return lam, c[0] + lam * d[:, 0], c[1] + lam * d[:, 1]
+        lam = (z - c[2]) / dz
+        return lam, c[0] + lam * dx, c[1] + lam * dy
 
-    def take(sel, lam, col):
-        sel = sel & (lam > 0) & (lam < depth)
-        depth[sel] = lam[sel]
-        colour[sel] = col[sel] if np.ndim(col) == 2 else col
+    def take(sel, lam, paint):
+        """Where sel and nearer than what is there: the surface; paint(index) gives its colours."""
+        idx = np.flatnonzero(sel & (lam > 0) & (lam < depth))
+        depth[idx] = lam[idx]
+        colour[idx] = paint(idx)
 
     def mottle(x, y, amp):
-        i = np.clip(((y + 0.2) / 1.0 * 127).astype(int), 0, 127)
-        j = np.clip(((x + 0.2) / 1.0 * 127).astype(int), 0, 127)
+        i = np.clip(((y + 0.2) * 127).astype(int), 0, 127)
+        j = np.clip(((x + 0.2) * 127).astype(int), 0, 127)
         return 1.0 + amp * blotches[i, j]
 
     lam, x, y = hit_z(-0.01)                                              # table (tank floor 10 mm thick)
-    take(np.ones(n, bool), lam, np.array([0.42, 0.47, 0.52])[None, :] * mottle(x, y, 0.08)[:, None])
+    take(np.ones(n, bool), lam, lambda k: np.array([0.42, 0.47, 0.52]) * mottle(x[k], y[k], 0.08)[:, None])
     lam, x, y = hit_z(0.0)                                                # tank floor, under water
     inside = (x >= 0) & (x <= size) & (y >= 0) & (y <= size)
-    take(inside, lam, (np.array([0.80, 0.80, 0.78]) * WATER_TINT)[None, :] * mottle(x, y, 0.04)[:, None])
+    floor = np.array([0.80, 0.80, 0.78]) * WATER_TINT
+    take(inside, lam, lambda k: floor * mottle(x[k], y[k], 0.04)[:, None])
+    dry, wet, line = np.array([0.70, 0.72, 0.72]), np.array([0.62, 0.64, 0.64]) * WATER_TINT, [0.35, 0.37, 0.38]
     for axis, value in ((0, 0.0), (0, size), (1, 0.0), (1, size)):       # inner wall faces
         lam = (value - c[axis]) / d[:, axis]
-        p = c[None, :] + lam[:, None] * d
-        other = p[:, 1 - axis]
-        sel = (other >= 0) & (other <= size) & (p[:, 2] >= 0) & (p[:, 2] <= hw)
-        wall = np.where((p[:, 2] < zw)[:, None], np.array([0.62, 0.64, 0.64]) * WATER_TINT, [0.70, 0.72, 0.72])
-        wall = np.where((np.abs(p[:, 2] - zw) < 0.0015)[:, None], [0.35, 0.37, 0.38], wall)  # water line
+        other = c[1 - axis] + lam * d[:, 1 - axis]
+        z = c[2] + lam * dz
+        sel = (other >= 0) & (other <= size) & (z >= 0) & (z <= hw)
+
+        def wall(k, z=z):
+            out = np.where((z[k] < zw)[:, None], wet, dry)
+            out[np.abs(z[k] - zw) < 0.0015] = line                        # the water line
+            return out
         take(sel, lam, wall)
     lam, x, y = hit_z(hw)                                                 # rim and corner brackets
     outer = (x >= -t) & (x <= size + t) & (y >= -t) & (y <= size + t)
-    take(outer & ~((x > 0) & (x < size) & (y > 0) & (y < size)), lam, np.array([0.86, 0.88, 0.88]))
+    take(outer & ~((x > 0) & (x < size) & (y > 0) & (y < size)), lam, lambda k: np.array([0.86, 0.88, 0.88]))
     for m in scene.corner_markers:
         plate = 0.75 * m.size_m
         sel = (np.abs(x - m.x_m) <= plate) & (np.abs(y - m.y_m) <= plate)
         cells = bits[m.marker_id].shape[0]
         cell = m.size_m / cells
-        j = np.floor((x - (m.x_m - m.size_m / 2)) / cell).astype(int)
-        i = np.floor(((m.y_m + m.size_m / 2) - y) / cell).astype(int)
-        inm = (i >= 0) & (i < cells) & (j >= 0) & (j < cells)
-        white = np.ones(n, bool)
-        white[inm] = bits[m.marker_id][i[inm], j[inm]] > 0
-        take(sel, lam, np.where(white[:, None], [0.90, 0.90, 0.90], [0.05, 0.05, 0.05]))
+
+        def marker(k, m=m, cells=cells, cell=cell):
+            j = np.floor((x[k] - (m.x_m - m.size_m / 2)) / cell).astype(int)
+            i = np.floor(((m.y_m + m.size_m / 2) - y[k]) / cell).astype(int)
+            inm = (i >= 0) & (i < cells) & (j >= 0) & (j < cells)
+            white = np.ones(len(k), bool)
+            white[inm] = bits[m.marker_id][i[inm], j[inm]] > 0
+            return np.where(white[:, None], [0.90, 0.90, 0.90], [0.05, 0.05, 0.05])
+        take(sel, lam, marker)
     return colour
 
 

@@ -66,13 +66,13 @@ class TrackerNode(Node):
         lost = declare(self, 'lost_timeout', 0.3, 'without a detection for this long (s) the track is lost and '
                        '/diagnostics warns', 0.05, 10.0, read_only=True)
         fc = FilterConfig(
-            position_std_m=declare(self, 'position_noise', 1e-4, 'measurement noise of one frame\'s marker '
+            position_std_m=declare(self, 'position_noise', 5e-5, 'measurement noise of one frame\'s marker '
                                    'position (m)', 1e-6, 0.05, read_only=True),
             yaw_std_rad=declare(self, 'heading_noise', 0.003, 'measurement noise of one frame\'s heading (rad)',
                                 1e-5, 0.5, read_only=True),
-            accel_psd=declare(self, 'acceleration_noise', 0.01, 'filter process noise: white acceleration of x and '
+            accel_psd=declare(self, 'acceleration_noise', 1e-4, 'filter process noise: white acceleration of x and '
                               'y (m^2/s^3)', 1e-6, 100.0, read_only=True),
-            yaw_accel_psd=declare(self, 'yaw_acceleration_noise', 0.5, 'filter process noise: white angular '
+            yaw_accel_psd=declare(self, 'yaw_acceleration_noise', 0.2, 'filter process noise: white angular '
                                   'acceleration (rad^2/s^3)', 1e-6, 1000.0, read_only=True))
         dc = DetectorConfig(dictionary=dictionary, marker_id=marker_id,
                             min_correlation=declare(self, 'min_correlation', 0.8, 'ECC correlation a detection needs '
