@@ -20,6 +20,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -79,6 +80,10 @@ class TrackerNode(Node):
                                                     'with the marker pattern', 0.0, 1.0, read_only=True),
                             blur_px=declare(self, 'template_blur', 0.7, 'blur of the marker template (lens + pixel), '
                                             'image pixels', 0.0, 5.0, read_only=True))
+        reliability = declare(self, 'image_reliability', 'best_effort', "QoS of the image_raw subscription: "
+                              "'best_effort' (matches every camera driver; large images may be dropped by the "
+                              "transport, counted on /diagnostics) or 'reliable' (no drops, needs a reliable "
+                              "publisher)", read_only=True)
         diag_period = declare(self, 'diagnostics_period', 1.0, 'period of /diagnostics (s); also sent on every '
                               'change of track status', 0.1, 60.0, read_only=True)
         if not cal_file:
@@ -106,8 +111,13 @@ class TrackerNode(Node):
         self.source = None
         self.thread = None
         if source == 'topic':
-            self.source_name = f'topic {self.resolve_topic_name("image_raw")}'
-            self.create_subscription(Image, 'image_raw', self.on_image, qos_profile_sensor_data)
+            if reliability not in ('best_effort', 'reliable'):
+                raise ConfigError(f"image_reliability must be 'best_effort' or 'reliable', got {reliability!r}")
+            qos = qos_profile_sensor_data if reliability == 'best_effort' else RELIABLE
+            self.source_name = f'topic {self.resolve_topic_name("image_raw")} ({reliability})'
+            events = SubscriptionEventCallbacks(incompatible_qos=self.on_incompatible_qos,
+                                                message_lost=self.on_images_lost)
+            self.create_subscription(Image, 'image_raw', self.on_image, qos, event_callbacks=events)
         else:
             try:
                 self.source = open_source(source, fps=self.fps, width=self.calibration.image_width,
@@ -137,6 +147,16 @@ class TrackerNode(Node):
             self.count_problem('bad_image', f'image dropped: {e}')
             return
         self.process_frame(image, stamp_ns)
+
+    def on_incompatible_qos(self, status):
+        self.count_problem('incompatible_qos', 'an image_raw publisher has QoS incompatible with this subscription '
+                           f'({self.source_name}): its images do not arrive; set image_reliability to best_effort')
+
+    def on_images_lost(self, status):
+        with self.lock:
+            self.counts['images_lost'] += int(status.total_count_change)
+        self.get_logger().warning(f'{status.total_count_change} image(s) lost in transport (total '
+                                  f'{status.total_count})', throttle_duration_sec=5.0)
 
     def read_source(self):
         src = self.source
@@ -247,7 +267,8 @@ class TrackerNode(Node):
                   'found_in_frame': c.get('found_in_frame', 0), 'lost': c.get('lost', 0),
                   'reacquired': c.get('reacquired', 0), 'rejected': c.get('rejected', 0),
                   'dropped_out_of_order': c.get('out_of_order', 0), 'dropped_bad_image': c.get('bad_image', 0),
-                  'dropped_wrong_size': c.get('wrong_size', 0), 'input_rate_hz': f'{rate:.1f}',
+                  'dropped_wrong_size': c.get('wrong_size', 0), 'images_lost_in_transport': c.get('images_lost', 0),
+                  'input_rate_hz': f'{rate:.1f}',
                   'processing_ms_median': f'{ms:.2f}', 'last_stamp_ns': last_stamp if last_stamp is not None else '',
                   'end_of_stream': self.finished}
         msg = DiagnosticArray()

@@ -1,0 +1,229 @@
+"""Topic-level tests of tracker_node: rendered video and Image topics in, fish/odom checked against the
+synthetic camera's ground truth; lost track on /diagnostics; bad sources end cleanly."""
+
+import math
+import os
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.integration
+
+FPS = 30.0
+
+
+def exe(install, pkg, name):
+    return os.path.join(install, pkg, 'lib', pkg, name)
+
+
+@pytest.fixture(scope='module')
+def rendered(colcon_install, tmp_path_factory):
+    """A 3 s MJPEG video of the plant from render_camera, and calibrate_camera's calibration of it."""
+    import fish_launch
+    env = fish_launch.ros_env(colcon_install)
+    out = tmp_path_factory.mktemp('tracker_run')
+    r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--out', str(out), '--seconds', '3',
+                        '--seed', '8', '--codec', 'MJPG', '--start', '0.3,0.3,2.0'],
+                       env=env, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run([exe(colcon_install, 'fish_tracker', 'calibrate_camera'), '--image',
+                        str(out / 'calibration_frame.png'), '--aruco', '--camera-info', str(out / 'camera_info.yaml'),
+                        '--out', str(out / 'calibration.yaml')], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert 'markers_missing: []' in r.stdout
+    return out
+
+
+class Probe:
+    """An in-test node: records fish/odom, fish/ground_truth and /diagnostics; can publish images."""
+
+    def __init__(self, env):
+        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Image
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('tracker_probe', context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.odom, self.truth, self.diags = [], [], []
+        self.node.create_subscription(Odometry, 'fish/odom', self.odom.append, reliable)
+        self.node.create_subscription(Odometry, 'fish/ground_truth', self.truth.append, reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: self.diags.extend(s for s in m.status if 'tracker' in s.name),
+                                      reliable)
+        self.image_pub = self.node.create_publisher(Image, 'image_raw', QoSProfile(depth=10))
+
+    def spin(self, seconds, until=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+            if until is not None and until():
+                return True
+        return False
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def probe(ros_env):
+    p = Probe(ros_env)
+    yield p
+    p.close()
+
+
+def params_file(tmp_path, **params):
+    lines = ['tracker_node:', '  ros__parameters:'] + [f'    {k}: {v!r}' if isinstance(v, str) else f'    {k}: {v}'
+                                                       for k, v in params.items()]
+    path = tmp_path / 'tracker.yaml'
+    path.write_text('\n'.join(lines).replace("'", '"') + '\n')
+    return str(path)
+
+
+def odom_rows(msgs):
+    from fish_core.msg_conv import quaternion_to_yaw, stamp_to_ns
+    return np.array([(stamp_to_ns(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y,
+                      quaternion_to_yaw(m.pose.pose.orientation), m.twist.twist.linear.x, m.twist.twist.linear.y,
+                      m.twist.twist.angular.z) for m in msgs])
+
+
+def wrap(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_path):
+    import fish_launch
+    from fish_tracker.synthetic import read_truth
+    truth = read_truth(rendered / 'ground_truth.csv')
+    params = params_file(tmp_path, source=str(rendered / 'video.avi'),
+                         calibration_file=str(rendered / 'calibration.yaml'), stamp_origin=0.0, min_subscribers=1,
+                         playback_rate=2.0)
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        node = graph.start('fish_tracker', 'tracker_node')
+        assert probe.spin(60, lambda: not node.alive()), 'tracker_node did not end with the video'
+        probe.spin(1.0)
+    log = node.log_tail(200)
+    assert node.proc.returncode == 0, log
+    assert 'Traceback' not in log and 'end of video' in log
+    assert all(m.header.frame_id == 'tank' and m.child_frame_id == 'fish' for m in probe.odom)
+    rows = odom_rows(probe.odom)
+    k = np.round(rows[:, 0] * 1e-9 * FPS).astype(int)
+    np.testing.assert_allclose(rows[:, 0] * 1e-9, truth['t_s'][k], atol=1e-6)     # stamps are capture times
+    assert np.all(np.diff(rows[:, 0]) > 0)
+    visible = truth['hand_cover_max'] < 0.02
+    assert len(rows) >= 0.95 * visible.sum() and not np.any(truth['hand_cover'][k] > 0.98)
+    pos = np.hypot(rows[:, 1] - truth['x_m'][k], rows[:, 2] - truth['y_m'][k])
+    yaw = wrap(rows[:, 3] - truth['yaw_rad'][k])
+    assert np.sqrt(np.mean(pos ** 2)) < 1e-3 and np.sqrt(np.mean(yaw ** 2)) < math.radians(1.0)
+    # twist in the body frame: it matches the body-frame truth, and not the same vector read in the tank frame
+    body = np.hypot(rows[:, 4] - truth['u_m_s'][k], rows[:, 5] - truth['v_m_s'][k])
+    c, s = np.cos(truth['yaw_rad'][k]), np.sin(truth['yaw_rad'][k])
+    world_x = c * truth['u_m_s'][k] - s * truth['v_m_s'][k]
+    world_y = s * truth['u_m_s'][k] + c * truth['v_m_s'][k]
+    as_world = np.hypot(rows[:, 4] - world_x, rows[:, 5] - world_y)
+    assert np.sqrt(np.mean(body ** 2)) < 0.005 and np.sqrt(np.mean(body ** 2)) < 0.5 * np.sqrt(np.mean(as_world ** 2))
+    cov = np.array([m.pose.covariance for m in probe.odom])[:, [0, 7, 35]]
+    assert np.all(cov > 0) and np.all(np.sqrt(cov[:, :2]) < 0.001)
+    last = probe.diags[-1]
+    values = {kv.key: kv.value for kv in last.values}
+    assert values['published'] == str(len(rows)) and values['end_of_stream'] == 'True'
+
+
+def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ros_env, tmp_path):
+    """Frames published as sensor_msgs/Image; the robot leaves the view for half a second and returns."""
+    import fish_launch
+    from fish_tracker.image_conv import array_to_image
+    from fish_tracker.synthetic import EffectsConfig, SyntheticCamera, plant_trajectory
+    params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'),
+                         lost_timeout=0.3, diagnostics_period=0.5, image_reliability='reliable')
+    cam = SyntheticCamera(effects=EffectsConfig().without_occlusions(), seed=8)
+    t, pose, twist = plant_trajectory(2.0, FPS, seed=8, start=(0.25, 0.35, -1.0))
+    gone = (t >= 0.7) & (t < 1.2)                 # robot out of view: 15 frames
+    frames = [cam.render(t[k], None if gone[k] else pose[k], twist[k])[0] for k in range(len(t))]
+    base_ns = 1_700_000_000 * 10 ** 9
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        node = graph.start('fish_tracker', 'tracker_node')
+        assert probe.spin(30, lambda: probe.node.count_subscribers('/image_raw') > 0 and probe.diags)
+        probe.spin(0.5)
+        wall0 = time.monotonic()
+        for k, image in enumerate(frames):
+            probe.spin(max(0.0, wall0 + t[k] - time.monotonic()))
+            probe.image_pub.publish(array_to_image(image, base_ns + int(round(t[k] * 1e9)), 'camera'))
+        probe.spin(2.0, lambda: probe.diags and probe.diags[-1].values and probe.odom
+                   and any(kv.key == 'frames' and kv.value == str(len(frames)) for kv in probe.diags[-1].values))
+        assert node.alive(), node.log_tail()
+    assert 'Traceback' not in node.log_tail(200)
+    rows = odom_rows(probe.odom)
+    k = np.round((rows[:, 0] - base_ns) * 1e-9 * FPS).astype(int)
+    np.testing.assert_allclose((rows[:, 0] - base_ns) * 1e-9, t[k], atol=1e-6)    # the Image stamps
+    assert not np.any(gone[k])                                                     # nothing while gone
+    seen = ~gone
+    assert len(rows) >= 0.9 * seen.sum()
+    assert np.max(np.hypot(rows[:, 1] - pose[k, 0], rows[:, 2] - pose[k, 1])) < 1e-3
+    back = int(np.argmax(t >= 1.2))
+    assert k[k >= back].min() - back <= 3                                          # re-acquired by itself
+    levels = [(d.level, d.message) for d in probe.diags]
+    assert any(lv == b'\x01' and 'lost' in msg for lv, msg in levels), levels       # WARN while lost
+    assert levels[-1][0] == b'\x00'                                                # OK again
+
+
+def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, colcon_install, tmp_path):
+    """render_camera --topic (the later lab emulation): Image and ground truth live, tracked on the way."""
+    import fish_launch
+    params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'),
+                         image_reliability='reliable')
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        graph.start('fish_tracker', 'tracker_node')
+        assert probe.spin(30, lambda: probe.diags)
+        r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '2',
+                            '--seed', '8', '--no-occlusions'], env=ros_env, capture_output=True, text=True,
+                           timeout=120)
+        probe.spin(1.5)
+    assert r.returncode == 0, r.stderr[-2000:]
+    odom, truth = odom_rows(probe.odom), odom_rows(probe.truth)
+    assert len(truth) >= 50 and len(odom) >= 0.8 * len(truth)
+    common, i, j = np.intersect1d(odom[:, 0], truth[:, 0], return_indices=True)
+    assert len(common) == len(odom)                                  # every odometry stamp is a frame's
+    err = np.hypot(odom[i, 1] - truth[j, 1], odom[i, 2] - truth[j, 2])
+    assert np.sqrt(np.mean(err ** 2)) < 1e-3
+
+
+@pytest.mark.parametrize('source, message', [
+    ('{tmp}/missing.avi', 'no such file or folder'),
+    ('{tmp}/corrupt.avi', 'cannot be read'),
+    ('camera:99', 'cannot be opened'),
+])
+def test_bad_sources_end_the_node_cleanly(rendered, ros_env, tmp_path, source, message):
+    import fish_launch
+    (tmp_path / 'corrupt.avi').write_bytes(np.random.default_rng(0).bytes(20000))
+    params = params_file(tmp_path, source=source.format(tmp=tmp_path),
+                         calibration_file=str(rendered / 'calibration.yaml'))
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        node = graph.start('fish_tracker', 'tracker_node')
+        deadline = time.monotonic() + 30
+        while node.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not node.alive()
+    log = node.log_tail(50)
+    assert node.proc.returncode == 2, log
+    assert message in log and 'Traceback' not in log and log.count('\n') <= 3
+
+
+def test_missing_calibration_ends_the_node_cleanly(rendered, ros_env, tmp_path):
+    import fish_launch
+    params = params_file(tmp_path, source=str(rendered / 'video.avi'), calibration_file=str(tmp_path / 'none.yaml'))
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        node = graph.start('fish_tracker', 'tracker_node')
+        deadline = time.monotonic() + 30
+        while node.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert node.proc.returncode == 2 and 'run calibrate_camera' in node.log_tail()
