@@ -185,12 +185,13 @@ def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, 
         graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(30, lambda: probe.diags)
         r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '2',
-                            '--seed', '8', '--no-occlusions'], env=ros_env, capture_output=True, text=True,
-                           timeout=120)
-        probe.spin(1.5)
+                            '--seed', '8', '--no-occlusions', '--wait-subscribers', '1',
+                            '--wait-truth-subscribers', '1'], env=ros_env, capture_output=True, text=True, timeout=120)
+        probe.spin(3.0, lambda: len(probe.truth) == 61 and probe.diags and any(
+            kv.key == 'frames' and kv.value == '61' for kv in probe.diags[-1].values))
     assert r.returncode == 0, r.stderr[-2000:]
     odom, truth = odom_rows(probe.odom), odom_rows(probe.truth)
-    assert len(truth) >= 50 and len(odom) >= 0.8 * len(truth)
+    assert len(truth) == 61 and len(odom) >= 0.9 * len(truth)        # 2 s at 30 Hz, none lost
     common, i, j = np.intersect1d(odom[:, 0], truth[:, 0], return_indices=True)
     assert len(common) == len(odom)                                  # every odometry stamp is a frame's
     err = np.hypot(odom[i, 1] - truth[j, 1], odom[i, 2] - truth[j, 2])

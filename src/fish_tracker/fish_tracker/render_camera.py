@@ -12,7 +12,8 @@ calibrate_camera) and scene.yaml (every setting of the rendering).
 
 With --topic it publishes sensor_msgs/Image (bgr8, frame_id camera) on image_raw and the true
 pose on fish/ground_truth (nav_msgs/Odometry), paced at --rate times real time; stamps are the
-capture times (the node clock at the start + t).
+capture times (the node clock at the start + t). --wait-subscribers holds the first frame until the
+tracker (and --wait-truth-subscribers a ground-truth recorder) has connected, so none is lost.
 """
 
 import argparse
@@ -42,6 +43,10 @@ def parse_args(argv):
     p.add_argument('--no-occlusions', action='store_true', help='no hand or shadow passes')
     p.add_argument('--topic', action='store_true', help='publish live on image_raw instead of writing files')
     p.add_argument('--rate', type=float, default=1.0, help='--topic: pace at this multiple of real time')
+    p.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
+                   help='--topic: before the first frame, wait (up to 30 s) for N subscribers on image_raw')
+    p.add_argument('--wait-truth-subscribers', type=int, default=0, metavar='N',
+                   help='--topic: ... and for N subscribers on fish/ground_truth')
     a = p.parse_args(argv)
     if not a.topic and not a.out:
         p.error('--out is required (or --topic)')
@@ -133,6 +138,14 @@ def publish_live(args):
     image_pub = node.create_publisher(Image, 'image_raw', reliable)
     truth_pub = node.create_publisher(Odometry, 'fish/ground_truth', reliable)
     rows, frames = [], 0
+    deadline = time.monotonic() + 30.0
+    while (image_pub.get_subscription_count() < args.wait_subscribers
+           or truth_pub.get_subscription_count() < args.wait_truth_subscribers):
+        if time.monotonic() > deadline:
+            print(f'render_camera: after 30 s, {image_pub.get_subscription_count()} subscriber(s) on image_raw and '
+                  f'{truth_pub.get_subscription_count()} on fish/ground_truth; starting anyway', file=sys.stderr)
+            break
+        rclpy.spin_once(node, timeout_sec=0.05)
     origin_ns = node.get_clock().now().nanoseconds
     wall0 = time.monotonic()
     try:
