@@ -275,6 +275,34 @@ def _optimise(s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nm
     return best_a, best, it
 
 
+def path_blocks(path):
+    """Bounding circles of the path's blocks of BLOCK points: (centre x, centre y, radius) arrays."""
+    n = (len(path) + BLOCK - 1) // BLOCK
+    cx, cy, rad = np.empty(n), np.empty(n), np.empty(n)
+    for b in range(n):
+        pts = path[b * BLOCK:(b + 1) * BLOCK, :2]
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        cx[b], cy[b] = 0.5 * (lo + hi)
+        rad[b] = np.max(np.hypot(pts[:, 0] - cx[b], pts[:, 1] - cy[b])) * (1 + 1e-12) + 1e-12
+    return cx, cy, rad
+
+
+class BlockGetRef:
+    """fish_core.path.get_ref, exactly, for one path, in compiled code (~2 us instead of ~60 us)."""
+
+    def __init__(self, path):
+        self.path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
+        self.blocks = path_blocks(self.path)
+        self.hint = 0
+
+    def __call__(self, pose, lookahead, heading_weight):
+        i_near = _nearest(self.path, *self.blocks, float(pose[0]), float(pose[1]), float(pose[2]),
+                          float(heading_weight), self.hint)
+        i_ref = _reference(self.path, *self.blocks, float(pose[0]), float(pose[1]), i_near, float(lookahead), i_near)
+        self.hint = i_near
+        return int(i_near), int(i_ref)
+
+
 class FastGmpcSolver(GmpcSolver):
     """The G-MPC with GmpcSolver's interface; see the module docstring for what differs."""
 
@@ -294,14 +322,7 @@ class FastGmpcSolver(GmpcSolver):
     def _blocks(self, path):
         key = hash(path.tobytes())  # ~2 us for a 600-point path; recomputing the blocks costs ~100 us
         if key != self._path_key:
-            n = (len(path) + BLOCK - 1) // BLOCK
-            cx, cy, rad = np.empty(n), np.empty(n), np.empty(n)
-            for b in range(n):
-                pts = path[b * BLOCK:(b + 1) * BLOCK, :2]
-                lo, hi = pts.min(axis=0), pts.max(axis=0)
-                cx[b], cy[b] = 0.5 * (lo + hi)
-                rad[b] = np.max(np.hypot(pts[:, 0] - cx[b], pts[:, 1] - cy[b])) * (1 + 1e-12) + 1e-12
-            self._path_key, self._block_data = key, (cx, cy, rad)
+            self._path_key, self._block_data = key, path_blocks(path)
         return self._block_data
 
     def rollout(self, state_world, path, actions_ms, want_grad=True):

@@ -8,6 +8,7 @@ gives the on-times. Publishes fish/coil_cmd, fish/reference and /diagnostics.
 from fish_core.controller_node import ControllerNode
 from fish_core.ros_node import ConfigError, declare, run
 from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
+from fish_gmpc.gmpc_fast import BlockGetRef, warm_up
 
 from . import assets
 from .policy import ModelError, load
@@ -31,13 +32,22 @@ class IlcNode(ControllerNode):
         self.heading_weight = m_to_mm(m_to_mm(heading_weight if heading_weight >= 0
                                               else expert.get('heading_weight_m2', 1e-4)))
         self.method = self.policy.meta.get('method', 'unknown')
+        seconds, compiled = warm_up()
+        self.get_logger().info(f'GetRef kernels {"compiled" if compiled else "loaded from cache"} in {seconds:.1f} s')
+        self.getref = (None, None)
         self.start_listening()
         self.get_logger().info(f'ILC ({self.method}) from {model_file or "the shipped model"}: L = '
                                f'{self.lookahead_mm:.1f} mm, on-times [{self.policy.lo:.0f}, {self.policy.hi:.0f}] ms')
 
+    def path_changed(self):
+        self.getref = (self.path_mm, BlockGetRef(self.path_mm))
+
     def compute(self, stamp_ns, state_si, path_si, path_mm):
+        source, getref = self.getref
+        if source is not path_mm:   # the path changed while this step was handed over
+            getref = BlockGetRef(path_mm)
         action_ms, i_ref = self.policy.act(state_si_to_paper(state_si), path_mm, self.lookahead_mm,
-                                           self.heading_weight)
+                                           self.heading_weight, getref)
         left, right = (float(v) for v in ms_to_s(action_ms))
         return left, right, i_ref, {'method': self.method}
 

@@ -16,13 +16,14 @@ standardised with the training set's mean and std.
 IlcPolicy runs the forward pass in NumPy (a few microseconds); IlcNet is the torch twin for training.
 """
 
+import math
 import pickle
 
 import numpy as np
 import torch
 from torch import nn
 
-from fish_core.frames import relative_state, world_to_robot
+from fish_core.frames import relative_state, world_to_robot, wrap_angle
 from fish_core.path import get_ref
 
 FORMAT = 'fish-ilc/1'
@@ -38,11 +39,21 @@ class ModelError(ValueError):
 def features(state_world, reference_pose):
     """(…, 6) world states s^W (paper units) and (…, 3) reference poses -> (…, 6) robot-frame inputs."""
     state_world = np.asarray(state_world, dtype=float)
+    if state_world.ndim == 1:
+        return _features_one(state_world, reference_pose)
     reference_pose = np.asarray(reference_pose, dtype=float)
     robot = world_to_robot(state_world)
     ref_world = np.concatenate([reference_pose, np.zeros(reference_pose.shape[:-1] + (3,))], axis=-1)
     ref = relative_state(state_world, ref_world)
     return np.concatenate([robot[..., 3:6], ref[..., 0:3]], axis=-1)
+
+
+def _features_one(s, ref):
+    """features() for one state, in scalar math: the control step's hot path (tested equal)."""
+    c, sn = math.cos(s[2]), math.sin(s[2])
+    dx, dy = ref[0] - s[0], ref[1] - s[1]
+    return np.array([c * s[3] + sn * s[4], -sn * s[3] + c * s[4], s[5],
+                     c * dx + sn * dy, -sn * dx + c * dy, wrap_angle(float(ref[2] - s[2]))])
 
 
 class IlcNet(nn.Module):
@@ -90,11 +101,18 @@ class IlcPolicy:
         """(6,) or (N, 6) features -> (2,) or (N, 2) on-times in ms, inside the trained range."""
         z = (np.asarray(x, dtype=np.float64) - self.mean) / self.std
         h = np.maximum(z @ self.w1.T + self.b1, 0.0)
-        return self.lo + (self.hi - self.lo) / (1.0 + np.exp(-(h @ self.w2.T + self.b2)))
+        logit = np.clip(h @ self.w2.T + self.b2, -500.0, 500.0)   # no overflow in exp for wild inputs
+        return self.lo + (self.hi - self.lo) / (1.0 + np.exp(-logit))
 
-    def act(self, state_world, path, lookahead_mm, heading_weight):
-        """GetRef at s^W_k, then one forward pass: (on-times (2,) in ms, reference index)."""
-        _, i_ref = get_ref(path, state_world[:3], lookahead_mm, heading_weight)
+    def act(self, state_world, path, lookahead_mm, heading_weight, getref=None):
+        """GetRef at s^W_k, then one forward pass: (on-times (2,) in ms, reference index).
+
+        getref(pose, L, w_h), if given, replaces fish_core.path.get_ref on `path`: the nodes pass
+        the compiled equivalent (fish_gmpc.gmpc_fast.BlockGetRef), same indices, faster."""
+        if getref is None:
+            _, i_ref = get_ref(path, state_world[:3], lookahead_mm, heading_weight)
+        else:
+            _, i_ref = getref(state_world[:3], lookahead_mm, heading_weight)
         return self.action_ms(features(state_world, path[i_ref])), i_ref
 
 

@@ -28,6 +28,8 @@ def test_features_do_not_depend_on_where_the_robot_is():
     s2 = compose(np.broadcast_to(move, s.shape), np.column_stack([s[:, :3], s[:, 3:]]))
     ref2 = compose(np.broadcast_to(move, s.shape), np.column_stack([ref, np.zeros((20, 3))]))[:, :3]
     np.testing.assert_allclose(features(s2, ref2), f, atol=1e-9)
+    # the one-state path of the control step gives the same numbers
+    np.testing.assert_allclose([features(a, b) for a, b in zip(s, ref)], f, atol=1e-12)
     # hand-computed: robot at the origin heading +y, reference 10 mm ahead
     one = features(np.array([0.0, 0.0, math.pi / 2, 0.0, 5.0, 0.1]), np.array([0.0, 10.0, math.pi / 2]))
     np.testing.assert_allclose(one, [5.0, 0.0, 0.1, 10.0, 0.0, 0.0], atol=1e-12)
@@ -44,12 +46,13 @@ def test_training_reduces_the_imitation_loss():
 def test_outputs_stay_in_the_on_time_range_and_numpy_matches_torch():
     torch.manual_seed(0)
     net = IlcNet(250.0, 800.0)
-    x = torch.as_tensor(np.random.default_rng(3).normal(0, 1e4, (500, 6)), dtype=torch.float32)
+    rng = np.random.default_rng(3)
+    extreme = IlcPolicy(net).action_ms(rng.normal(0, 1e4, (500, 6)))
+    assert np.all((extreme >= 250.0) & (extreme <= 800.0))
+    x = torch.as_tensor(rng.normal(0, 30, (500, 6)), dtype=torch.float32)
     with torch.no_grad():
         torch_ms = net.to_ms(net.forward_unit(x)).numpy()
-    policy_ms = IlcPolicy(net).action_ms(x.numpy().astype(np.float64))
-    assert np.all((policy_ms >= 250.0) & (policy_ms <= 800.0))
-    np.testing.assert_allclose(policy_ms, torch_ms, rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(IlcPolicy(net).action_ms(x.numpy().astype(np.float64)), torch_ms, rtol=1e-5)
 
 
 def test_model_file_round_trip_and_errors(tmp_path):
