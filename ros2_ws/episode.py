@@ -37,7 +37,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 class EpisodeMonitor:
     """Records the episode. The position after control step k is the first odometry stamped at or
-    after (stamp of the state step k was planned from) + b_k + d_k: the planning rule, seen from outside."""
+    after (stamp of the state step k was planned from) + b_k + d_k: the planning rule, seen from outside.
+    The planning stamp is the stamp of the controller's fish/reference for the step (published with
+    each command), never the order messages arrive in: topics are not ordered with each other."""
 
     def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=0.005):
         self.node = node
@@ -46,19 +48,21 @@ class EpisodeMonitor:
         self.tol_ns = int(step_end_tolerance * 1e9)
         self.path = None
         self.odom = {}             # stamp_ns -> world state (SI)
-        self.commands = []         # (planning stamp ns, b, d) in s
+        self.commands = []         # (b, d) in s
         self.references = []       # (stamp ns, x, y, yaw)
         self.solve_ms = []
         self.last_progress = time.monotonic()
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
-        node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)
-        node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)
+        self.controller_topics = [
+            node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
+            node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
+            node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)]
 
-    def latest_stamp(self):
-        return max(self.odom) if self.odom else None
+    def hears_controller(self):
+        """The controller's publishers are matched with this monitor's subscriptions."""
+        return self.path is not None and all(s.get_publisher_count() > 0 for s in self.controller_topics)
 
     def on_path(self, msg):
         try:
@@ -81,7 +85,7 @@ class EpisodeMonitor:
             b, d = coil_command_to_on_times(msg)
         except MessageError:
             return
-        self.commands.append((self.latest_stamp() or 0, b, d))
+        self.commands.append((b, d))
         self.last_progress = time.monotonic()
 
     def on_reference(self, msg):
@@ -99,7 +103,7 @@ class EpisodeMonitor:
         """(planning-stamp-ordered) list of (stamp, state) after each control step that has ended."""
         stamps = sorted(self.odom)
         out = []
-        for planned, b, d in self.commands:
+        for (b, d), (planned, *_) in zip(self.commands, self.references):
             end = planned + int(round((b + d) * 1e9)) - self.tol_ns
             later = [s for s in stamps if s >= end]
             if not later:
@@ -112,21 +116,28 @@ class EpisodeMonitor:
             return
         after = self.step_positions()
         if len(after) < len(self.commands):
-            return  # a step is still running
+            return  # a step is still running (or its reference has not arrived yet)
         if reached_end(self.path, after[-1][1][:2], self.goal_tolerance):
             self.end_reason = 'reached_end'
         elif len(self.commands) >= self.max_steps:
             self.end_reason = 'step_budget'
 
+    def start_stamp(self):
+        """Stamp of the state the first step was planned from (else of the first odometry seen)."""
+        if self.references and self.references[0][0] in self.odom:
+            return self.references[0][0]
+        return min(self.odom) if self.odom else None
+
     def start_state(self):
-        """The state the first step was planned from (else the first odometry seen)."""
-        if self.commands and self.commands[0][0] in self.odom:
-            return self.odom[self.commands[0][0]]
-        return self.odom[min(self.odom)] if self.odom else None
+        stamp = self.start_stamp()
+        return None if stamp is None else self.odom[stamp]
 
 
-def wait_for_publishers(node, monitor, graph, topics, timeout_s):
-    """Spin until every topic has a publisher and the path arrived; None, or why it failed."""
+def wait_for_controller(node, monitor, graph, timeout_s):
+    """Spin until the path arrived and the controller's topics are matched; None, or why it failed.
+
+    Matched, not merely discovered: a controller as fast as the ILC commands within a millisecond
+    of the first odometry, and a command sent before the match would be missed here."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -134,10 +145,10 @@ def wait_for_publishers(node, monitor, graph, topics, timeout_s):
         if dead:
             monitor.end_reason = 'node exited: ' + ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
             return monitor.end_reason
-        if monitor.path is not None and all(node.count_publishers(t) > 0 for t in topics):
+        if monitor.hears_controller():
             monitor.last_progress = time.monotonic()
             return None
-    monitor.end_reason = f'timeout waiting for publishers on {", ".join(topics)}'
+    monitor.end_reason = 'timeout waiting for the path and the controller'
     return monitor.end_reason
 
 
@@ -181,7 +192,7 @@ def write_outputs(out_dir, monitor, info, wall_s, title):
     positions = np.array([s for _, s in after]) if after else np.zeros((0, 6))
     path = monitor.path if monitor.path is not None else np.zeros((0, 3))
     metrics = tracking_summary(path, positions) if len(path) else {'rmse_mm': math.nan, 'max_error_mm': math.nan}
-    start_stamp = monitor.commands[0][0] if monitor.commands else (min(monitor.odom) if monitor.odom else 0)
+    start_stamp = monitor.start_stamp() or 0
     sim_s = (after[-1][0] - start_stamp) * 1e-9 if after else 0.0
     reached = bool(after) and len(path) > 0 and reached_end(path, positions[-1, :2], monitor.goal_tolerance)
     summary = dict(info)
@@ -199,7 +210,7 @@ def write_outputs(out_dir, monitor, info, wall_s, title):
         if start is not None:
             w.writerow([0, start_stamp * 1e-9, *start[:3], '', '', '', ''])
         for k, (stamp, s) in enumerate(after):
-            _, b, d = monitor.commands[k]
+            b, d = monitor.commands[k]
             ref = monitor.references[k][1:3] if k < len(monitor.references) else ('', '')
             w.writerow([k + 1, stamp * 1e-9, *s[:3], b, d, *ref])
     if start is not None and len(path):

@@ -67,7 +67,7 @@ def use_env_here(env):
     for p in reversed(env.get('PYTHONPATH', '').split(os.pathsep)):
         if p and p not in sys.path:
             sys.path.insert(0, p)
-    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH'):
+    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH', 'PYTHONPATH'):
         if k in env:
             os.environ[k] = env[k]
 

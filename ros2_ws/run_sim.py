@@ -102,7 +102,7 @@ def run(args):
     fish_launch.use_env_here(env)
     import rclpy
 
-    from episode import EpisodeMonitor, wait_for_episode, wait_for_publishers, write_outputs
+    from episode import EpisodeMonitor, wait_for_controller, wait_for_episode, write_outputs
 
     os.makedirs(args.out, exist_ok=True)
     params = merged_params(args)
@@ -120,7 +120,7 @@ def run(args):
             graph.start('fish_gmpc', 'path_publisher')
             graph.start(package, executable)
             # the simulation starts last, once this monitor hears the controller, so no step is missed
-            reason = wait_for_publishers(node, monitor, graph, ('/fish/coil_cmd', '/fish/reference'), 60.0)
+            reason = wait_for_controller(node, monitor, graph, 60.0)
             if reason is None:
                 graph.start('fish_fdm_sim', 'fdm_sim_node')
                 reason = wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
