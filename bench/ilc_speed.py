@@ -4,8 +4,9 @@
     python bench/ilc_speed.py [--json FILE] [--faithful-states 10]
 
 States: the shipped G-MPC demonstrations (robot states along the 27 grid episodes). The ILC is
-timed as in ilc_node: `forward` is the one forward pass (NumPy), `ilc` adds GetRef and the
-robot-frame input (what a control step costs). G-MPC is timed per control step (one action),
+timed as in ilc_node: `ilc_forward` is the one forward pass (NumPy), `ilc` adds GetRef (the
+compiled block search ilc_node uses) and the robot-frame input:
+what a control step costs. G-MPC is timed per control step (one action),
 fast warm-starting along the states in order, faithful cold as Algorithm 1. Warm-up excluded.
 """
 
@@ -29,7 +30,7 @@ from fish_core import fdm  # noqa: E402
 from fish_core.path import bezier_path  # noqa: E402
 from fish_core.units import pose_si_to_paper  # noqa: E402
 from fish_gmpc.gmpc import GmpcSolver  # noqa: E402
-from fish_gmpc.gmpc_fast import warm_up  # noqa: E402
+from fish_gmpc.gmpc_fast import BlockGetRef, warm_up  # noqa: E402
 from fish_gmpc.solvers import make_solver  # noqa: E402
 from fish_ilc import assets, demonstrations  # noqa: E402
 from fish_ilc.policy import features, load  # noqa: E402
@@ -68,7 +69,8 @@ def main(argv=None):
     x = features(states, data['reference'])
     policy.action_ms(x[0])
     forward = timed(policy.action_ms, x, repeat=5)
-    with_getref = timed(lambda s: policy.act(s, path_mm, look_mm, wh), states, repeat=5)
+    getref = BlockGetRef(path_mm)   # what ilc_node uses: the same indices as fish_core.path.get_ref
+    with_getref = timed(lambda s: policy.act(s, path_mm, look_mm, wh, getref), states, repeat=5)
 
     fast = make_solver('fast', model, lookahead_mm=look_mm, heading_weight=wh)
     previous = [None]

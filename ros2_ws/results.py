@@ -145,7 +145,9 @@ def ilc_in_process(fig_dir):
     demos, _, _ = load_demos(assets.shipped(assets.DEMONSTRATIONS))
     _, dagger = load_ilc(assets.shipped(assets.ILC_DAGGER))
     out['demonstrations'] = int(len(demos['state']))
-    out['dagger'] = {'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations')}
+    out['dagger'] = {'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations'),
+                     'chosen_round': dagger.meta.get('chosen_round'),
+                     'grid_worst_ratio': [r.get('grid_worst_ratio') for r in dagger.meta.get('rounds', [])]}
     return out
 
 
@@ -162,9 +164,12 @@ def ilc_section(graph, ilc, fig_rel):
              f"in closed loop on the FDM sim from the paper's 27 grid starts: {ilc['demonstrations']} "
              f"(s_k, p_ref,k+1, a*_k) tuples. BC: Table 3 (2 layers, 8 units, AdamW lr 0.1, batch 32, 1000 "
              f"epochs). DAgger: {ilc['dagger']['rounds']} rounds, each rolling the current ILC out from the grid "
-             f"and 27 seeded random starts and labelling every visited state with G-MPC; "
-             f"{ilc['dagger']['demonstrations']} tuples in the end. The look-ahead is 20 mm because the ILC "
-             'imitates G-MPC: with Table 2\'s 50 mm G-MPC itself is ~10 mm off on the path (G-MPC section).', '',
+             f"and 27 seeded random starts and labelling every visited state with G-MPC, retraining on all of "
+             f"it; the policy kept is the round whose worst RMSE ratio to G-MPC over the grid is lowest (round "
+             f"{ilc['dagger']['chosen_round']}, trained on {ilc['dagger']['demonstrations']} tuples; worst ratios by "
+             f"round: {', '.join(fmt(v) for v in ilc['dagger']['grid_worst_ratio'])}). The look-ahead is 20 mm "
+             'because the ILC imitates G-MPC: with Table 2\'s 50 mm G-MPC itself is ~10 mm off on the path '
+             '(G-MPC section).', '',
              '### The paper\'s case', '',
              'The paper gives its ILC example (Fig. 7, 4.60 mm) without the start; we take the on-path start '
              f'{PAPER_ILC_START} (the only one of the paper\'s starts where a 4.6 mm RMSE is possible: the '
@@ -202,6 +207,25 @@ def ilc_section(graph, ilc, fig_rel):
             lines.append(f'- {model}, {set_name.replace("_", " ")}: DAgger lower on {int(np.sum(dg < bc))}/{len(bc)} '
                          f'starts, higher on {int(np.sum(worse))} (by at most {fmt(np.max(dg - bc))} mm); mean '
                          f'{fmt(dg.mean())} against {fmt(bc.mean())} mm.')
+    fdm_bc, _ = agg('fdm', 'bc', 'grid')
+    fdm_dg, _ = agg('fdm', 'dagger', 'grid')
+    ref, _ = agg('fdm', 'gmpc', 'grid')
+    off_bc, _ = agg('fdm', 'bc', 'off_grid')
+    off_dg, _ = agg('fdm', 'dagger', 'off_grid')
+    paper_ok = all(agg('fdm', c, 'paper')[0][0] <= PAPER_ILC_MM for c in ('bc', 'dagger'))
+    lines += ['', 'Against the targets (FDM sim):', '',
+              f"- ≤ {PAPER_ILC_MM} mm on the paper's case: {'met' if paper_ok else 'missed'} by BC and DAgger.",
+              f'- within 1.5× of G-MPC and reaching the end on every grid start: DAgger '
+              f'{"met" if np.max(fdm_dg / ref) <= 1.5 else "missed"} (worst {np.max(fdm_dg / ref):.2f}×), BC '
+              f'{"met" if np.max(fdm_bc / ref) <= 1.5 else "missed"} (worst {np.max(fdm_bc / ref):.2f}×, on the '
+              'on-path starts, where G-MPC is under 1.5 mm).',
+              f'- DAgger no worse than BC on any grid start: {"met" if np.all(fdm_dg <= fdm_bc) else "missed"} '
+              f'(higher on {int(np.sum(fdm_dg > fdm_bc))} of 27, by at most {fmt(np.max(fdm_dg - fdm_bc))} mm; the '
+              'starts 50 mm above or below the path, where the approach dominates the RMSE and BC is sometimes '
+              'below G-MPC itself).',
+              f'- DAgger better off the grid: mean {fmt(off_dg.mean())} against {fmt(off_bc.mean())} mm, median '
+              f'{fmt(np.median(off_dg))} against {fmt(np.median(off_bc))} mm, lower on {int(np.sum(off_dg < off_bc))} '
+              'of 20 starts: not clearly better.']
     lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
               f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '',
               f'Every start: [{fig_rel}/ilc_per_start.csv]({fig_rel}/ilc_per_start.csv).', '']

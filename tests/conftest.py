@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # tests/ros_probe.py
 
@@ -53,7 +54,7 @@ def lone_controller(tmp_path, ros_env, request):
     import fish_launch
     package, executable, values = request.node.get_closest_marker('controller').args
     params = tmp_path / 'p.yaml'
-    params.write_text(f'{executable}:\n  ros__parameters:\n' + ''.join(f'    {k}: {v}\n' for k, v in values.items()))
+    params.write_text(yaml.safe_dump({executable: {'ros__parameters': dict(values)}}))
     probe = ControllerProbe(ros_env)
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
         graph.start(package, executable)

@@ -185,7 +185,8 @@ def test_watchdog_stops_the_robot_when_the_controller_goes_silent(bridge):
     probe.send(0.2, 0.2)
     assert probe.spin(3, lambda: emu.stops())
     (t_stop, seq), = emu.stops()
-    assert 0.5 <= t_stop - t_last < 0.5 + 0.15                # one period after the last command
+    # one period after the last command; the stop leaves watchdog_lead (25 ms) early so it arrives in time
+    assert 0.5 - 0.025 - 0.02 <= t_stop - t_last < 0.5 + 0.15
     assert probe.spin(2, lambda: any(s['kind'] == 'stop' for s in probe.sent))
     stop = [s for s in probe.sent if s['kind'] == 'stop'][0]
     assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked' and int(stop['seq']) == seq
