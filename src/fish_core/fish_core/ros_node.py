@@ -34,7 +34,8 @@ def run(node_factory, args=None, multithreaded=False):
     """rclpy.init, build the node, spin until SIGINT/SIGTERM, then close, destroy and shut down.
 
     The signals are handled here rather than by rclpy, so the context is still up when the node's
-    close() runs: a node can still publish on the way out (the bridge's final stop, for one).
+    close() runs: a node can still publish on the way out (the bridge's final stop, for one). The
+    executor spins on a thread of its own; the main thread only waits for a signal.
     Returns the process exit status.
     """
     import signal
@@ -50,13 +51,26 @@ def run(node_factory, args=None, multithreaded=False):
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
+
+    def spin(executor):
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        finally:
+            stop.set()   # the executor ended on its own (e.g. the node shut down): leave too
+
     try:
         node = node_factory()
         executor = MultiThreadedExecutor(num_threads=4) if multithreaded else SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        spinner = threading.Thread(target=spin, args=(executor,), name='spin', daemon=True)
+        spinner.start()
+        while not stop.wait(0.5):
+            pass
+        executor.shutdown(timeout_sec=5.0)
+        spinner.join(timeout=5.0)
+    except KeyboardInterrupt:
         pass
     except ConfigError as e:
         print(f'[fatal] {e}', file=sys.stderr, flush=True)
