@@ -421,10 +421,13 @@ class PlantDriver:
     A command starts a step now (or when the running one ends: commands queue); the step's motion
     is computed at once but reported by poll() only when its duration (link delay + b + d) has
     passed. A stop cuts the running step at the moment it arrives (the step is recomputed with the
-    on-times truncated to the time elapsed) and drops queued commands. Thread-safe.
+    on-times truncated to the time elapsed) and drops queued commands. Between steps the robot
+    coasts with both coils off, so plant time follows the wall clock. With sample_period_s the
+    true state is also sampled on that grid of wall times (a camera's capture times); take them
+    with take_samples(now). Thread-safe.
     """
 
-    def __init__(self, plant, pose, twist=(0.0, 0.0, 0.0)):
+    def __init__(self, plant, pose, twist=(0.0, 0.0, 0.0), sample_period_s=None):
         self.plant = plant
         self.lock = threading.Lock()
         measured = plant.reset(pose, twist)
@@ -435,15 +438,22 @@ class PlantDriver:
         self.running = None               # (started_at, left_s, right_s, snapshot, StepResult)
         self.done = []
         self.steps = 0
+        self.sample_period_s = sample_period_s
+        self.offset = None                # wall time of plant time 0 (set by the first call)
+        self.simulated_until = None       # wall time the plant has been simulated to
+        self.samples = []                 # (wall t, true pose, true twist), computed ahead of time
 
     def command(self, left_s, right_s, now):
         with self.lock:
+            self._clock(now)
             self.queue.append((float(left_s), float(right_s)))
             if self.running is None:
+                self._coast_to(now)
                 self._start_next(now)
 
     def stop(self, now):
         with self.lock:
+            self._clock(now)
             self.queue.clear()
             if self.running is None:
                 return
@@ -455,30 +465,64 @@ class PlantDriver:
             cut_left = min(left, max(0.0, elapsed - delay))
             cut_right = min(right, max(0.0, elapsed - delay - left))
             self.plant = snapshot
-            self.running = (started, cut_left, cut_right, None, self.plant.step(cut_left, cut_right))
+            self.samples = [x for x in self.samples if x[0] <= started]
+            self.running = (started, cut_left, cut_right, None, self._step(cut_left, cut_right, started))
             self._finish(now, stopped=True)
 
     def poll(self, now):
         """Steps that have ended by now, oldest first."""
         with self.lock:
+            self._clock(now)
             while self.running is not None and now >= self.running[0] + self.running[4].duration_s:
                 end = self.running[0] + self.running[4].duration_s
                 self._finish(end, stopped=False)
                 self._start_next(end)
+            if self.sample_period_s and self.running is None:
+                self._coast_to(now)       # keep the camera's truth flowing while the robot drifts
             done, self.done = self.done, []
             return done
+
+    def take_samples(self, now):
+        """True-state samples whose wall time has come: [(t, pose (3,), twist (3,))], oldest first."""
+        with self.lock:
+            due = [x for x in self.samples if x[0] <= now]
+            self.samples = [x for x in self.samples if x[0] > now]
+            return due
 
     @property
     def busy(self):
         with self.lock:
             return self.running is not None or bool(self.queue)
 
+    def _clock(self, now):
+        if self.offset is None:
+            self.offset = now - self.plant.time_s
+            self.simulated_until = now
+
+    def _keep(self, samples):
+        if samples is not None:
+            times, poses, twists = samples
+            self.samples += [(self.offset + t, p, w) for t, p, w in zip(times, poses, twists)]
+
+    def _coast_to(self, now):
+        if now > self.simulated_until:
+            self._keep(self.plant.coast(now - self.simulated_until, self.sample_period_s))
+            self.simulated_until = now
+            self.true_pose = tuple(float(v) for v in self.plant.state.pose())
+            self.true_twist = tuple(float(v) for v in self.plant.state.twist())
+
+    def _step(self, left, right, started):
+        result = self.plant.step(left, right, sample_period_s=self.sample_period_s)
+        self._keep(result.samples)
+        self.simulated_until = started + result.duration_s
+        return result
+
     def _start_next(self, now):
         if not self.queue:
             return
         left, right = self.queue.pop(0)
         snapshot = copy.deepcopy(self.plant)
-        self.running = (now, left, right, snapshot, self.plant.step(left, right))
+        self.running = (now, left, right, snapshot, self._step(left, right, now))
 
     def _finish(self, end_at, stopped):
         started, left, right, _, r = self.running
@@ -490,4 +534,3 @@ class PlantDriver:
         self.true_twist = tuple(float(v) for v in r.twist)
         self.done.append(StepDone(started, end_at, left, right, end_at - started, self.pose, self.twist,
                                   self.true_pose, self.true_twist, stopped))
-

@@ -56,6 +56,12 @@ class RobotEmulatorNode(Node):
                                    'odometry (same stamp) this often (s)', 0.05, 60.0, read_only=True)
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'publish the first state only once this many '
                                        'subscribers listen on fish/odom', 0, 100, read_only=True)
+        self.publish_odom = declare(self, 'publish_odom', True, 'publish the plant\'s measured state on fish/odom '
+                                    'at each step\'s end; false when a camera and tracker_node measure it instead',
+                                    read_only=True)
+        truth_rate = declare(self, 'truth_rate', 0.0, 'publish the true state on fish/ground_truth at this rate '
+                             '(Hz, on a fixed grid of capture times, e.g. 30 for the emulated camera); 0: at each '
+                             'step\'s end only', 0.0, 1000.0, read_only=True)
         values = list(pose) + list(twist)
         if len(pose) != 3 or len(twist) != 3 or not all(math.isfinite(v) for v in values):
             raise ConfigError(f'initial_pose and initial_twist need 3 finite values each, got {pose}, {twist}')
@@ -64,7 +70,8 @@ class RobotEmulatorNode(Node):
 
         self.driver = None
         if use_plant:
-            self.driver = PlantDriver(Plant(PlantParams(), seed=seed), pose, twist)
+            self.driver = PlantDriver(Plant(PlantParams(), seed=seed), pose, twist,
+                                      sample_period_s=1.0 / truth_rate if truth_rate > 0 else None)
         firmware = Firmware(max_on_time_ms=protocol.on_time_ms(max_on_time), on_command=self.on_firmware_command,
                             on_stop=self.on_firmware_stop)
         self.emulator = RobotEmulator(link_path, Faults(
@@ -99,6 +106,13 @@ class RobotEmulatorNode(Node):
     def on_poll(self):
         mono = time.monotonic()
         done = self.driver.poll(mono)
+        if self.driver.sample_period_s:
+            ros_now = self.get_clock().now().nanoseconds
+            for t, pose, twist in self.driver.take_samples(mono):
+                self.truth_pub.publish(make_odometry(ros_now - int(round((mono - t) * 1e9)), pose, twist,
+                                                     frame_id=TANK_FRAME, child_frame_id=BODY_FRAME))
+        if not self.publish_odom:
+            return
         if done:
             ros_now = self.get_clock().now().nanoseconds
             for step in done:
@@ -123,8 +137,9 @@ class RobotEmulatorNode(Node):
                                             (p.position_noise_m, p.position_noise_m, p.yaw_noise_rad),
                                             (p.velocity_noise_m_s, p.velocity_noise_m_s, p.yaw_rate_noise_rad_s),
                                             TANK_FRAME, BODY_FRAME))
-        self.truth_pub.publish(make_odometry(self.state_stamp_ns, true_pose, true_twist,
-                                             frame_id=TANK_FRAME, child_frame_id=BODY_FRAME))
+        if not self.driver.sample_period_s:
+            self.truth_pub.publish(make_odometry(self.state_stamp_ns, true_pose, true_twist,
+                                                 frame_id=TANK_FRAME, child_frame_id=BODY_FRAME))
 
     # --- the dongle -------------------------------------------------------------------------
     def on_unplug(self, request, response):

@@ -151,6 +151,19 @@ class Plant:
         return StepResult(duration, self.state.pose(), self.state.twist(), pose, twist,
                           self.state.wall_contact, (f1 - f0, f2 - f1), samples)
 
+    def coast(self, duration_s, sample_period_s=None):
+        """Let the robot drift for duration_s with both coils off (between commands, in real time).
+
+        Returns the true (t_s, pose, twist) samples at the plant times k * sample_period_s inside
+        the interval (None without sample_period_s), like step()."""
+        if not (math.isfinite(duration_s) and duration_s >= 0.0):
+            raise ValueError(f'coast duration must be a non-negative number of seconds, got {duration_s!r}')
+        trace = None if sample_period_s is None else [(0.0, *self.state.pose(), *self.state.twist())]
+        self._phase(duration_s, coil=0.0, trace=trace)
+        t_start = self.time_s
+        self.time_s += duration_s
+        return None if trace is None else _resample(trace, t_start, self.time_s, sample_period_s)
+
     # --- integration -----------------------------------------------------------------------
     def _phase(self, duration_s, coil, trace=None):
         """Integrate one coil phase (coil = +1 left, -1 right, 0 off) with semi-implicit Euler.
