@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from fish_tracker import calibration  # noqa: E402
-from fish_tracker.camera_model import Intrinsics  # noqa: E402
+from fish_tracker.lens import calibrate_lens  # noqa: E402
 from fish_tracker.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples  # noqa: E402
 from fish_tracker.tracking import Tracker, TrackerConfig, angle_error  # noqa: E402
 
@@ -53,44 +53,6 @@ PLANE_HEIGHT_ERROR_M = 0.001
 JPEG_QUALITY = 90
 VISIBLE = 0.02          # hand opacity below this everywhere on the marker: fully visible
 HIDDEN = 0.98           # mean hand opacity above this over the marker: fully hidden
-
-
-def calibrate_lens(seed, views=15, cols=9, rows=6, square=0.03):
-    """Intrinsics from rendered checkerboard views, as a lab would get them."""
-    cam = SyntheticCamera(SceneConfig(), EffectsConfig().without_occlusions(), seed=seed)
-    rng = np.random.default_rng([seed, 21])
-    objp = np.array([[i * square, j * square, 0.0] for j in range(rows) for i in range(cols)], np.float32)
-    obj, img = [], []
-    w, h = cam.scene.width, cam.scene.height
-    for v in range(views):
-        for _ in range(50):
-            dist = rng.uniform(0.40, 0.65)
-            target = cam.camera.centre + np.array([rng.uniform(-0.35, 0.35) * dist, rng.uniform(-0.25, 0.25) * dist,
-                                                   -dist])
-            axis, tilt, spin = rng.uniform(-math.pi, math.pi), rng.uniform(0, math.radians(35)), rng.uniform(-3.2, 3.2)
-            rot = cv2.Rodrigues(tilt * np.array([math.cos(axis), math.sin(axis), 0.0]))[0] @ \
-                cv2.Rodrigues(np.array([0.0, 0.0, spin]))[0]
-            origin = target - rot @ np.array([(cols - 1) * square / 2, (rows - 1) * square / 2, 0.0])
-            outline = origin + np.array([[x, y, 0.0] for x in (-2 * square, (cols + 1) * square)
-                                         for y in (-2 * square, (rows + 1) * square)]) @ rot.T
-            px = cam.camera.project(outline)
-            if np.all(px > 5) and np.all(px[:, 0] < w - 5) and np.all(px[:, 1] < h - 5):
-                break
-        frame, _ = cam.render_checkerboard(100.0 + v, rot, origin, cols, rows, square)
-        ok, corners = cv2.findChessboardCornersSB(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), (cols, rows),
-                                                  flags=cv2.CALIB_CB_ACCURACY)
-        if ok:
-            obj.append(objp)
-            img.append(corners.astype(np.float32))
-    rms, k, d, _, _ = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=cv2.CALIB_FIX_K3)
-    truth = cam.intrinsics
-    info = {'views_used': len(obj), 'views_rendered': views, 'rms_px': float(rms),
-            'focal_px': [float(k[0, 0]), float(k[1, 1])], 'principal_point_px': [float(k[0, 2]), float(k[1, 2])],
-            'distortion': [float(v) for v in d.ravel()[:5]],
-            'true_focal_px': float(truth.camera_matrix[0, 0]),
-            'true_principal_point_px': [float(truth.camera_matrix[0, 2]), float(truth.camera_matrix[1, 2])],
-            'true_distortion': [float(v) for v in truth.dist_coeffs]}
-    return Intrinsics(w, h, k, d.ravel()), info
 
 
 class Run:

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from ros_probe import RosProbe
 
 pytestmark = pytest.mark.integration
 
@@ -36,22 +37,15 @@ def rendered(colcon_install, tmp_path_factory):
     return out
 
 
-class Probe:
+class Probe(RosProbe):
     """An in-test node: records fish/odom, fish/ground_truth and /diagnostics; can publish images."""
 
     def __init__(self, env):
-        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-        import rclpy
+        super().__init__(env, 'tracker_probe')
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Image
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('tracker_probe', context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.odom, self.truth, self.diags = [], [], []
         self.node.create_subscription(Odometry, 'fish/odom', self.odom.append, reliable)
@@ -60,18 +54,6 @@ class Probe:
                                       lambda m: self.diags.extend(s for s in m.status if 'tracker' in s.name),
                                       reliable)
         self.image_pub = self.node.create_publisher(Image, 'image_raw', QoSProfile(depth=10))
-
-    def spin(self, seconds, until=None):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-            if until is not None and until():
-                return True
-        return False
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture

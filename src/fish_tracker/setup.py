@@ -23,6 +23,7 @@ setup(
             'tracker_node = fish_tracker.tracker_node:main',
             'calibrate_camera = fish_tracker.calibrate_camera:main',
             'render_camera = fish_tracker.render_camera:main',
+            'camera_emulator = fish_tracker.camera_emulator:main',
         ],
     },
 )

@@ -1,0 +1,135 @@
+"""camera_emulator: the synthetic overhead camera looking at an emulated robot, live on image_raw.
+
+Renders one frame (fish_tracker.synthetic.SyntheticCamera: perspective, lens distortion, motion
+blur, noise, lighting) for every true state the emulated robot publishes on fish/ground_truth
+(robot_emulator with truth_rate: 30, i.e. a 30 Hz camera), stamped with that state's time, the
+capture time. tracker_node then measures the robot from the images exactly as in the lab.
+
+Rendering takes ~20 ms a frame on one core; it runs on a thread of its own and, when it falls
+behind, renders the newest state and counts the frames it skipped. The ~/occlude service hides
+the robot from the camera for occlusion_duration seconds (as if something opaque were over it),
+for testing what the graph does when the tracker loses the robot.
+"""
+
+import math
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from fish_core.msg_conv import diagnostic_status, odometry_to_state
+from fish_core.ros_node import ConfigError, declare, run
+
+from .image_conv import array_to_image
+from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class CameraEmulatorNode(Node):
+    def __init__(self):
+        super().__init__('camera_emulator')
+        seed = declare(self, 'seed', 0, 'seed of the sensor noise, lighting and random occlusions', 0, 2**31 - 1,
+                       read_only=True)
+        rate = declare(self, 'occlusion_rate', 0.0, 'random hand or shadow passes per second (0: only on '
+                       'request, through ~/occlude)', 0.0, 10.0, read_only=True)
+        clean = declare(self, 'clean', False, 'an ideal camera: no blur, noise, lighting changes or occlusions',
+                        read_only=True)
+        self.occlusion_duration = declare(self, 'occlusion_duration', 1.5, 'how long ~/occlude hides the '
+                                          'robot (s)', 0.0, 60.0, read_only=True)
+        reliability = declare(self, 'image_reliability', 'reliable', "QoS of image_raw: 'reliable' or "
+                              "'best_effort'", read_only=True)
+        frame_id = declare(self, 'frame_id', 'camera', 'header.frame_id of the images', read_only=True)
+        if reliability not in ('reliable', 'best_effort'):
+            raise ConfigError(f"image_reliability must be 'reliable' or 'best_effort', got {reliability!r}")
+        effects = EffectsConfig()
+        if clean:
+            effects = effects.clean()
+        else:
+            effects = EffectsConfig(occlusion_rate_hz=rate)
+        self.camera = SyntheticCamera(SceneConfig(), effects, seed=seed)
+        self.frame_id = frame_id
+        self.lock = threading.Condition()
+        self.latest = None          # (stamp ns, pose, twist) waiting to be rendered
+        self.origin_ns = None       # capture time of the first frame: t = 0 of the camera's lighting/events
+        self.hidden_until_ns = 0
+        self.counts = {'frames': 0, 'skipped': 0, 'hidden': 0}
+        self.render_ms = 0.0
+        self.running = True
+        qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE if reliability == 'reliable'
+                         else ReliabilityPolicy.BEST_EFFORT)
+        self.image_pub = self.create_publisher(Image, 'image_raw', qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.create_subscription(Odometry, 'fish/ground_truth', self.on_truth, RELIABLE)
+        self.create_service(Trigger, '~/occlude', self.on_occlude)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.thread = threading.Thread(target=self.render_loop, name='render', daemon=True)
+        self.thread.start()
+        self.get_logger().info(f'emulated camera {self.camera.scene.width}x{self.camera.scene.height}, seed {seed}, '
+                               f'{"clean" if clean else f"occlusions {rate}/s"}; rendering fish/ground_truth')
+
+    def on_truth(self, msg):
+        stamp_ns, state = odometry_to_state(msg)
+        pose = state[:3]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        twist = (c * state[3] + s * state[4], -s * state[3] + c * state[4], state[5])
+        with self.lock:
+            if self.latest is not None:
+                self.counts['skipped'] += 1
+            self.latest = (stamp_ns, pose, twist)
+            self.lock.notify()
+
+    def render_loop(self):
+        while True:
+            with self.lock:
+                while self.running and self.latest is None:
+                    self.lock.wait(0.2)
+                if not self.running:
+                    return
+                stamp_ns, pose, twist = self.latest
+                self.latest = None
+                hidden = stamp_ns < self.hidden_until_ns
+            if self.origin_ns is None:
+                self.origin_ns = stamp_ns
+            t0 = time.perf_counter()
+            image, _ = self.camera.render((stamp_ns - self.origin_ns) * 1e-9, None if hidden else pose, twist)
+            self.render_ms = (time.perf_counter() - t0) * 1e3
+            self.counts['frames'] += 1
+            self.counts['hidden'] += int(hidden)
+            self.image_pub.publish(array_to_image(image, stamp_ns, self.frame_id))
+
+    def on_occlude(self, request, response):
+        now = self.get_clock().now().nanoseconds
+        self.hidden_until_ns = now + int(self.occlusion_duration * 1e9)
+        response.success = True
+        response.message = f'robot hidden from the camera for {self.occlusion_duration} s'
+        self.get_logger().info(response.message)
+        return response
+
+    def publish_diagnostics(self):
+        values = {**self.counts, 'render_ms': f'{self.render_ms:.1f}',
+                  'robot_hidden': self.hidden_until_ns > self.get_clock().now().nanoseconds}
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [diagnostic_status('camera_emulator: camera', 'synthetic', DiagnosticStatus.OK, 'rendering',
+                                        values)]
+        self.diag_pub.publish(arr)
+
+    def close(self):
+        with self.lock:
+            self.running = False
+            self.lock.notify()
+        self.thread.join(timeout=2.0)
+
+
+def main(args=None):
+    return run(CameraEmulatorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
