@@ -4,7 +4,8 @@ It subscribes to fish/odom and fish/path, validates both, applies the planning r
 (fish_core.planning), stops at the path end, hands each step to the controller's compute() on a
 worker thread (so the node's other callbacks are served while it runs), publishes the command and
 the reference point, and reports every step and every rejected input on /diagnostics. A solve
-longer than the step it plans is a WARN. Subclasses implement compute().
+longer than the step it plans is a WARN. Subclasses implement compute(). A subclass that does not
+follow a path (excitation_node) sets follows_path = False: no path, no path end, no reference.
 """
 
 import concurrent.futures
@@ -36,13 +37,24 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 
 class ControllerNode(Node):
+    follows_path = True
+
     def __init__(self, name):
         super().__init__(name)
-        self.goal_tolerance = declare(self, 'goal_tolerance', 0.025, 'stop commanding once within this '
-                                      'distance of the path end (m); 0 never stops', 0.0, 1.0, read_only=True)
+        self.goal_tolerance = 0.0
+        if self.follows_path:
+            self.goal_tolerance = declare(self, 'goal_tolerance', 0.025, 'stop commanding once within this '
+                                          'distance of the path end (m); 0 never stops', 0.0, 1.0, read_only=True)
         gate_tol = declare(self, 'step_end_tolerance', 0.005, 'odometry this much before the expected step '
                            'end still counts as the step end (s)', 0.0, 1.0, read_only=True)
-        self.gate = StepGate(gate_tol)
+        settle = declare(self, 'settle_time', 0.0, 'plan from the first odometry at or after send time + b + d + '
+                         'this (s): the radio and firmware delay before the coils start (0 in simulation)',
+                         0.0, 1.0, read_only=True)
+        self.gate = StepGate(gate_tol, settle)
+        self.min_command_subscribers = declare(
+            self, 'min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
+            'simulation or the bridge, plus any recorder or monitor that must not miss a step)', 1, 100,
+            read_only=True)
         self.path_si = None
         self.path_mm = None
         self.busy = threading.Lock()
@@ -55,12 +67,14 @@ class ControllerNode(Node):
 
     def start_listening(self):
         """Subscribe to path and odometry; call once the subclass is configured."""
-        self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
+        if self.follows_path:
+            self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
 
     # --- to implement -------------------------------------------------------------------
     def compute(self, stamp_ns, state_si, path_si, path_mm):
-        """One control step: return (left_s, right_s, reference_index, diagnostic values dict)."""
+        """One control step: return (left_s, right_s, reference_index, diagnostic values dict), or None
+        to send nothing for this state. reference_index is None when the controller follows no path."""
         raise NotImplementedError
 
     def path_changed(self):
@@ -87,30 +101,42 @@ class ControllerNode(Node):
         except MessageError as e:
             self.report_error(f'rejected odometry: {e}; no command')
             return
-        if self.path_mm is None or self.done or not self.gate.ready(stamp_ns):
+        if (self.follows_path and self.path_mm is None) or self.done:
+            return
+        # the gate is read under the lock: a step finishing on the worker between the check and the
+        # hand-over would otherwise let one odometry start a second plan from the same state
+        if not self.busy.acquire(blocking=False):
+            return  # still computing; the next fresh odometry will be used
+        if not self.gate.ready(stamp_ns):
+            self.busy.release()
             return
         if self.goal_tolerance > 0 and reached_end(self.path_si, state[:2], self.goal_tolerance):
             self.done = True
+            self.busy.release()
             self.get_logger().info(f'path end reached after {self.steps} steps; no further commands')
             self.publish_diagnostics(DiagnosticStatus.OK, 'path end reached', {'steps': self.steps})
             return
-        if self.cmd_pub.get_subscription_count() == 0:
-            self.get_logger().warning('nobody subscribes to fish/coil_cmd yet; holding', throttle_duration_sec=5.0)
+        if self.cmd_pub.get_subscription_count() < self.min_command_subscribers:
+            self.busy.release()
+            self.get_logger().warning(f'waiting for {self.min_command_subscribers} subscriber(s) on fish/coil_cmd; '
+                                      'holding', throttle_duration_sec=5.0)
             return
-        if not self.busy.acquire(blocking=False):
-            return  # still computing; the next fresh odometry will be used
         self.pool.submit(self._step, stamp_ns, state, self.path_si, self.path_mm)
 
     def _step(self, stamp_ns, state_si, path_si, path_mm):
         try:
             t0 = time.perf_counter()
-            left, right, ref_index, values = self.compute(stamp_ns, state_si, path_si, path_mm)
+            result = self.compute(stamp_ns, state_si, path_si, path_mm)
+            if result is None:
+                return
+            left, right, ref_index, values = result
             solve_ms = (time.perf_counter() - t0) * 1e3
             send_ns = max(self.get_clock().now().nanoseconds, stamp_ns)
-            self.gate.commanded(send_ns, left, right)
+            step_end_ns = self.gate.commanded(send_ns, left, right)
             self.cmd_pub.publish(make_coil_command(left, right))
             self.steps += 1
-            self.ref_pub.publish(make_pose_stamped(stamp_ns, path_si[ref_index]))
+            if ref_index is not None:
+                self.ref_pub.publish(make_pose_stamped(stamp_ns, path_si[ref_index]))
             step_s = left + right
             overrun = solve_ms * 1e-3 > step_s
             if overrun:
@@ -119,8 +145,10 @@ class ControllerNode(Node):
             self.publish_diagnostics(DiagnosticStatus.WARN if overrun else DiagnosticStatus.OK,
                                      'solve overran the step' if overrun else 'solved', {
                                          'step': self.steps, 'solve_ms': f'{solve_ms:.3f}', **values,
-                                         'on_time_s': f'{left:.4f},{right:.4f}', 'reference_index': ref_index,
-                                         'state_stamp_ns': stamp_ns})
+                                         'on_time_s': f'{left:.4f},{right:.4f}',
+                                         'reference_index': '' if ref_index is None else ref_index,
+                                         'state_stamp_ns': stamp_ns, 'send_ns': send_ns,
+                                         'step_end_ns': step_end_ns})
         except Exception as e:  # a failed step must not kill the node silently
             self.report_error(f'control step failed: {e!r}; no command')
         finally:

@@ -7,8 +7,12 @@ step ends; with the camera tracker it is the first frame after the step. One rul
 
 
 class StepGate:
-    def __init__(self, tolerance_s=0.005):
+    """settle_s waits that much longer after b + d: on a real robot the radio and firmware start the
+    coils a little after the command is sent (the emulated link: 20-30 ms), so the step ends later."""
+
+    def __init__(self, tolerance_s=0.005, settle_s=0.0):
         self.tolerance_ns = int(round(tolerance_s * 1e9))
+        self.settle_ns = int(round(settle_s * 1e9))
         self.step_end_ns = None
 
     def ready(self, stamp_ns):
@@ -17,5 +21,5 @@ class StepGate:
 
     def commanded(self, send_ns, left_s, right_s):
         """Record a command sent at send_ns; the step it starts ends b + d later."""
-        self.step_end_ns = int(send_ns) + int(round((left_s + right_s) * 1e9))
+        self.step_end_ns = int(send_ns) + int(round((left_s + right_s) * 1e9)) + self.settle_ns
         return self.step_end_ns

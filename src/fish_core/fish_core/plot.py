@@ -21,6 +21,11 @@ def plot_run(filename, path_m, trajectory_m, references_m=(), title='', tank_siz
         ref = m_to_mm(np.asarray(references_m, float)[:, :2])
         ax.plot(ref[:, 0], ref[:, 1], 'x', color='tab:orange', ms=6, label='reference point')
     ax.plot(traj[0, 0], traj[0, 1], 's', color='tab:green', ms=8, label='start')
+    _finish_tank_plot(fig, ax, filename, title, tank_size_m)
+
+
+def _finish_tank_plot(fig, ax, filename, title, tank_size_m):
+    """The tank in mm, equal axes, legend, title; save and close."""
     size = m_to_mm(tank_size_m)
     ax.set_xlim(0, size)
     ax.set_ylim(0, size)
@@ -46,19 +51,7 @@ def plot_compare(filename, path_m, trajectories_m, title='', tank_size_m=0.6):
         ax.plot(t[:, 0], t[:, 1], '-', marker='.', ms=3, lw=1.2, label=label)
     first = m_to_mm(np.asarray(next(iter(trajectories_m.values())), float)[0, :2])
     ax.plot(first[0], first[1], 's', color='tab:green', ms=8, label='start')
-    size = m_to_mm(tank_size_m)
-    ax.set_xlim(0, size)
-    ax.set_ylim(0, size)
-    ax.set_aspect('equal')
-    ax.set_xlabel('x [mm]')
-    ax.set_ylabel('y [mm]')
-    ax.grid(alpha=0.3)
-    ax.legend(loc='lower left', fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(filename)
-    plt.close(fig)
+    _finish_tank_plot(fig, ax, filename, title, tank_size_m)
 
 
 def plot_rmse_scatter(filename, reference, others, reference_label, title=''):
