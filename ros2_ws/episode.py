@@ -38,19 +38,22 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 class EpisodeMonitor:
     """Records the episode. The position after control step k is the first odometry stamped at or
     after (stamp of the state step k was planned from) + b_k + d_k: the planning rule, seen from outside.
-    The planning stamp is the stamp of the controller's fish/reference for the step (published with
-    each command), never the order messages arrive in: topics are not ordered with each other."""
+    The step end is the one the controller reports on /diagnostics (`step_end_ns`: send time + b + d
+    + settle_time), else the stamp of its fish/reference for the step (the planning state) + b + d;
+    never the order messages arrive in: topics are not ordered with each other."""
 
-    def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=0.005):
+    def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=0.005, settle_time=0.0):
         self.node = node
         self.goal_tolerance = goal_tolerance
         self.max_steps = max_steps
         self.tol_ns = int(step_end_tolerance * 1e9)
+        self.settle_ns = int(settle_time * 1e9)
         self.path = None
         self.odom = {}             # stamp_ns -> world state (SI)
         self.commands = []         # (b, d) in s
         self.references = []       # (stamp ns, x, y, yaw)
         self.solve_ms = []
+        self.step_ends = {}        # step number -> the step end the controller waits for (its diagnostics)
         self.last_progress = time.monotonic()
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
@@ -76,8 +79,7 @@ class EpisodeMonitor:
         except MessageError:
             return
         if stamp not in self.odom:
-            self.odom[stamp] = state
-            self.last_progress = time.monotonic()
+            self.odom[stamp] = state   # (a 30 Hz tracker keeps sending; progress is a command)
         self.check_end()
 
     def on_command(self, msg):
@@ -98,13 +100,16 @@ class EpisodeMonitor:
             values = {kv.key: kv.value for kv in status.values}
             if 'solve_ms' in values:
                 self.solve_ms.append(float(values['solve_ms']))
+            if 'step' in values and 'step_end_ns' in values:
+                self.step_ends[int(values['step'])] = int(values['step_end_ns'])
 
     def step_positions(self):
         """(planning-stamp-ordered) list of (stamp, state) after each control step that has ended."""
         stamps = sorted(self.odom)
         out = []
-        for (b, d), (planned, *_) in zip(self.commands, self.references):
-            end = planned + int(round((b + d) * 1e9)) - self.tol_ns
+        for k, ((b, d), (planned, *_)) in enumerate(zip(self.commands, self.references)):
+            # the controller's own step end (send time + b + d + settle), else the same from the stamps
+            end = self.step_ends.get(k + 1, planned + int(round((b + d) * 1e9)) + self.settle_ns) - self.tol_ns
             later = [s for s in stamps if s >= end]
             if not later:
                 break

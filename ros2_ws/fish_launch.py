@@ -10,7 +10,9 @@ DDS discovery stays on this machine unless the user chose otherwise:
 ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST for every process started here.
 """
 
+import argparse
 import glob
+import math
 import os
 import signal
 import subprocess
@@ -22,8 +24,61 @@ DEFAULT_INSTALL = os.path.join(HERE, 'install')
 PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge')
 
 
+CONTROLLERS = {'gmpc': ('fish_gmpc', 'gmpc_node'), 'ilc': ('fish_ilc', 'ilc_node')}
+STARTS = {'above': (0.10, 0.45, 0.0), 'on': (0.10, 0.40, 0.0), 'below': (0.10, 0.35, 0.0)}  # Sec. 4.2
+
+
 class LaunchError(RuntimeError):
     pass
+
+
+# --- what the start scripts (run_sim.py, run_real.py) share ---------------------------------
+def parse_start(text):
+    """X,Y,YAW (m, m, rad) or one of the paper's starts: above, on, below."""
+    if text in STARTS:
+        return STARTS[text]
+    try:
+        values = tuple(float(v) for v in text.split(','))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'--start needs X,Y,YAW (m, m, rad) or one of {sorted(STARTS)}, '
+                                         f'got {text!r}')
+    return values
+
+
+def parse_set(text):
+    """NODE.PARAM=VALUE with VALUE in YAML syntax."""
+    import yaml
+    try:
+        key, value = text.split('=', 1)
+        node, param = key.split('.', 1)
+        return node, param, yaml.safe_load(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'--set needs NODE.PARAM=VALUE, got {text!r}') from None
+
+
+def script_main(name, build_parser, run, argv=None):
+    """main() of a start script: parse, run, print the summary; exit 0 when the episode ended well."""
+    import json
+    args = build_parser().parse_args(argv)
+    try:
+        summary = run(args)
+    except LaunchError as e:
+        print(f'{name}: {e}', file=sys.stderr)
+        return 2
+    if not args.quiet:
+        short = {k: v for k, v in summary.items() if k != 'solve_ms'}
+        if summary['solve_ms']:
+            short['solve_ms_median'] = sorted(summary['solve_ms'])[len(summary['solve_ms']) // 2]
+        print(json.dumps(short, indent=2))
+        print(f'wrote {os.path.join(args.out, "summary.json")} and trajectory.png')
+    return 0 if summary['end_reason'] in ('reached_end', 'step_budget') else 1
+
+
+def put_param(params, node, name, value):
+    """Set one parameter in a params-file dict ({node: {'ros__parameters': {...}}})."""
+    params.setdefault(node, {}).setdefault('ros__parameters', {})[name] = value
 
 
 def install_prefixes(install_dir):
@@ -94,6 +149,7 @@ class NodeProcess:
         self.log_path = os.path.join(log_dir, f'{self.name}.log') if log_dir else None
         out = open(self.log_path, 'wb') if self.log_path else subprocess.DEVNULL
         self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        self.stop_seconds = None
         if self.log_path:
             out.close()
 
@@ -131,17 +187,34 @@ class Graph:
     def dead(self):
         return [n for n in self.nodes if not n.alive()]
 
-    def stop(self, timeout=5.0):
-        """SIGINT every node, then SIGTERM, then SIGKILL for any still alive; returns exit codes."""
+    def stop(self, timeout=5.0, order=()):
+        """SIGINT the nodes, then SIGTERM, then SIGKILL any still alive; returns their exit codes.
+
+        `order` lists groups of node names stopped one group after the other (e.g. the controller
+        before the bridge, so the bridge's shutdown stop still reaches the robot); the nodes not
+        named stop last, together. Each node's time from SIGINT to exit is kept in stop_seconds."""
+        named = [[n for n in self.nodes if n.name in group] for group in order]
+        rest = [n for n in self.nodes if not any(n in g for g in named)]
+        for group in [g for g in named if g] + [rest]:
+            self._stop_group(group, timeout)
+        return {n.name: n.proc.returncode for n in self.nodes}
+
+    def _stop_group(self, group, timeout):
+        t0 = time.monotonic()
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            for n in self.nodes:
+            for n in group:
                 n.signal(sig)
             deadline = time.monotonic() + wait
-            while time.monotonic() < deadline and any(n.alive() for n in self.nodes):
-                time.sleep(0.02)
-            if not any(n.alive() for n in self.nodes):
+            while time.monotonic() < deadline and any(n.alive() for n in group):
+                for n in group:
+                    if not n.alive() and n.stop_seconds is None:
+                        n.stop_seconds = time.monotonic() - t0
+                time.sleep(0.01)
+            if not any(n.alive() for n in group):
                 break
-        return {n.name: n.proc.returncode for n in self.nodes}
+        for n in group:
+            if n.stop_seconds is None:
+                n.stop_seconds = time.monotonic() - t0
 
     def __enter__(self):
         return self

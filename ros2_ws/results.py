@@ -8,6 +8,9 @@
   from the paper's three starts, with Table 2's look-ahead L = 50 mm and with L = 20 mm (~25 min).
 - ilc: the paper's ILC case through the ROS graph (ilc_node, BC and DAgger), and G-MPC, BC and
   DAgger in closed loop without ROS from the 27 grid starts and 20 starts off the grid (~2 min).
+- real: the lab graph (run_real.py) against the emulated robot and camera, G-MPC (fast, L = 20 mm)
+  and the ILC from the paper's three starts, next to the same controllers on the plant simulation
+  (run_sim.py --model plant); real time, one episode at a time (~6 min).
 A section not asked for keeps its last results (out/results/results.json).
 """
 
@@ -26,6 +29,7 @@ from tqdm import tqdm
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 RUN_SIM = os.path.join(HERE, 'run_sim.py')
+RUN_REAL = os.path.join(HERE, 'run_real.py')
 sys.path.insert(0, HERE)
 import fish_launch  # noqa: E402
 
@@ -55,9 +59,23 @@ def graph_cases(sections):
                         '--set', f'ilc_node.model_file={os.path.join(ILC_DATA, model_file)}'])
 
 
-def run_case(name, arguments, out_root, domain_id, extra):
+def real_cases(calibration):
+    """(name, script, arguments): the emulated lab graph and the plant simulation, same controllers."""
+    controllers = {'gmpc': ['--controller', 'gmpc', '--set', 'gmpc_node.lookahead=0.02'],
+                   'ilc': ['--controller', 'ilc']}
+    for ctrl, arguments in controllers.items():
+        for start in STARTS:
+            sim_extra = ['--set', 'gmpc_node.mode=fast'] if ctrl == 'gmpc' else []
+            yield f'real_{ctrl}_plantsim_{start}', RUN_SIM, [*arguments, *sim_extra, '--model', 'plant',
+                                                              '--start', start]
+            yield f'real_{ctrl}_emulated_{start}', RUN_REAL, [*arguments, '--emulate', '--start', start,
+                                                               '--calibration', calibration]
+
+
+def run_case(name, arguments, out_root, domain_id, extra, script=None):
     out = os.path.join(out_root, name)
-    cmd = [sys.executable, RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet', *extra]
+    cmd = [sys.executable, script or RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet',
+           *extra]
     t0 = time.monotonic()
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     summary_file = os.path.join(out, 'summary.json')
@@ -232,9 +250,39 @@ def ilc_section(graph, ilc, fig_rel):
     return lines
 
 
+def real_section(graph, fig_rel):
+    lines = ['## The lab graph against the emulated robot', '',
+             'tracker_node → controller → bridge_node as in the lab, against robot_emulator (the robot\'s '
+             'firmware on a pty, swimming the reference plant in real time) and camera_emulator (the synthetic '
+             'overhead camera rendering the plant at 30 Hz; lens and tank calibrated as in a lab, from rendered '
+             'checkerboards and the corner markers). G-MPC in fast mode with L = 20 mm; the shipped DAgger ILC. '
+             '"plant sim" is the same controller on run_sim.py\'s plant simulation (lockstep, the plant\'s own '
+             'measurement noise instead of the camera). Target: the emulated graph reaches the end from every '
+             'start with an RMSE within 2× of the plant sim.', '',
+             '| controller | start | plant sim RMSE (mm) | emulated RMSE (mm) | ratio | emulated steps / reached '
+             '| emulated wall (s) |', '|---|---|---|---|---|---|---|']
+    for ctrl in ('gmpc', 'ilc'):
+        for start in STARTS:
+            sim = graph.get(f'real_{ctrl}_plantsim_{start}', {})
+            emu = graph.get(f'real_{ctrl}_emulated_{start}', {})
+            ratio = (emu.get('rmse_mm', float('nan')) / sim['rmse_mm']) if sim.get('rmse_mm') else float('nan')
+            lines.append(f"| {'G-MPC' if ctrl == 'gmpc' else 'ILC'} | {start} | {fmt(sim.get('rmse_mm'))} "
+                         f"| {fmt(emu.get('rmse_mm'))} | {fmt(ratio)} | {emu.get('steps', '-')} / "
+                         f"{'yes' if emu.get('reached_end') else 'no'} | {fmt(emu.get('wall_s'), 0)} |")
+    lines.append('')
+    for ctrl in ('gmpc', 'ilc'):
+        imgs = ' '.join(f'![{ctrl} emulated {s}]({fig_rel}/real_{ctrl}_emulated_{s}.png)' for s in STARTS)
+        lines += [f'{"G-MPC" if ctrl == "gmpc" else "ILC"}, emulated lab graph ({", ".join(STARTS)}):', '', imgs, '']
+    stops = [max(graph[k]['stop_seconds'].values()) for k in graph
+             if k.startswith('real_') and 'stop_seconds' in graph[k]]
+    if stops:
+        lines += [f'Every node of every emulated run stopped on SIGINT in at most {max(stops):.2f} s.', '']
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--sections', default='gmpc,ilc', help='comma-separated: gmpc, ilc')
+    ap.add_argument('--sections', default='gmpc,ilc,real', help='comma-separated: gmpc, ilc, real')
     ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
     ap.add_argument('--out', default=os.path.join(ROOT, 'out', 'results'))
     ap.add_argument('--doc', default=os.path.join(ROOT, 'docs', 'results.md'))
@@ -243,7 +291,7 @@ def main(argv=None):
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     args = ap.parse_args(argv)
     sections = [x.strip() for x in args.sections.split(',') if x.strip()]
-    unknown = set(sections) - {'gmpc', 'ilc'}
+    unknown = set(sections) - {'gmpc', 'ilc', 'real'}
     if unknown:
         ap.error(f'unknown sections {sorted(unknown)}')
     env = fish_launch.ros_env()
@@ -268,6 +316,16 @@ def main(argv=None):
             results['graph'][name] = summary
             tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
                        f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+    if 'real' in sections:
+        from fish_tracker.lens import emulated_calibration
+        calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
+        todo_real = [c for c in real_cases(calibration) if args.only in c[0]]
+        for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
+            name, summary = run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script)
+            results['graph'][name] = summary
+            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+        todo += todo_real
     if 'ilc' in sections:
         results['ilc'] = ilc_in_process(fig_dir)
     with open(results_file, 'w') as f:
@@ -283,6 +341,8 @@ def main(argv=None):
     lines += gmpc_section(results['graph'], 'results')
     if results['ilc']:
         lines += ilc_section(results['graph'], results['ilc'], 'results')
+    if any(k.startswith('real_') for k in results['graph']):
+        lines += real_section(results['graph'], 'results')
     with open(args.doc, 'w') as f:
         f.write('\n'.join(lines))
     print(f'wrote {args.doc}')

@@ -10,8 +10,6 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 """
 
 import argparse
-import json
-import math
 import os
 import sys
 import time
@@ -21,32 +19,7 @@ import yaml
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import fish_launch  # noqa: E402
-
-CONTROLLERS = {'gmpc': ('fish_gmpc', 'gmpc_node'), 'ilc': ('fish_ilc', 'ilc_node')}
-STARTS = {'above': (0.10, 0.45, 0.0), 'on': (0.10, 0.40, 0.0), 'below': (0.10, 0.35, 0.0)}
-
-
-def parse_start(text):
-    if text in STARTS:
-        return STARTS[text]
-    try:
-        values = tuple(float(v) for v in text.split(','))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'--start needs X,Y,YAW (m, m, rad) or one of {sorted(STARTS)}, '
-                                         f'got {text!r}')
-    return values
-
-
-def parse_set(text):
-    """NODE.PARAM=VALUE with VALUE in YAML syntax."""
-    try:
-        key, value = text.split('=', 1)
-        node, param = key.split('.', 1)
-        return node, param, yaml.safe_load(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'--set needs NODE.PARAM=VALUE, got {text!r}') from None
+from fish_launch import CONTROLLERS, STARTS, parse_set, parse_start, put_param  # noqa: E402
 
 
 def build_parser():
@@ -79,7 +52,7 @@ def merged_params(args):
     controller_node = CONTROLLERS[args.controller][1]
 
     def put(node, name, value):
-        params.setdefault(node, {}).setdefault('ros__parameters', {})[name] = value
+        put_param(params, node, name, value)
 
     put('fdm_sim_node', 'model', args.model)
     put('fdm_sim_node', 'min_subscribers', 2)  # the controller and this script's monitor
@@ -135,24 +108,11 @@ def run(args):
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    if not args.quiet:
-        short = {k: v for k, v in summary.items() if k != 'solve_ms'}
-        if summary['solve_ms']:
-            sm = sorted(summary['solve_ms'])
-            short['solve_ms_median'] = sm[len(sm) // 2]
-        print(json.dumps(short, indent=2))
-        print(f'wrote {os.path.join(args.out, "summary.json")} and trajectory.png')
     return summary
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
-    try:
-        summary = run(args)
-    except fish_launch.LaunchError as e:
-        print(f'run_sim.py: {e}', file=sys.stderr)
-        return 2
-    return 0 if summary['end_reason'] in ('reached_end', 'step_budget') else 1
+    return fish_launch.script_main('run_sim.py', build_parser, run, argv)
 
 
 if __name__ == '__main__':

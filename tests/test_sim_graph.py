@@ -43,6 +43,16 @@ def test_sim_graph_reaches_the_path_end_from_above(tmp_path, colcon_install, dom
         assert 'Traceback' not in (out / 'logs' / f'{name}.log').read_text()
 
 
+def test_sim_graph_with_the_ilc_follows_the_paper_case(tmp_path, colcon_install, domain_id):
+    r, out = run_sim(tmp_path, colcon_install, domain_id, '--controller', 'ilc', '--start', 'on')
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['controller'] == 'ilc' and summary['reached_end']
+    assert summary['rmse_mm'] <= 4.6                # the paper's ILC figure
+    assert summary['steps'] == len(summary['solve_ms']) > 20
+    assert max(summary['solve_ms']) < 50.0          # one forward pass (and GetRef), not an optimisation
+
+
 def test_real_time_factor_paces_the_plant(tmp_path, colcon_install, domain_id):
     """On the plant, paced at 2x real time: sim time runs at most twice as fast as the wall clock."""
     t0 = time.monotonic()
