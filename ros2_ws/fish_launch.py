@@ -21,7 +21,7 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_INSTALL = os.path.join(HERE, 'install')
-PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge')
+PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge', 'fish_record')
 
 
 CONTROLLERS = {'gmpc': ('fish_gmpc', 'gmpc_node'), 'ilc': ('fish_ilc', 'ilc_node')}
@@ -74,6 +74,39 @@ def script_main(name, build_parser, run, argv=None):
         print(json.dumps(short, indent=2))
         print(f'wrote {os.path.join(args.out, "summary.json")} and trajectory.png')
     return 0 if summary['end_reason'] in ('reached_end', 'step_budget') else 1
+
+
+def add_recording(ap):
+    """The recording options both start scripts have."""
+    ap.add_argument('--no-record', dest='record', action='store_false',
+                    help='do not record the run (default: a rosbag2 bag in --out/bag, replaced on a rerun)')
+    ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default=None, help='bag storage (default: params)')
+
+
+def prepare_bag(params, out_dir, storage=None):
+    """Point recorder_node at <out_dir>/bag, removing the bag an earlier run left there (only a bag)."""
+    import shutil
+    path = os.path.join(os.path.abspath(out_dir), 'bag')
+    if os.path.exists(path):
+        names = os.listdir(path) if os.path.isdir(path) else []
+        if not all(n == 'metadata.yaml' or n.endswith(('.mcap', '.db3', '.db3-shm', '.db3-wal')) for n in names):
+            raise LaunchError(f'{path} exists and is not a bag: move it away')
+        shutil.rmtree(path)
+    put_param(params, 'recorder_node', 'output', path)
+    if storage:
+        put_param(params, 'recorder_node', 'storage', storage)
+    return path
+
+
+def bag_counts(path):
+    """{topic: message count} of a closed bag (its metadata); {} if it cannot be read."""
+    from fish_record.bag import BagError, BagReader
+    try:
+        with BagReader(path) as bag:
+            return {t: i.count for t, i in sorted(bag.topics().items())}
+    except BagError as e:
+        print(f'warning: {e}', file=sys.stderr)
+        return {}
 
 
 def put_param(params, node, name, value):
@@ -171,10 +204,12 @@ class NodeProcess:
 
 
 class Graph:
-    """Context manager for a set of node processes: stops all of them on exit, whatever happened."""
+    """Context manager for a set of node processes: stops all of them on exit, whatever happened.
+    Nodes named in stop_last (the recorder) stop after all others, so they miss nothing."""
 
-    def __init__(self, env, log_dir=None, params_file=None):
+    def __init__(self, env, log_dir=None, params_file=None, stop_last=('recorder_node',)):
         self.env, self.log_dir, self.params_file = env, log_dir, params_file
+        self.stop_last = tuple(stop_last)
         self.nodes = []
         if log_dir:
             os.makedirs(log_dir, exist_ok=True)
@@ -192,10 +227,12 @@ class Graph:
 
         `order` lists groups of node names stopped one group after the other (e.g. the controller
         before the bridge, so the bridge's shutdown stop still reaches the robot); the nodes not
-        named stop last, together. Each node's time from SIGINT to exit is kept in stop_seconds."""
+        named stop next, together, and the stop_last ones (the recorder) after them. Each node's
+        time from SIGINT to exit is kept in stop_seconds."""
         named = [[n for n in self.nodes if n.name in group] for group in order]
-        rest = [n for n in self.nodes if not any(n in g for g in named)]
-        for group in [g for g in named if g] + [rest]:
+        last = [n for n in self.nodes if n.name in self.stop_last and not any(n in g for g in named)]
+        rest = [n for n in self.nodes if not any(n in g for g in named) and n not in last]
+        for group in [g for g in named + [rest, last] if g]:
             self._stop_group(group, timeout)
         return {n.name: n.proc.returncode for n in self.nodes}
 

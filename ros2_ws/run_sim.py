@@ -5,7 +5,9 @@ its own process with one params YAML, then stop them all and write the results.
     python ros2_ws/run_sim.py --controller gmpc --model fdm --start 0.10,0.45,0 --out out/sim
 
 Writes into --out: summary.json, trajectory.csv, trajectory.png (drawn like the paper's Fig. 6),
-params.yaml (the merged parameters the nodes ran with) and logs/<node>.log.
+params.yaml (the merged parameters the nodes ran with), logs/<node>.log, and bag/: a rosbag2 bag
+of every topic (mcap; recorder_node, --no-record to skip), which `report_run out/sim/bag` turns
+into the same plot and RMSE. Files of an earlier run in --out are replaced.
 DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless you set it.
 """
 
@@ -19,7 +21,7 @@ import yaml
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import fish_launch  # noqa: E402
-from fish_launch import CONTROLLERS, STARTS, parse_set, parse_start, put_param  # noqa: E402
+from fish_launch import CONTROLLERS, STARTS, add_recording, parse_set, parse_start, put_param  # noqa: E402
 
 
 def build_parser():
@@ -34,6 +36,7 @@ def build_parser():
     ap.add_argument('--params', default=os.path.join(HERE, 'params', 'sim.yaml'), help='base params YAML')
     ap.add_argument('--set', type=parse_set, action='append', default=[], metavar='NODE.PARAM=VALUE',
                     help='override one parameter, e.g. gmpc_node.iterations=100 (repeatable)')
+    add_recording(ap)
     ap.add_argument('--max-steps', type=int, default=150, help='step budget of the episode')
     ap.add_argument('--seed', type=int, default=None, help='plant noise seed (default: params file)')
     ap.add_argument('--real-time-factor', type=float, default=None, help='0: fast as possible; 1: live')
@@ -55,7 +58,11 @@ def merged_params(args):
         put_param(params, node, name, value)
 
     put('fdm_sim_node', 'model', args.model)
-    put('fdm_sim_node', 'min_subscribers', 2)  # the controller and this script's monitor
+    # on fish/odom and fish/coil_cmd: the controller or the simulation, this script's monitor, the recorder
+    listeners = 2 + bool(args.record)
+    put('fdm_sim_node', 'min_subscribers', listeners)
+    put('fdm_sim_node', 'min_sent_subscribers', int(bool(args.record)))
+    put(controller_node, 'min_command_subscribers', listeners)
     put('fdm_sim_node', 'initial_pose', [float(v) for v in args.start])
     if args.seed is not None:
         put('fdm_sim_node', 'seed', args.seed)
@@ -65,7 +72,8 @@ def merged_params(args):
         put('path_publisher', 'path_file', os.path.abspath(args.path))
     for node, name, value in args.set:
         put(node, name, value)
-    return {k: v for k, v in params.items() if k in ('fdm_sim_node', 'path_publisher', controller_node)}
+    keep = ('fdm_sim_node', 'path_publisher', controller_node) + (('recorder_node',) if args.record else ())
+    return {k: v for k, v in params.items() if k in keep}
 
 
 def run(args):
@@ -79,6 +87,7 @@ def run(args):
 
     os.makedirs(args.out, exist_ok=True)
     params = merged_params(args)
+    bag = fish_launch.prepare_bag(params, args.out, args.storage) if args.record else None
     params_file = os.path.abspath(os.path.join(args.out, 'params.yaml'))
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
@@ -90,6 +99,8 @@ def run(args):
     try:
         monitor = EpisodeMonitor(node, controller_params.get('goal_tolerance', 0.025), args.max_steps)
         with fish_launch.Graph(env, os.path.join(args.out, 'logs'), params_file) as graph:
+            if bag:
+                graph.start('fish_record', 'recorder_node')
             graph.start('fish_gmpc', 'path_publisher')
             graph.start(package, executable)
             # the simulation starts last, once this monitor hears the controller, so no step is missed
@@ -103,6 +114,8 @@ def run(args):
                     sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
         info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
                 'path': args.path or 'paper_bezier', 'domain_id': env.get('ROS_DOMAIN_ID', '0')}
+        if bag:
+            info['bag'] = {'path': bag, 'messages': fish_launch.bag_counts(bag)}
         summary = write_outputs(args.out, monitor, info, time.monotonic() - t0,
                                 f'{args.controller} on {args.model}, start {tuple(args.start)}')
     finally:

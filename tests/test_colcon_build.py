@@ -25,7 +25,8 @@ def console_scripts(setup_py):
 
 
 def test_every_package_is_built_and_indexed(colcon_install):
-    assert PACKAGES == ['fish_bridge', 'fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker']
+    assert PACKAGES == ['fish_bridge', 'fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_record',
+                        'fish_tracker']
     for pkg in PACKAGES:
         prefix = os.path.join(colcon_install, pkg)
         assert os.path.isfile(os.path.join(prefix, 'share', 'ament_index', 'resource_index', 'packages', pkg))

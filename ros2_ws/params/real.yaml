@@ -45,6 +45,13 @@ ilc_node:
     settle_time: 0.04
     min_command_subscribers: 1
 
+recorder_node:                     # run_real.py records every run (--no-record: not)
+  ros__parameters:
+    storage: mcap
+    # not image_raw: 30 Hz camera frames would be ~27 MB/s; add it here to keep the video
+    topics: [/fish/odom, /fish/path, /fish/coil_cmd, /fish/coil_sent, /fish/reference, /fish/plan,
+             /fish/ground_truth, /diagnostics]
+
 # only with --emulate
 robot_emulator:
   ros__parameters:

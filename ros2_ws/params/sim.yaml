@@ -46,3 +46,9 @@ ilc_node:
     lookahead: 0.0             # 0: the look-ahead the ILC was trained with
     heading_weight: -1.0       # negative: the w_h the ILC was trained with
     goal_tolerance: 0.025
+
+recorder_node:                 # run_sim.py records every run (--no-record: not)
+  ros__parameters:
+    use_sim_time: true         # bag time = sim time
+    storage: mcap              # or sqlite3
+    # topics: unset = every topic (but /rosout, /parameter_events)

@@ -4,12 +4,18 @@ The node owns simulated time: it publishes /clock, so the rest of the graph runs
 use_sim_time:=true and a run goes as fast as the controller allows (real_time_factor 0) or paced
 against the wall clock (real_time_factor > 0, e.g. 1.0 to watch it live). Sim time only advances
 while a step runs (lockstep): time the controller spends solving costs no sim time here.
+
+Like bridge_node, it publishes each command it applies on fish/coil_sent, stamped with the sim time
+the step started, so a recorded bag says what the robot ran and when. A pose on /initialpose
+(geometry_msgs/PoseWithCovarianceStamped, RViz's "2D Pose Estimate") puts the robot there at rest
+between steps: the hand that picks the robot up and puts it back during data collection.
 """
 
 import collections
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -25,6 +31,7 @@ from fish_core.msg_conv import (
     diagnostic_status,
     make_odometry,
     ns_to_stamp,
+    quaternion_to_yaw,
 )
 from fish_core.ros_node import ConfigError, declare, run
 
@@ -57,6 +64,8 @@ class FdmSimNode(Node):
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'publish the first state only once this many '
                                        'subscribers listen on fish/odom (so none misses the start)', 0, 100,
                                        read_only=True)
+        self.min_sent_subscribers = declare(self, 'min_sent_subscribers', 0, 'and this many on fish/coil_sent '
+                                            '(a recorder)', 0, 100, read_only=True)
         if model == 'fdm':
             try:
                 self.robot = FdmRobot(fdm.load(fdm_file or assets.shipped(assets.FDM)))
@@ -82,7 +91,9 @@ class FdmSimNode(Node):
         self.truth_pub = self.create_publisher(Odometry, 'fish/ground_truth', RELIABLE)
         self.clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=1))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.sent_pub = self.create_publisher(DiagnosticArray, 'fish/coil_sent', RELIABLE)
         self.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)
+        self.create_subscription(PoseWithCovarianceStamped, '/initialpose', self.on_place, RELIABLE)
         self.tick_period = 1.0 / clock_rate
         self.idle_period = idle
         self.last_publish = 0.0
@@ -120,6 +131,7 @@ class FdmSimNode(Node):
             left, right = self.queue.popleft()
             step = self.robot.step(left, right)
             end_ns = self.sim_ns + int(round(step.duration_s * 1e9))
+            self.publish_sent(left, right, step.duration_s)
             if self.rtf <= 0.0:
                 self.finish(end_ns, step)
             else:
@@ -147,10 +159,37 @@ class FdmSimNode(Node):
         self.publish_state()
         self.publish_diagnostics(DiagnosticStatus.OK, duration_s=step.duration_s)
 
+    def on_place(self, msg):
+        p = msg.pose.pose
+        pose = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+        try:
+            validate_start(pose, (0.0, 0.0, 0.0))
+        except ValueError as e:
+            self.get_logger().error(f'/initialpose rejected: {e}')
+            return
+        if self.pending is not None or self.queue:
+            self.get_logger().error('/initialpose rejected: a step is running')
+            return
+        self.pose, self.twist = self.robot.reset(pose, (0.0, 0.0, 0.0))
+        self.true_pose, self.true_twist = tuple(pose), (0.0, 0.0, 0.0)
+        self.get_logger().info(f'robot placed at {[round(v, 3) for v in pose]}, at rest')
+        if self.started:
+            self.publish_state()
+
     # --- output -----------------------------------------------------------------------------
+    def publish_sent(self, left, right, duration_s):
+        """fish/coil_sent, the keys bridge_node uses: the command as the robot ran it."""
+        arr = DiagnosticArray()
+        arr.header.stamp = ns_to_stamp(self.sim_ns)
+        arr.status = [diagnostic_status('fdm_sim_node: command', self.robot.kind, DiagnosticStatus.OK, 'acked', {
+            'seq': self.steps + 1, 'kind': 'command', 'result': 'acked', 'left_on_time_s': f'{left:.6f}',
+            'right_on_time_s': f'{right:.6f}', 'sent_ns': self.sim_ns, 'duration_s': f'{duration_s:.6f}'})]
+        self.sent_pub.publish(arr)
+
     def on_idle(self):
         if not self.started:
-            if self.odom_pub.get_subscription_count() < self.min_subscribers:
+            if (self.odom_pub.get_subscription_count() < self.min_subscribers
+                    or self.sent_pub.get_subscription_count() < self.min_sent_subscribers):
                 return
             self.started = True
             self.get_logger().info('start state published')

@@ -1,0 +1,142 @@
+"""recorder_node: record topics into a rosbag2 bag, as `ros2 bag record` does.
+
+Subscriptions are raw (the CDR bytes go to the bag as they came, nothing is deserialised). Topics
+are found by discovery every `discovery_period`: the listed ones, or every topic when `topics` is
+unset. Each topic is subscribed with a QoS compatible with what its publishers offer (reliable
+when they all are, transient local when they all are, so a latched fish/path is caught late), and
+the offered profiles are written into the bag's metadata. Messages are stamped with the node's
+clock at receipt (sim time with use_sim_time). On SIGINT/SIGTERM the bag is closed properly: every
+message received is in it, and metadata.yaml is written.
+
+    ros2 run fish_record recorder_node --ros-args -p output:=out/run1/bag -p topics:="[fish/odom, fish/coil_cmd]"
+"""
+
+import importlib
+import os
+import threading
+import time
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from fish_core.ros_node import ConfigError, declare, run
+
+from .bag import STORAGES, BagError, BagWriter, make_qos
+
+
+def message_class(msgtype):
+    """'nav_msgs/msg/Odometry' -> the Python message class."""
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def _ns(duration):
+    return int(duration.nanoseconds)
+
+
+def offered_qos(info):
+    """rosbags Qos of one publisher (rclpy TopicEndpointInfo)."""
+    q = info.qos_profile
+    return make_qos(q.history.value, q.depth, q.reliability.value, q.durability.value, _ns(q.deadline),
+                    _ns(q.lifespan), q.liveliness.value, _ns(q.liveliness_lease_duration),
+                    q.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(infos, depth):
+    """A QoS every publisher can match: reliable / transient local only when all offer it."""
+    profiles = [i.qos_profile for i in infos]
+    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class RecorderNode(Node):
+    def __init__(self):
+        super().__init__('recorder_node')
+        output = declare(self, 'output', '', 'bag directory to create; empty: rosbag2_<date>-<time> here',
+                         read_only=True)
+        storage = declare(self, 'storage', 'mcap', f'storage plugin: {" or ".join(STORAGES)}', read_only=True)
+        self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description='topics to record (relative names resolve in the node namespace); unset: all topics',
+            read_only=True))
+        try:
+            topics = self.get_parameter('topics').value
+        except ParameterUninitializedException:
+            topics = None
+        self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
+                                   'topics never recorded when recording all', read_only=True))
+        period = declare(self, 'discovery_period', 0.1, 'how often to look for new topics (s)', 0.01, 10.0,
+                         read_only=True)
+        self.depth = declare(self, 'queue_depth', 1000, 'subscription queue depth', 1, 100000, read_only=True)
+        if storage not in STORAGES:
+            raise ConfigError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
+        self.wanted = None if topics is None else {self.resolve_topic_name(t) for t in topics if t}
+        self.path = output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+        parent = os.path.dirname(os.path.abspath(self.path))
+        os.makedirs(parent, exist_ok=True)
+        try:
+            self.writer = BagWriter(self.path, storage)
+        except BagError as e:
+            raise ConfigError(str(e)) from e
+        self.lock = threading.Lock()
+        self.subscriptions_by_topic = {}
+        # discovery runs on the wall clock: with use_sim_time, ROS time stands still until /clock arrives
+        self.create_timer(period, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.discover()
+        self.get_logger().info(f'recording {"all topics" if self.wanted is None else sorted(self.wanted)} '
+                               f'into {self.path} ({storage})')
+
+    def discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subscriptions_by_topic:
+                continue
+            if self.wanted is None and topic in self.exclude:
+                continue
+            if self.wanted is not None and topic not in self.wanted:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            msgtype = types[0]
+            try:
+                cls = message_class(msgtype)
+                with self.lock:
+                    self.writer.add_topic(topic, msgtype, [offered_qos(i) for i in infos])
+            except (BagError, ImportError, AttributeError, ValueError) as e:
+                self.get_logger().error(f'{topic}: cannot record {msgtype}: {e}')
+                self.subscriptions_by_topic[topic] = None
+                continue
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                cls, topic, lambda data, t=topic: self.on_message(t, data),
+                subscription_qos(infos, self.depth), raw=True)
+            self.get_logger().info(f'subscribed to {topic} [{msgtype}]')
+
+    def on_message(self, topic, data):
+        stamp = self.get_clock().now().nanoseconds
+        with self.lock:
+            if self.writer is not None:
+                self.writer.write(topic, stamp, data)
+
+    def close(self):
+        with self.lock:
+            writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        writer.close()
+        total = sum(writer.counts.values())
+        counts = ', '.join(f'{t} {n}' for t, n in sorted(writer.counts.items()))
+        self.get_logger().info(f'closed {self.path}: {total} messages ({counts})')
+
+
+def main(args=None):
+    return run(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    main()
