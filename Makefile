@@ -10,7 +10,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 OUT ?= out
 
-.PHONY: sim test build fdm ilc results bench clean
+.PHONY: sim test build fdm ilc collect results bench clean
 
 $(REQ_STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -51,6 +51,10 @@ fdm: $(REQ_STAMP)
 ilc: $(REQ_STAMP)
 	PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc $(PY) -m fish_ilc.train \
 	  --out-dir src/fish_ilc/fish_ilc/data
+
+# The data-collection chain on recorded topics: excitation -> rosbag2 -> data set -> FDM (docs/recording.md).
+collect: build
+	$(PY) ros2_ws/run_collect.py --steps 300 --seed 0 --out $(OUT)/collect
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log $(OUT)

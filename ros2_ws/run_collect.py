@@ -146,10 +146,9 @@ def evaluate(data_file, model_file):
 def run(args):
     env = fish_launch.ros_env(args.install, args.domain_id)
     fish_launch.use_env_here(env)
-    from fish_record.bag_dataset import extract
-
     from fish_core import dataset
     from fish_core.fdm_train import train
+    from fish_record.bag_dataset import extract
 
     os.makedirs(args.out, exist_ok=True)
     bags = args.bags or [collect(args, env)]

@@ -12,8 +12,10 @@ image_raw, which tracker_node reads). The camera's calibration is done as in a l
 rendered checkerboard views, then calibrate_camera on the corner markers (or --calibration FILE).
 
 Writes into --out the same files as run_sim.py: summary.json, trajectory.csv, trajectory.png,
-params.yaml and logs/<node>.log. Time is the wall clock (no /clock). --start places the emulated
-robot; in the lab the robot starts where it is (the option is only recorded).
+params.yaml, logs/<node>.log, and bag/ (recorder_node; the topics listed in the params file, not
+the camera images; --no-record to skip); `report_run out/real/bag --settle-time 0.04` redraws it.
+Time is the wall clock (no /clock). --start places the emulated robot; in the lab the robot
+starts where it is (the option is only recorded).
 DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless you set it; for
 a camera PC and a control PC, set SUBNET and the same ROS_DOMAIN_ID on both (README).
 """
@@ -28,7 +30,7 @@ import yaml
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import fish_launch  # noqa: E402
-from fish_launch import CONTROLLERS, STARTS, parse_set, parse_start, put_param  # noqa: E402
+from fish_launch import CONTROLLERS, STARTS, add_recording, parse_set, parse_start, put_param  # noqa: E402
 
 LAB_NODES = ('tracker_node', 'bridge_node', 'path_publisher')
 EMULATED_NODES = ('robot_emulator', 'camera_emulator')
@@ -49,6 +51,7 @@ def build_parser():
     ap.add_argument('--calibration', help='calibration YAML for tracker_node (with --emulate: skip the set-up)')
     ap.add_argument('--port', help='bridge_node serial port (lab), e.g. /dev/ttyUSB0')
     ap.add_argument('--seed', type=int, default=None, help='--emulate: seed of the plant and camera noise')
+    add_recording(ap)
     ap.add_argument('--max-steps', type=int, default=150, help='step budget of the episode')
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-clock limit (s)')
     ap.add_argument('--stall-timeout', type=float, default=30.0,
@@ -67,8 +70,8 @@ def merged_params(args, calibration_file, link_path):
     def put(node, name, value):
         put_param(params, node, name, value)
 
-    # the monitor of this script listens on fish/coil_cmd too: the controller waits for it
-    put(controller, 'min_command_subscribers', 2)
+    # on fish/coil_cmd: bridge_node, this script's monitor and the recorder; the controller waits for them
+    put(controller, 'min_command_subscribers', 2 + bool(args.record))
     if args.path:
         put('path_publisher', 'path_file', os.path.abspath(args.path))
     if calibration_file:
@@ -88,7 +91,8 @@ def merged_params(args, calibration_file, link_path):
             put('camera_emulator', 'seed', args.seed)
     for node, name, value in args.set:
         put(node, name, value)
-    keep = LAB_NODES + (controller,) + (EMULATED_NODES if args.emulate else ())
+    keep = LAB_NODES + (controller,) + (EMULATED_NODES if args.emulate else ()) + (
+        ('recorder_node',) if args.record else ())
     return {k: v for k, v in params.items() if k in keep}
 
 
@@ -113,6 +117,7 @@ def run(args):
             print('calibrating the emulated camera (lens from checkerboard views, then the corner markers) ...')
         calibration, _ = emulated_calibration(os.path.join(out, 'calibration'), seed=seed)
     params = merged_params(args, calibration, os.path.join(out, 'robot_link'))
+    bag = fish_launch.prepare_bag(params, out, args.storage) if args.record else None
     if not params.get('tracker_node', {}).get('ros__parameters', {}).get('calibration_file'):
         raise SystemExit('run_real.py: tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
     params_file = os.path.join(out, 'params.yaml')
@@ -128,6 +133,8 @@ def run(args):
                                  cparams.get('step_end_tolerance', 0.005), cparams.get('settle_time', 0.0))
         graph = fish_launch.Graph(env, os.path.join(out, 'logs'), params_file)
         try:
+            if bag:
+                graph.start('fish_record', 'recorder_node')
             if args.emulate:
                 graph.start('fish_bridge', 'robot_emulator')
                 graph.start('fish_tracker', 'camera_emulator')
@@ -149,6 +156,8 @@ def run(args):
                 'path': args.path or 'paper_bezier', 'domain_id': env.get('ROS_DOMAIN_ID', '0'),
                 'stop_seconds': {n.name: round(n.stop_seconds, 3) for n in graph.nodes},
                 'exit_codes': {n.name: n.proc.returncode for n in graph.nodes}}
+        if bag:
+            info['bag'] = {'path': bag, 'messages': fish_launch.bag_counts(bag)}
         summary = write_outputs(out, monitor, info, time.monotonic() - t0,
                                 f'{args.controller}, {info["graph"]} lab graph, start {tuple(args.start)}')
     finally:

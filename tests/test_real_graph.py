@@ -55,6 +55,16 @@ def test_emulated_lab_graph_with_gmpc_reaches_the_path_end(tmp_path, colcon_inst
     assert orphans(str(tmp_path)) == []
     for log in (out / 'logs').iterdir():
         assert 'Traceback' not in log.read_text(), log.name
+    # the run was recorded: every command, and what the bridge sent, and the bag alone gives the result
+    from fish_record.report import run_report
+    counts = summary['bag']['messages']
+    assert counts['/fish/coil_cmd'] == summary['steps'] and counts['/fish/path'] == 1
+    assert counts['/fish/coil_sent'] >= summary['steps'] and counts['/fish/odom'] > 10 * summary['steps']
+    report, *_ = run_report(str(out / 'bag'), settle_time=0.04)
+    assert report['command_topic'] == '/fish/coil_sent' and report['steps'] == summary['steps']
+    assert report['reached_end']
+    assert report['rmse_mm'] == pytest.approx(summary['rmse_mm'], abs=0.3)
+    print('bag report', report['rmse_mm'], 'monitor', summary['rmse_mm'])
 
 
 class LabProbe(RosProbe):
