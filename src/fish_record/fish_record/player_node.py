@@ -3,7 +3,8 @@
 Messages go out raw (the recorded CDR bytes), each topic with the QoS its publishers offered when
 it was recorded (so a latched fish/path is latched again). `rate` scales time (2.0: twice as
 fast), `loop` starts over at the end, `topics` plays only those, `clock` publishes /clock from
-the bag's time (at `clock_rate` Hz and at every message) so nodes with use_sim_time follow the bag.
+the bag's time (at `clock_rate` Hz and at every message; a recorded /clock is then not replayed)
+so nodes with use_sim_time follow the bag.
 Without `loop` the node logs a summary and exits when the bag has been played.
 
     ros2 run fish_record player_node --ros-args -p bag:=out/sim/bag -p rate:=2.0 -p clock:=true
@@ -66,6 +67,8 @@ class PlayerNode(Node):
                 infos = {t: infos[t] for t in topics}
         except BagError as e:
             raise ConfigError(str(e)) from e
+        if self.clock:
+            infos.pop('/clock', None)   # the player drives /clock itself; a recorded one would fight it
         self.topics = sorted(infos)
         self.publishers_by_topic = {}
         for t, info in infos.items():
