@@ -98,7 +98,10 @@ def test_the_recorder_keeps_every_message_when_stopped(tmp_path, ros_env, sig):
 
     probe = RosProbe(ros_env)
     try:
-        pub = probe.node.create_publisher(String, 'chatter', probe.reliable)
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        # deep enough that reliable delivery never overwrites a sample the recorder has not taken yet
+        pub = probe.node.create_publisher(String, 'chatter', QoSProfile(depth=1000,
+                                                                        reliability=ReliabilityPolicy.RELIABLE))
         rec = start_node(ros_env, tmp_path, 'fish_record', 'recorder_node',
                          {'output': str(tmp_path / 'bag'), 'topics': ['/chatter']})
         assert probe.spin(30, lambda: pub.get_subscription_count() > 0), rec.log_tail()
@@ -161,7 +164,7 @@ def test_player_to_subscriber_round_trip(tmp_path, ros_env):
     from std_msgs.msg import Float64MultiArray
 
     probe = RosProbe(ros_env)
-    odom, commands, paths, clock = [], [], [], []
+    odom, commands, clock = [], [], []
     try:
         probe.node.create_subscription(Odometry, 'fish/odom', lambda m: odom.append((time.monotonic(), m)),
                                        probe.reliable)
@@ -169,14 +172,11 @@ def test_player_to_subscriber_round_trip(tmp_path, ros_env):
                                        probe.reliable)
         probe.node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
                                        probe.reliable)
+        probe.node.create_subscription(Path, 'fish/path', lambda m: None, probe.reliable)
         player = start_node(ros_env, tmp_path, 'fish_record', 'player_node',
-                            {'bag': str(tmp_path / 'bag'), 'rate': 2.0, 'clock': True, 'start_delay': 2.0})
-        assert probe.spin(60, lambda: len(odom) > 0), player.log_tail()
-        # a subscriber joining after the path went out still gets it: it is replayed latched, with the
-        # QoS it was recorded with
-        probe.node.create_subscription(Path, 'fish/path', paths.append, probe.latched)
-        assert probe.spin(30, lambda: len(odom) == 100 and len(commands) == 4 and len(paths) == 1), \
-            player.log_tail()
+                            {'bag': str(tmp_path / 'bag'), 'rate': 2.0, 'clock': True, 'min_subscribers': 1,
+                             'start_delay': 1.0})
+        assert probe.spin(60, lambda: len(odom) == 100 and len(commands) == 4), player.log_tail()
         player.proc.wait(timeout=20)          # leaves by itself once the bag is played
         assert player.proc.returncode == 0, player.log_tail()
     finally:
@@ -187,6 +187,44 @@ def test_player_to_subscriber_round_trip(tmp_path, ros_env):
     span = odom[-1][0] - odom[0][0]
     assert 0.99 * 0.8 < span < 0.99 * 1.5, span              # 1.98 s of bag at rate 2: 0.99 s
     assert clock and clock == sorted(clock) and 10**9 <= clock[-1] <= 10**9 + 2 * 10**9
+
+
+def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_env):
+    """fish/path was recorded from a transient-local publisher: it is replayed latched, so a
+    subscriber that joins after it went out still gets it (here while the player waits 30 s of bag
+    time for the next message)."""
+    from nav_msgs.msg import Path
+    from ros_probe import RosProbe
+    from synthetic_bags import RELIABLE, command_cdr
+
+    from fish_record.bag import BagWriter, jazzy_typestore, make_qos
+    ts = jazzy_typestore()
+    T = ts.types
+    w = BagWriter(str(tmp_path / 'bag'))
+    w.add_topic('/fish/path', 'nav_msgs/msg/Path', [make_qos(1, 1, 1, 1)])
+    w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
+    w.write('/fish/path', 10**9, ts.serialize_cdr(T['nav_msgs/msg/Path'](header=T['std_msgs/msg/Header'](
+        stamp=T['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id='tank'), poses=[]), 'nav_msgs/msg/Path'))
+    w.write('/fish/coil_cmd', 31 * 10**9, command_cdr(0.3, 0.3))
+    w.close()
+    probe = RosProbe(ros_env)
+    paths = []
+    try:
+        player = start_node(ros_env, tmp_path, 'fish_record', 'player_node',
+                            {'bag': str(tmp_path / 'bag'), 'start_delay': 0.0})
+        deadline = time.monotonic() + 30
+        while 'playing' not in player.log_tail() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        probe.spin(1.0)                      # the path has gone out by now (start_delay 0)
+        probe.node.create_subscription(Path, 'fish/path', paths.append, probe.latched)
+        assert probe.spin(20, lambda: len(paths) == 1), player.log_tail()
+        assert player.alive()
+        player.signal(signal.SIGINT)
+        player.proc.wait(timeout=10)
+        assert player.proc.returncode == 0, player.log_tail()
+    finally:
+        probe.close()
+    assert paths[0].header.frame_id == 'tank'
 
 
 def test_player_loops_over_the_chosen_topics_only(tmp_path, ros_env):
@@ -202,8 +240,8 @@ def test_player_loops_over_the_chosen_topics_only(tmp_path, ros_env):
         probe.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: commands.append(m.data[0]),
                                        probe.reliable)
         player = start_node(ros_env, tmp_path, 'fish_record', 'player_node',
-                            {'bag': str(tmp_path / 'bag'), 'rate': 10.0, 'loop': True, 'start_delay': 2.0,
-                             'topics': ['/fish/coil_cmd']})
+                            {'bag': str(tmp_path / 'bag'), 'rate': 10.0, 'loop': True, 'min_subscribers': 1,
+                             'start_delay': 1.0, 'topics': ['/fish/coil_cmd']})
         assert probe.spin(60, lambda: len(commands) >= 10), player.log_tail()   # 4 per pass: 3 passes
         assert player.alive()
         player.signal(signal.SIGINT)

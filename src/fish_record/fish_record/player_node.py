@@ -47,8 +47,10 @@ class PlayerNode(Node):
         self.clock = declare(self, 'clock', False, 'publish /clock from the bag time', read_only=True)
         clock_rate = declare(self, 'clock_rate', 100.0, '/clock rate between messages (Hz, wall)', 1.0, 1000.0,
                              read_only=True)
-        self.start_delay = declare(self, 'start_delay', 0.5, 'wait this long (wall s) for subscribers to match '
-                                   'before the first message', 0.0, 60.0, read_only=True)
+        self.min_subscribers = declare(self, 'min_subscribers', 0, 'first wait until every played topic has this '
+                                       'many subscribers', 0, 100, read_only=True)
+        self.start_delay = declare(self, 'start_delay', 0.5, 'then wait this long (wall s) for subscribers to '
+                                   'match before the first message', 0.0, 60.0, read_only=True)
         self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
             description='topics to play; unset: all of the bag', read_only=True))
         try:
@@ -88,6 +90,10 @@ class PlayerNode(Node):
 
     def play(self):
         try:
+            while not all(p.get_subscription_count() >= self.min_subscribers
+                          for p in self.publishers_by_topic.values()):
+                if self.stop.wait(0.05):
+                    return
             if self.stop.wait(self.start_delay):
                 return
             while not self.stop.is_set():
