@@ -32,11 +32,22 @@ import fish_launch  # noqa: E402
 from fish_launch import LaunchError, parse_set, put_param  # noqa: E402
 
 
+def on_time_range(text):
+    try:
+        lo, hi = (float(v) for v in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'--on-time-range needs MIN,MAX in s, got {text!r}') from None
+    if not 0.0 < lo <= hi <= 2.0:
+        raise argparse.ArgumentTypeError(f'--on-time-range needs 0 < MIN <= MAX <= 2 s, got {text!r}')
+    return lo, hi
+
+
 def build_parser():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--steps', type=int, default=300, help='commands of the collection session')
     ap.add_argument('--seed', type=int, default=0, help='seed of the on-times, placements and plant noise')
-    ap.add_argument('--on-time-range', default='0.2,0.9', metavar='MIN,MAX', help='on-times in s (Sec. 4.1)')
+    ap.add_argument('--on-time-range', type=on_time_range, default=(0.2, 0.9), metavar='MIN,MAX',
+                    help='on-times in s (Sec. 4.1; default 0.2,0.9)')
     ap.add_argument('--out', default='out/collect', metavar='DIR')
     ap.add_argument('--bags', nargs='+', default=None, help='extract from these bags instead of collecting')
     ap.add_argument('--epochs', type=int, default=100, help='FDM training epochs (Table 1: 100)')
@@ -50,7 +61,7 @@ def build_parser():
 
 
 def collect_params(args):
-    lo, hi = (float(v) for v in args.on_time_range.split(','))
+    lo, hi = args.on_time_range
     params = {}
     for node, name, value in (
             ('excitation_node', 'on_time_min', lo), ('excitation_node', 'on_time_max', hi),
@@ -148,11 +159,15 @@ def run(args):
     fish_launch.use_env_here(env)
     from fish_core import dataset
     from fish_core.fdm_train import train
+    from fish_record.bag import BagError
     from fish_record.bag_dataset import extract
 
     os.makedirs(args.out, exist_ok=True)
     bags = args.bags or [collect(args, env)]
-    arrays, meta, summary = extract(bags)
+    try:
+        arrays, meta, summary = extract(bags)
+    except BagError as e:
+        raise LaunchError(str(e)) from None
     data_file = os.path.join(args.out, 'transitions.npz')
     with open(os.path.join(args.out, 'transitions.report.json'), 'w') as f:
         json.dump(summary, f, indent=1)
@@ -180,7 +195,10 @@ def run(args):
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.epochs < 1:
+        parser.error('--steps and --epochs must be at least 1')
     try:
         run(args)
     except LaunchError as e:
