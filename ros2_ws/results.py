@@ -230,6 +230,7 @@ def ilc_section(graph, ilc, fig_rel):
     ref, _ = agg('fdm', 'gmpc', 'grid')
     off_bc, _ = agg('fdm', 'bc', 'off_grid')
     off_dg, _ = agg('fdm', 'dagger', 'off_grid')
+    off_ref, _ = agg('fdm', 'gmpc', 'off_grid')
     paper_ok = all(agg('fdm', c, 'paper')[0][0] <= PAPER_ILC_MM for c in ('bc', 'dagger'))
     lines += ['', 'Against the targets (FDM sim):', '',
               f"- ≤ {PAPER_ILC_MM} mm on the paper's case: {'met' if paper_ok else 'missed'} by BC and DAgger.",
@@ -239,9 +240,11 @@ def ilc_section(graph, ilc, fig_rel):
               'on-path starts, where G-MPC is under 1.5 mm).',
               f'- DAgger no worse than BC on any grid start: {"met" if np.all(fdm_dg <= fdm_bc) else "missed"} '
               f'(higher on {int(np.sum(fdm_dg > fdm_bc))} of 27, by at most {fmt(np.max(fdm_dg - fdm_bc))} mm; the '
-              'starts 50 mm above or below the path, where the approach dominates the RMSE and BC is sometimes '
-              'below G-MPC itself).',
-              f'- DAgger better off the grid: mean {fmt(off_dg.mean())} against {fmt(off_bc.mean())} mm, median '
+              'starts 50 mm above or below the path, where the approach dominates the RMSE). The demonstrator '
+              f'itself, G-MPC, is higher than BC on {int(np.sum(ref > fdm_bc))} of 27 grid starts (by at most '
+              f'{fmt(np.max(ref - fdm_bc))} mm): a perfect imitation of G-MPC would miss this target too.',
+              f'- DAgger better off the grid (G-MPC\'s own mean there is {fmt(off_ref.mean())} mm, about the best an '
+              f'imitator can do): mean {fmt(off_dg.mean())} against {fmt(off_bc.mean())} mm, median '
               f'{fmt(np.median(off_dg))} against {fmt(np.median(off_bc))} mm, lower on {int(np.sum(off_dg < off_bc))} '
               'of 20 starts: not clearly better.']
     lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
