@@ -147,14 +147,6 @@ class BagReader:
             self._reader.close()
             self._reader = None
 
-    @property
-    def start_ns(self):
-        return self._reader.start_time
-
-    @property
-    def duration_ns(self):
-        return self._reader.duration
-
     def topics(self):
         """{topic: TopicInfo} from the bag's metadata."""
         out = {}
@@ -191,8 +183,3 @@ class BagReader:
         for m in self.messages(topics):
             yield m, self.decode(m)
 
-
-def storage_of(path):
-    """'mcap' or 'sqlite3' by the files in a bag directory."""
-    names = os.listdir(path) if os.path.isdir(path) else []
-    return 'mcap' if any(n.endswith('.mcap') for n in names) else 'sqlite3'
