@@ -16,19 +16,10 @@ from tqdm import tqdm
 
 from fish_core import dataset
 from fish_core.frames import body_twist_to_world_state, relative_state, world_to_robot
+from fish_core.tank import near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
 from .plant import Plant, PlantParams
-
-
-def _random_start(rng, params, margin):
-    lo, hi = margin + 0.05, params.tank_size_m - margin - 0.05
-    return (rng.uniform(lo, hi), rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi))
-
-
-def _near_wall(pose, params, margin):
-    lo, hi = margin, params.tank_size_m - margin
-    return not (lo <= pose[0] <= hi and lo <= pose[1] <= hi)
 
 
 def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08,
@@ -47,10 +38,10 @@ def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08
     pose = twist = None
     bar = tqdm(total=n_tuples, desc='collecting', unit='tuple', disable=not progress)
     while len(rows['state']) < n_tuples:
-        if steps_in_episode >= max_episode_steps or _near_wall(pose, params, wall_margin_m):
+        if steps_in_episode >= max_episode_steps or near_wall(pose, wall_margin_m, params.tank_size_m):
             episode += 1
             steps_in_episode = 0
-            pose, twist = plant.reset(_random_start(rng, params, wall_margin_m))
+            pose, twist = plant.reset(random_pose_away_from_walls(rng, wall_margin_m, params.tank_size_m))
         action = rng.uniform(lo, hi, size=2)
         result = plant.step(*action)
         steps_in_episode += 1

@@ -36,8 +36,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fish_core import dataset
-from fish_core.frames import relative_state, world_to_robot
+from fish_core.frames import relative_state, world_to_robot, wrap_angle
 from fish_core.msg_conv import MessageError, coil_command_to_on_times, odometry_to_state
+from fish_core.tank import near_wall
 from fish_core.units import s_to_ms, state_si_to_paper
 
 from .bag import BagError, BagReader
@@ -65,10 +66,6 @@ class CutSettings:
     max_speed: float = 0.3         # m/s, mean over the step and measured
     max_turn: float = math.pi / 2  # rad per step
     placement_jump: float = 0.01   # m between a step's end and the next start: a new episode
-
-
-def _near_wall(xy, s):
-    return not all(s.wall_margin <= v <= s.tank_size - s.wall_margin for v in xy)
 
 
 def bracket(command, odom_ns, settle_time=0.0, tolerance=0.005):
@@ -113,8 +110,8 @@ def cut(commands, odom_ns, odom_states, settings=CutSettings()):
             start, end = odom_states[i], odom_states[j]
             step_s = (odom_ns[j] - odom_ns[i]) * 1e-9
             travel = math.hypot(*(end[:2] - start[:2]))
-            turn = abs(math.atan2(math.sin(end[2] - start[2]), math.cos(end[2] - start[2])))
-            if _near_wall(start[:2], s) or _near_wall(end[:2], s):
+            turn = abs(wrap_angle(float(end[2] - start[2])))
+            if near_wall(start[:2], s.wall_margin, s.tank_size) or near_wall(end[:2], s.wall_margin, s.tank_size):
                 reason = 'near_wall'
             elif (travel > s.max_speed * max(step_s, 1e-3) or turn > s.max_turn
                   or max(math.hypot(*start[3:5]), math.hypot(*end[3:5])) > s.max_speed):

@@ -21,16 +21,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from fish_core.controller_node import RELIABLE, ControllerNode
 from fish_core.msg_conv import TANK_FRAME, ns_to_stamp, yaw_to_quaternion
 from fish_core.ros_node import ConfigError, declare, run
-
-
-def near_wall(xy, margin, tank_size):
-    return not (margin <= xy[0] <= tank_size - margin and margin <= xy[1] <= tank_size - margin)
-
-
-def placement_pose(rng, margin, tank_size):
-    """A random pose at least margin + 5 cm from every wall (as fish_fdm_sim.collect restarts)."""
-    lo, hi = margin + 0.05, tank_size - margin - 0.05
-    return float(rng.uniform(lo, hi)), float(rng.uniform(lo, hi)), float(rng.uniform(-np.pi, np.pi))
+from fish_core.tank import near_wall, random_pose_away_from_walls
 
 
 class ExcitationNode(ControllerNode):
@@ -100,7 +91,7 @@ class ExcitationNode(ControllerNode):
         if now - self.last_request < self.retry:
             return
         self.last_request = now
-        pose = placement_pose(self.rng, self.margin, self.tank)
+        pose = random_pose_away_from_walls(self.rng, self.margin, self.tank)
         msg = PoseWithCovarianceStamped()
         msg.header.stamp = ns_to_stamp(stamp_ns)
         msg.header.frame_id = TANK_FRAME
