@@ -135,19 +135,15 @@ def test_a_killed_recorder_leaves_a_bag_that_says_so(tmp_path, ros_env):
 
 def write_demo_bag(path):
     """A 2 s bag: a latched path, odometry at 50 Hz, a command every 0.5 s."""
-    from synthetic_bags import RELIABLE, command_cdr, odom_cdr
+    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr, odom_cdr
 
-    from fish_record.bag import BagWriter, jazzy_typestore, make_qos
-    ts = jazzy_typestore()
-    T = ts.types
-    path_msg = T['nav_msgs/msg/Path'](header=T['std_msgs/msg/Header'](
-        stamp=T['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id='tank'), poses=[])
+    from fish_record.bag import BagWriter
     w = BagWriter(str(path))
-    w.add_topic('/fish/path', 'nav_msgs/msg/Path', [make_qos(1, 1, 1, 1)])
+    w.add_topic('/fish/path', 'nav_msgs/msg/Path', [LATCHED])
     w.add_topic('/fish/odom', 'nav_msgs/msg/Odometry', [RELIABLE])
     w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
     t0 = 10**9
-    w.write('/fish/path', t0, ts.serialize_cdr(path_msg, 'nav_msgs/msg/Path'))
+    w.write('/fish/path', t0, empty_path_cdr(0))
     for k in range(100):
         t = t0 + k * 20_000_000
         w.write('/fish/odom', t, odom_cdr(t, (0.1 + 0.001 * k, 0.3, 0.0, 0.0, 0.0, 0.0)))
@@ -195,16 +191,13 @@ def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_e
     time for the next message)."""
     from nav_msgs.msg import Path
     from ros_probe import RosProbe
-    from synthetic_bags import RELIABLE, command_cdr
+    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr
 
-    from fish_record.bag import BagWriter, jazzy_typestore, make_qos
-    ts = jazzy_typestore()
-    T = ts.types
+    from fish_record.bag import BagWriter
     w = BagWriter(str(tmp_path / 'bag'))
-    w.add_topic('/fish/path', 'nav_msgs/msg/Path', [make_qos(1, 1, 1, 1)])
+    w.add_topic('/fish/path', 'nav_msgs/msg/Path', [LATCHED])
     w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
-    w.write('/fish/path', 10**9, ts.serialize_cdr(T['nav_msgs/msg/Path'](header=T['std_msgs/msg/Header'](
-        stamp=T['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id='tank'), poses=[]), 'nav_msgs/msg/Path'))
+    w.write('/fish/path', 10**9, empty_path_cdr(10**9))
     w.write('/fish/coil_cmd', 31 * 10**9, command_cdr(0.3, 0.3))
     w.close()
     probe = RosProbe(ros_env)

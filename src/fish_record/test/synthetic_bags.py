@@ -4,20 +4,19 @@ import math
 
 import numpy as np
 
+from fish_core.frames import world_state_to_body_twist
 from fish_record.bag import jazzy_typestore, make_qos
 
 TS = jazzy_typestore()
 T = TS.types
 RELIABLE = make_qos(1, 10, 1, 2)
+LATCHED = make_qos(1, 1, 1, 1)     # reliable, transient local: how path_publisher offers fish/path
 
 
 def odom_cdr(stamp_ns, state):
-    x, y, yaw, vxw, vyw, w = state
-    c, s = math.cos(yaw), math.sin(yaw)
-    u, v = c * vxw + s * vyw, -s * vxw + c * vyw
+    (x, y, yaw), (u, v, w) = world_state_to_body_twist(state)
     msg = T['nav_msgs/msg/Odometry'](
-        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
-            sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)), frame_id='tank'),
+        header=header(stamp_ns, 'tank'),
         child_frame_id='fish',
         pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](
             position=T['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
@@ -39,7 +38,14 @@ def sent_cdr(stamp_ns, values):
     kv = [T['diagnostic_msgs/msg/KeyValue'](key=k, value=str(v)) for k, v in values.items()]
     status = T['diagnostic_msgs/msg/DiagnosticStatus'](level=0, name='bridge_node: command', message='',
                                                        hardware_id='', values=kv)
-    msg = T['diagnostic_msgs/msg/DiagnosticArray'](header=T['std_msgs/msg/Header'](
-        stamp=T['builtin_interfaces/msg/Time'](sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)),
-        frame_id=''), status=[status])
+    msg = T['diagnostic_msgs/msg/DiagnosticArray'](header=header(stamp_ns, ''), status=[status])
     return TS.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray')
+
+
+def header(stamp_ns, frame_id):
+    return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+        sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)), frame_id=frame_id)
+
+
+def empty_path_cdr(stamp_ns):
+    return TS.serialize_cdr(T['nav_msgs/msg/Path'](header=header(stamp_ns, 'tank'), poses=[]), 'nav_msgs/msg/Path')

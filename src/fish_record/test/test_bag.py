@@ -6,19 +6,17 @@ import sys
 
 import pytest
 
-from fish_record.bag import BagError, BagReader, BagWriter, make_qos
+from fish_record.bag import BagError, BagReader, BagWriter
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from rosbags.interfaces import QosDurability, QosReliability
-from synthetic_bags import command_cdr, odom_cdr  # noqa: E402
-
-RELIABLE_LATCHED = make_qos(1, 1, 1, 1)
+from synthetic_bags import LATCHED, RELIABLE, command_cdr, odom_cdr  # noqa: E402
 
 
 def write_bag(path, storage='mcap', n=5):
     w = BagWriter(str(path), storage)
-    w.add_topic('/fish/odom', 'nav_msgs/msg/Odometry', [make_qos(1, 10, 1, 2)])
-    w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE_LATCHED])
+    w.add_topic('/fish/odom', 'nav_msgs/msg/Odometry', [RELIABLE])
+    w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [LATCHED])
     for k in range(n):
         w.write('/fish/odom', 10**9 * k, odom_cdr(10**9 * k, (0.1 + 0.01 * k, 0.3, 0.0, 0.01, 0.0, 0.0)))
         w.write('/fish/coil_cmd', 10**9 * k + 1000, command_cdr(0.3, 0.4))

@@ -11,7 +11,6 @@ the robot from the camera for occlusion_duration seconds (as if something opaque
 for testing what the graph does when the tracker loses the robot.
 """
 
-import math
 import threading
 import time
 
@@ -22,6 +21,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from fish_core.frames import world_state_to_body_twist
 from fish_core.msg_conv import diagnostic_status, odometry_to_state
 from fish_core.ros_node import ConfigError, declare, run
 
@@ -75,9 +75,7 @@ class CameraEmulatorNode(Node):
 
     def on_truth(self, msg):
         stamp_ns, state = odometry_to_state(msg)
-        pose = state[:3]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        twist = (c * state[3] + s * state[4], -s * state[3] + c * state[4], state[5])
+        pose, twist = world_state_to_body_twist(state)
         with self.lock:
             if self.latest is not None:
                 self.counts['skipped'] += 1
