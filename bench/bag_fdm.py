@@ -23,17 +23,9 @@ sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
 import fish_launch  # noqa: E402
 
 
-def held_out(data, seed):
-    import torch
-
-    from fish_core.fdm_train import split_indices
-    _, val = split_indices(len(data['state']), 0.2, seed)
-    return [torch.as_tensor(data[k][val], dtype=torch.float32) for k in ('state', 'action', 'next_state')]
-
-
 def one_seed(seed, steps, tmp, domain_id):
     from fish_core import dataset, fdm
-    from fish_core.fdm_train import evaluate, train
+    from fish_core.fdm_train import evaluate, split, train
     from fish_fdm_sim.collect import collect
 
     direct_data, _ = collect(steps, seed=seed, progress=False)
@@ -50,8 +42,8 @@ def one_seed(seed, steps, tmp, domain_id):
     row = {'seed': seed, 'direct_tuples': int(len(direct_data['state'])), 'bag_commands': report['commands'],
            'bag_tuples': report['tuples'], 'bag_dropped_by_reason': report['dropped_by_reason'],
            'direct_val_mse': direct_report['val_mse'], 'bag_val_mse': bag_model.meta['val_mse'],
-           'bag_on_direct_held_out_mse': evaluate(bag_model, *held_out(direct_data, seed))[0],
-           'direct_on_bag_held_out_mse': evaluate(direct_model, *held_out(bag_data, seed))[0]}
+           'bag_on_direct_held_out_mse': evaluate(bag_model, **split(direct_data, 0.2, seed)[1])[0],
+           'direct_on_bag_held_out_mse': evaluate(direct_model, **split(bag_data, 0.2, seed)[1])[0]}
     row['val_mse_ratio'] = row['bag_val_mse'] / row['direct_val_mse']
     row['cross_ratio_on_direct_held_out'] = row['bag_on_direct_held_out_mse'] / row['direct_val_mse']
     return row

@@ -126,15 +126,12 @@ def collect(args, env):
 
 def evaluate(data_file, model_file):
     """Validation errors of the bag-trained FDM and the shipped one, own splits and crossed."""
-    import torch
-
     from fish_core import assets, dataset, fdm
     from fish_core.fdm_train import evaluate as eval_model
-    from fish_core.fdm_train import split_indices
+    from fish_core.fdm_train import split
 
-    def held_out(data, meta_model):
-        _, val = split_indices(len(data['state']), meta_model.get('val_fraction', 0.2), meta_model.get('seed', 0))
-        return [torch.as_tensor(data[k][val], dtype=torch.float32) for k in ('state', 'action', 'next_state')]
+    def held_out(data, meta_model):   # the tuples the model was validated on when it was trained
+        return split(data, meta_model.get('val_fraction', 0.2), meta_model.get('seed', 0))[1]
 
     bag_data, _ = dataset.load(data_file)
     direct_data, _ = dataset.load(assets.shipped(assets.DATASET))
@@ -143,10 +140,10 @@ def evaluate(data_file, model_file):
     for name, model in (('bag', bag_model), ('direct', direct_model)):
         out[name] = {'tuples_trained_on': model.meta.get('n_train'), 'val_mse': model.meta.get('val_mse'),
                      'val_baseline_mse': model.meta.get('val_baseline_mse'), 'val_rmse': model.meta.get('val_rmse')}
-        for split, data, owner in (('on_bag_held_out', bag_data, bag_model.meta),
+        for which, data, owner in (('on_bag_held_out', bag_data, bag_model.meta),
                                    ('on_direct_held_out', direct_data, direct_model.meta)):
-            mse, rmse = eval_model(model, *held_out(data, owner))
-            out[name][split] = {'mse': mse, 'rmse': rmse}
+            mse, rmse = eval_model(model, **held_out(data, owner))
+            out[name][which] = {'mse': mse, 'rmse': rmse}
     out['val_mse_ratio'] = out['bag']['val_mse'] / out['direct']['val_mse']
     out['cross_mse_ratio_on_direct'] = (out['bag']['on_direct_held_out']['mse']
                                         / out['direct']['on_direct_held_out']['mse'])

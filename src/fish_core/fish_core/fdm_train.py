@@ -27,6 +27,14 @@ def split_indices(n, val_fraction, seed):
     return order[n_val:], order[:n_val]
 
 
+def split(data, val_fraction=0.2, seed=0):
+    """(training, held-out) tuples of a loaded data set: dicts of float32 tensors state, action,
+    next_state, split as train() splits them (so a model's held-out tuples can be found again)."""
+    tensors = {k: torch.as_tensor(data[k], dtype=torch.float32) for k in ('state', 'action', 'next_state')}
+    train_idx, val_idx = split_indices(len(tensors['state']), val_fraction, seed)
+    return {k: v[train_idx] for k, v in tensors.items()}, {k: v[val_idx] for k, v in tensors.items()}
+
+
 def evaluate(model, state, action, next_state):
     """(standardised MSE, per-component RMSE in paper units) of the model on the given tuples."""
     with torch.no_grad():
@@ -43,10 +51,8 @@ def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fracti
     """Train on a loaded data set dict; returns (model, report dict)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    tensors = {k: torch.as_tensor(data[k], dtype=torch.float32) for k in ('state', 'action', 'next_state')}
-    train_idx, val_idx = split_indices(len(tensors['state']), val_fraction, seed)
-    tr = {k: v[train_idx] for k, v in tensors.items()}
-    va = {k: v[val_idx] for k, v in tensors.items()}
+    tr, va = split(data, val_fraction, seed)
+    n_train, n_val = len(tr['state']), len(va['state'])
     model = FDM()
     model.set_normalization(tr['state'], tr['next_state'])
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
@@ -56,7 +62,7 @@ def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fracti
     bar = tqdm(range(epochs), desc='training FDM', unit='epoch', disable=not progress)
     for _ in bar:
         model.train()
-        order = torch.as_tensor(rng.permutation(len(train_idx)))
+        order = torch.as_tensor(rng.permutation(n_train))
         total = 0.0
         for start in range(0, len(order), batch_size):
             b = order[start:start + batch_size]
@@ -67,15 +73,16 @@ def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fracti
             total += float(loss.detach()) * len(b)
         model.eval()
         train_mse = total / len(order)
-        val_mse = evaluate(model, va['state'], va['action'], va['next_state'])[0] if len(val_idx) else float('nan')
+        val_mse = evaluate(model, va['state'], va['action'], va['next_state'])[0] if n_val else float('nan')
         history.append({'train_mse': train_mse, 'val_mse': val_mse})
         bar.set_postfix(train=f'{train_mse:.4f}', val=f'{val_mse:.4f}')
     report = {'epochs': epochs, 'batch_size': batch_size, 'lr': lr, 'weight_decay': weight_decay,
-              'optimizer': 'AdamW', 'seed': seed, 'n_train': int(len(train_idx)), 'n_val': int(len(val_idx)),
+              'optimizer': 'AdamW', 'seed': seed, 'n_train': n_train, 'n_val': n_val,
+              'val_fraction': val_fraction,
               'train_mse': history[-1]['train_mse'] if history else float('nan'),
               'initial_train_mse': history[0]['train_mse'] if history else float('nan'),
               'units': UNITS}
-    if len(val_idx):
+    if n_val:
         report['val_mse'], report['val_rmse'] = evaluate(model, va['state'], va['action'], va['next_state'])
         report['val_baseline_mse'] = float(torch.mean(((va['next_state'] - model.next_mean) / model.next_std) ** 2))
     for p in model.parameters():

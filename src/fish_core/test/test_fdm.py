@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from fish_core import assets, dataset, fdm
-from fish_core.fdm_train import evaluate, split_indices, train
+from fish_core.fdm_train import evaluate, split, train
 
 
 @pytest.fixture(scope='module')
@@ -25,9 +25,8 @@ def test_shipped_model_meets_validation_bound_on_shipped_data(shipped_data):
     meta = model.meta
     # the model was trained on exactly the shipped file
     assert meta['datasets'][0]['sha256'] == dataset.file_sha256(assets.shipped(assets.DATASET))
-    _, val = split_indices(len(data['state']), 0.2, meta['seed'])
-    t = {k: torch.as_tensor(data[k][val], dtype=torch.float32) for k in ('state', 'action', 'next_state')}
-    mse, rmse = evaluate(model, t['state'], t['action'], t['next_state'])
+    _, held_out = split(data, 0.2, meta['seed'])
+    mse, rmse = evaluate(model, **held_out)
     assert mse == pytest.approx(meta['val_mse'], rel=1e-4)
     assert mse < 0.25                         # standardised; predicting the mean gives ~1
     assert rmse['x'] < 2.5 and rmse['y'] < 2.0   # mm per step
