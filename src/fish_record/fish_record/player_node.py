@@ -15,27 +15,15 @@ import signal
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from fish_core.msg_conv import ns_to_stamp
 from fish_core.ros_node import ConfigError, declare, run
 
 from .bag import BagError, BagReader
-from .recorder_node import message_class
-
-
-def publisher_qos(offered, depth=100):
-    """The QoS to replay a topic with: reliable / transient local when its recorded publishers were."""
-    reliable = bool(offered) and all(q.reliability.value == ReliabilityPolicy.RELIABLE.value for q in offered)
-    latched = bool(offered) and all(q.durability.value == DurabilityPolicy.TRANSIENT_LOCAL.value for q in offered)
-    return QoSProfile(depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+from .topics import declare_topics, matching_qos, message_class
 
 
 class PlayerNode(Node):
@@ -51,12 +39,7 @@ class PlayerNode(Node):
                                        'many subscribers', 0, 100, read_only=True)
         self.start_delay = declare(self, 'start_delay', 0.5, 'then wait this long (wall s) for subscribers to '
                                    'match before the first message', 0.0, 60.0, read_only=True)
-        self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            description='topics to play; unset: all of the bag', read_only=True))
-        try:
-            topics = self.get_parameter('topics').value
-        except ParameterUninitializedException:
-            topics = None
+        topics = declare_topics(self, 'topics to play; unset: all of the bag')
         if not path:
             raise ConfigError('player_node needs the bag parameter (a rosbag2 directory)')
         try:
@@ -76,7 +59,7 @@ class PlayerNode(Node):
         for t, info in infos.items():
             try:
                 self.publishers_by_topic[t] = self.create_publisher(message_class(info.msgtype), t,
-                                                                    publisher_qos(info.qos))
+                                                                    matching_qos(info.qos, 100))
             except (ImportError, AttributeError, ValueError) as e:
                 raise ConfigError(f'{t}: cannot publish {info.msgtype}: {e}') from e
         self.clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10)) if self.clock else None

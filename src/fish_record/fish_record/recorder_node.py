@@ -11,49 +11,17 @@ message received is in it, and metadata.yaml is written.
     ros2 run fish_record recorder_node --ros-args -p output:=out/run1/bag -p topics:="[fish/odom, fish/coil_cmd]"
 """
 
-import importlib
 import os
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from fish_core.ros_node import ConfigError, declare, run
 
-from .bag import STORAGES, BagError, BagWriter, make_qos
-
-
-def message_class(msgtype):
-    """'nav_msgs/msg/Odometry' -> the Python message class."""
-    package, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
-
-
-def _ns(duration):
-    return int(duration.nanoseconds)
-
-
-def offered_qos(info):
-    """rosbags Qos of one publisher (rclpy TopicEndpointInfo)."""
-    q = info.qos_profile
-    return make_qos(q.history.value, q.depth, q.reliability.value, q.durability.value, _ns(q.deadline),
-                    _ns(q.lifespan), q.liveliness.value, _ns(q.liveliness_lease_duration),
-                    q.avoid_ros_namespace_conventions)
-
-
-def subscription_qos(infos, depth):
-    """A QoS every publisher can match: reliable / transient local only when all offer it."""
-    profiles = [i.qos_profile for i in infos]
-    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-    latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+from .bag import STORAGES, BagError, BagWriter
+from .topics import declare_topics, matching_qos, message_class, offered_qos
 
 
 class RecorderNode(Node):
@@ -62,13 +30,8 @@ class RecorderNode(Node):
         output = declare(self, 'output', '', 'bag directory to create; empty: rosbag2_<date>-<time> here',
                          read_only=True)
         storage = declare(self, 'storage', 'mcap', f'storage plugin: {" or ".join(STORAGES)}', read_only=True)
-        self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            description='topics to record (relative names resolve in the node namespace); unset: all topics',
-            read_only=True))
-        try:
-            topics = self.get_parameter('topics').value
-        except ParameterUninitializedException:
-            topics = None
+        topics = declare_topics(self, 'topics to record (relative names resolve in the node namespace); '
+                                'unset: all topics')
         self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
                                    'topics never recorded when recording all', read_only=True))
         period = declare(self, 'discovery_period', 0.1, 'how often to look for new topics (s)', 0.01, 10.0,
@@ -104,17 +67,18 @@ class RecorderNode(Node):
             if not infos:
                 continue
             msgtype = types[0]
+            offered = [offered_qos(i) for i in infos]
             try:
                 cls = message_class(msgtype)
                 with self.lock:
-                    self.writer.add_topic(topic, msgtype, [offered_qos(i) for i in infos])
+                    self.writer.add_topic(topic, msgtype, offered)
             except (BagError, ImportError, AttributeError, ValueError) as e:
                 self.get_logger().error(f'{topic}: cannot record {msgtype}: {e}')
                 self.subscriptions_by_topic[topic] = None
                 continue
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 cls, topic, lambda data, t=topic: self.on_message(t, data),
-                subscription_qos(infos, self.depth), raw=True)
+                matching_qos(offered, self.depth), raw=True)
             self.get_logger().info(f'subscribed to {topic} [{msgtype}]')
 
     def on_message(self, topic, data):
