@@ -275,9 +275,6 @@ def test_collection_chain_on_the_plant_sim(tmp_path, colcon_install, domain_id):
 def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_path, ros_env):
     """The lab's collection path: excitation_node -> bridge_node -> pty -> robot_emulator (plant),
     recorded, then cut with what the bridge says it sent (fish/coil_sent)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from ros_probe import RosProbe
-
     import fish_launch
     from fish_record.bag_dataset import extract
     steps = 6
@@ -292,26 +289,30 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
         'output': str(tmp_path / 'bag'), 'topics': ['/fish/odom', '/fish/coil_cmd', '/fish/coil_sent']}}
     params_file = tmp_path / 'collect.yaml'
     params_file.write_text(yaml.safe_dump(params))
-    probe = RosProbe(ros_env)
-    acked = []
-    probe.node.create_subscription(DiagnosticArray, 'fish/coil_sent', lambda m: acked.extend(
-        s for s in m.status if {kv.key: kv.value for kv in s.values}.get('result') == 'acked'
-        and {kv.key: kv.value for kv in s.values}.get('kind') == 'command'), probe.reliable)
-    try:
-        with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
-            graph.start('fish_record', 'recorder_node')
-            graph.start('fish_bridge', 'robot_emulator')
-            graph.start('fish_bridge', 'bridge_node')
-            graph.start('fish_record', 'excitation_node')
-            assert probe.spin(90, lambda: len(acked) >= steps), [n.log_tail() for n in graph.nodes]
-            probe.spin(2.0)     # the last step (<= 1.8 s) ends and its odometry is recorded
-            codes = graph.stop(order=[('excitation_node',), ('bridge_node',)])
-    finally:
-        probe.close()
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
+        # the robot comes last: by its start state, the excitation's commands and the bridge's
+        # fish/coil_sent are matched with the recorder, so the first step is recorded like the others
+        excitation = graph.start('fish_record', 'excitation_node')
+        recorder = graph.start('fish_record', 'recorder_node')
+        graph.start('fish_bridge', 'bridge_node')
+        deadline = time.monotonic() + 60
+        while not all(f'subscribed to /fish/{t}' in recorder.log_tail() for t in ('coil_cmd', 'coil_sent')):
+            assert time.monotonic() < deadline, recorder.log_tail()
+            time.sleep(0.1)
+        time.sleep(1.0)
+        graph.start('fish_bridge', 'robot_emulator')
+        # done when it says so (a live subscriber here could miss the first command: discovery races)
+        deadline = time.monotonic() + 90
+        while 'excitation done' not in excitation.log_tail() and time.monotonic() < deadline:
+            assert not graph.dead(), [n.log_tail() for n in graph.nodes]
+            time.sleep(0.1)
+        assert 'excitation done' in excitation.log_tail(), [n.log_tail() for n in graph.nodes]
+        time.sleep(2.5)     # the last step (<= 1.8 s) ends, is acked, and its odometry is recorded
+        codes = graph.stop(order=[('excitation_node',), ('bridge_node',)])
     assert set(codes.values()) == {0}, codes
     arrays, meta, summary = extract([str(tmp_path / 'bag')])
     assert meta['command_topics'] == ['/fish/coil_sent']
-    assert summary['commands'] == steps and summary['tuples'] == steps, summary
+    assert summary['commands'] == steps and summary['tuples'] == steps, summary['bags'][0]['dropped_steps']
     assert (arrays['action'] >= 200).all() and (arrays['action'] <= 900).all()
     # each step lasted b + d (plus the radio and firmware delay, a few ms to the first odometry after)
     lasted = arrays['duration_ms'] - arrays['action'].sum(axis=1)
