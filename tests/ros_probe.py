@@ -69,9 +69,11 @@ class ControllerProbe(RosProbe):
                          and self.node.count_publishers('/diagnostics') > 0), 'the controller did not come up'
         self.spin(1.0)  # let the endpoints match
 
-    def publish_odometry(self, x=0.1, y=0.45, yaw=0.0):
+    def publish_odometry(self, x=0.1, y=0.45, yaw=0.0, age=0.0):
+        """A state at rest, stamped `age` seconds before now."""
         from fish_core.msg_conv import make_odometry
-        self.odom_pub.publish(make_odometry(0, (x, y, yaw), (0.0, 0.0, 0.0)))
+        stamp = self.node.get_clock().now().nanoseconds - int(round(age * 1e9))
+        self.odom_pub.publish(make_odometry(stamp, (x, y, yaw), (0.0, 0.0, 0.0)))
 
     def publish_path(self, points=None):
         from nav_msgs.msg import Path

@@ -133,13 +133,16 @@ def test_controller_killed_mid_run_the_bridge_watchdog_stops_the_robot(lab):
     controller = next(n for n in graph.nodes if n.name == 'ilc_node')
     controller.signal(signal.SIGKILL)
     killed = time.monotonic()
-    last_command = probe.commands[-1][0]
     assert probe.spin(10, lambda: probe.stops()), 'no stop reached the robot'
     t_stop, stop = probe.stops()[0]
     assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked'
-    # the default watchdog period is 2.0 s after the last command (stop outcome reported right after)
-    assert 1.5 < t_stop - last_command < 2.0 + 0.5
     assert t_stop > killed
+    # timed with the bridge's own clock (the probe may read its queue late on a loaded machine): the
+    # stop goes out watchdog_period (2.0 s) - watchdog_lead (0.025 s) after the last command came in
+    commands = [v for _, v in probe.sent if v.get('kind') == 'command']
+    assert commands, 'no command outcome seen'
+    silence = (int(stop['submitted_ns']) - int(commands[-1]['submitted_ns'])) * 1e-9
+    assert 1.9 < silence < 2.0 + 0.3, silence
     assert controller.proc.poll() == -signal.SIGKILL
     assert all(n.alive() for n in graph.nodes if n.name != 'ilc_node')
 

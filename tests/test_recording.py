@@ -291,7 +291,9 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     params_file.write_text(yaml.safe_dump(params))
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
         # the robot comes last: by its start state, the excitation's commands and the bridge's
-        # fish/coil_sent are matched with the recorder, so the first step is recorded like the others
+        # fish/coil_sent are matched with the recorder, so the first step is recorded like the others.
+        # A start state that still reaches the excitation late (discovery) is skipped (max_start_age)
+        # and the emulator re-sends it, stamped afresh, idle_publish_period later
         excitation = graph.start('fish_record', 'excitation_node')
         recorder = graph.start('fish_record', 'recorder_node')
         graph.start('fish_bridge', 'bridge_node')

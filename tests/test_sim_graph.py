@@ -107,6 +107,19 @@ def test_malformed_path_or_nan_state_gets_an_error_and_no_command(lone_controlle
     assert not graph.dead()
 
 
+@pytest.mark.controller('fish_ilc', 'ilc_node', {'max_start_age': 0.1})
+def test_a_start_state_that_arrives_late_is_not_acted_on(lone_controller):
+    probe, graph = lone_controller
+    probe.publish_path()
+    probe.spin(1.0)
+    probe.publish_odometry(age=0.5)
+    probe.spin(2.0)
+    assert probe.commands == []
+    assert 'waiting for a fresher one' in graph.nodes[0].log_tail()
+    probe.publish_odometry()
+    assert probe.spin(30, lambda: len(probe.commands) == 1)
+
+
 @pytest.mark.controller('fish_gmpc', 'gmpc_node', {'mode': 'fast'})
 def test_diagnostics_report_each_solve(lone_controller):
     probe, _ = lone_controller

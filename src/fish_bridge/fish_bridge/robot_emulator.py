@@ -53,7 +53,8 @@ class RobotEmulatorNode(Node):
         twist = declare(self, 'initial_twist', [0.0, 0.0, 0.0], 'start body twist v_x, v_y (m/s), omega (rad/s)',
                         read_only=True)
         self.idle_period = declare(self, 'idle_publish_period', 1.0, 'while no step runs, re-publish the last '
-                                   'odometry (same stamp) this often (s)', 0.05, 60.0, read_only=True)
+                                   'odometry this often (s): with its stamp after a step, with the current time '
+                                   'before the first (the robot is at rest)', 0.05, 60.0, read_only=True)
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'publish the first state only once this many '
                                        'subscribers listen on fish/odom', 0, 100, read_only=True)
         self.publish_odom = declare(self, 'publish_odom', True, 'publish the plant\'s measured state on fish/odom '
@@ -128,6 +129,9 @@ class RobotEmulatorNode(Node):
         elif self.driver.busy or mono - self.last_publish < self.idle_period:
             return
         d = self.driver
+        if d.steps == 0:
+            # before the first step the robot sits at rest at its start pose: that state holds now
+            self.state_stamp_ns = self.get_clock().now().nanoseconds
         self.publish_state(d.pose, d.twist, d.true_pose, d.true_twist)
 
     def publish_state(self, pose, twist, true_pose, true_twist):

@@ -50,7 +50,10 @@ class ControllerNode(Node):
         settle = declare(self, 'settle_time', 0.0, 'plan from the first odometry at or after send time + b + d + '
                          'this (s): the radio and firmware delay before the coils start (0 in simulation)',
                          0.0, 1.0, read_only=True)
-        self.gate = StepGate(gate_tol, settle)
+        start_age = declare(self, 'max_start_age', 0.1, 'plan the first step only from odometry at most this old '
+                            'on arrival (s), else wait for the next; later steps wait for the step end. 0: no '
+                            'bound', 0.0, 60.0, read_only=True)
+        self.gate = StepGate(gate_tol, settle, start_age)
         self.min_command_subscribers = declare(
             self, 'min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
             'simulation or the bridge, plus any recorder or monitor that must not miss a step)', 1, 100,
@@ -107,8 +110,13 @@ class ControllerNode(Node):
         # hand-over would otherwise let one odometry start a second plan from the same state
         if not self.busy.acquire(blocking=False):
             return  # still computing; the next fresh odometry will be used
-        if not self.gate.ready(stamp_ns):
+        now_ns = self.get_clock().now().nanoseconds
+        if not self.gate.ready(stamp_ns, now_ns):
             self.busy.release()
+            if self.gate.step_end_ns is None:
+                self.get_logger().warning(f'start odometry arrived {(now_ns - stamp_ns) * 1e-9:.3f} s after its stamp '
+                                          '(max_start_age): waiting for a fresher one (use_sim_time as the rest of '
+                                          'the graph?)', throttle_duration_sec=5.0)
             return
         if self.goal_tolerance > 0 and reached_end(self.path_si, state[:2], self.goal_tolerance):
             self.done = True
