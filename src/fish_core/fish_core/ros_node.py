@@ -35,11 +35,15 @@ def run(node_factory, args=None, multithreaded=False):
 
     The signals are handled here rather than by rclpy, so the context is still up when the node's
     close() runs: a node can still publish on the way out (the bridge's final stop, for one). The
-    executor spins on a thread of its own; the main thread only waits for a signal.
+    executor spins on a thread of its own; the main thread only waits for a signal. The spin thread
+    itself notices the stop and leaves, and only then is the executor shut down: rclpy's
+    Executor.shutdown() from another thread destroys the executor's guard condition while a
+    callback may still be about to trigger it (InvalidHandle, "destruction was requested").
     Returns the process exit status.
     """
     import signal
     import threading
+    import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -54,11 +58,18 @@ def run(node_factory, args=None, multithreaded=False):
 
     def spin(executor):
         try:
-            executor.spin()
+            while not stop.is_set() and executor.context.ok():
+                executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass
         finally:
-            stop.set()   # the executor ended on its own (e.g. the node shut down): leave too
+            stop.set()   # the context shut down on its own: leave too
+
+    def wait_for_callbacks(executor, timeout_s):
+        # a MultiThreadedExecutor's callbacks run on its pool after spin_once returned
+        deadline = time.monotonic() + timeout_s
+        while any(not f.done() for f in getattr(executor, '_futures', ())) and time.monotonic() < deadline:
+            time.sleep(0.01)
 
     try:
         node = node_factory()
@@ -68,8 +79,9 @@ def run(node_factory, args=None, multithreaded=False):
         spinner.start()
         while not stop.wait(0.5):
             pass
-        executor.shutdown(timeout_sec=5.0)
         spinner.join(timeout=5.0)
+        wait_for_callbacks(executor, 5.0)
+        executor.shutdown(timeout_sec=5.0)
     except KeyboardInterrupt:
         pass
     except ConfigError as e:
