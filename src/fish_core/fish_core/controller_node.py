@@ -114,9 +114,13 @@ class ControllerNode(Node):
         if not self.gate.ready(stamp_ns, now_ns):
             self.busy.release()
             if self.gate.step_end_ns is None:
-                self.get_logger().warning(f'start odometry arrived {(now_ns - stamp_ns) * 1e-9:.3f} s after its stamp '
-                                          '(max_start_age): waiting for a fresher one (use_sim_time as the rest of '
-                                          'the graph?)', throttle_duration_sec=5.0)
+                age = (now_ns - stamp_ns) * 1e-9
+                text = f'start odometry {age:.3f} s old on arrival (max_start_age): waiting for a fresher one'
+                if age > 5.0:
+                    self.get_logger().warning(f'{text}; is use_sim_time as in the rest of the graph?',
+                                              throttle_duration_sec=5.0)
+                else:
+                    self.get_logger().info(text, throttle_duration_sec=5.0)
             return
         if self.goal_tolerance > 0 and reached_end(self.path_si, state[:2], self.goal_tolerance):
             self.done = True
