@@ -1,7 +1,7 @@
 """Watching one path-following episode from outside the graph: an rclpy node that listens to the
 topics every controller graph has (fish/path, fish/odom, fish/coil_cmd, fish/reference,
 /diagnostics), decides when the episode is over, and writes summary.json, trajectory.csv and the
-Fig.-6-style plot. Used by run_sim.py; imports the fish_* packages, so call
+Fig.-6-style plot. Used by run_sim.py and run_real.py; imports the fish_* packages, so call
 fish_launch.use_env_here() first.
 """
 
@@ -9,6 +9,7 @@ import csv
 import json
 import math
 import os
+import sys
 import time
 
 import numpy as np
@@ -62,6 +63,13 @@ class EpisodeMonitor:
             node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
             node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
             node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)]
+
+    @classmethod
+    def for_controller(cls, node, controller_params, max_steps):
+        """A monitor that applies the controller's own planning rule: its goal_tolerance,
+        step_end_tolerance and settle_time (ros__parameters, the nodes' defaults where unset)."""
+        return cls(node, controller_params.get('goal_tolerance', 0.025), max_steps,
+                   controller_params.get('step_end_tolerance', 0.005), controller_params.get('settle_time', 0.0))
 
     def hears_controller(self):
         """The controller's publishers are matched with this monitor's subscriptions."""
@@ -138,6 +146,24 @@ class EpisodeMonitor:
         return None if stamp is None else self.odom[stamp]
 
 
+def exited(monitor, graph):
+    """True (and the monitor's end_reason says which) when a node of the graph has exited."""
+    dead = graph.dead()
+    if dead:
+        monitor.end_reason = 'node exited: ' + ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
+    return bool(dead)
+
+
+def show_exited_logs(graph, reason):
+    """After an episode that ended because a node exited: the log tails of the failed ones
+    (or of every exited one, when none failed) on stderr."""
+    if not reason.startswith('node exited'):
+        return
+    dead = graph.dead()
+    for n in [n for n in dead if n.proc.returncode] or dead:
+        sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
+
+
 def wait_for_controller(node, monitor, graph, timeout_s):
     """Spin until the path arrived and the controller's topics are matched; None, or why it failed.
 
@@ -146,9 +172,7 @@ def wait_for_controller(node, monitor, graph, timeout_s):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
-        dead = graph.dead()
-        if dead:
-            monitor.end_reason = 'node exited: ' + ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
+        if exited(monitor, graph):
             return monitor.end_reason
         if monitor.hears_controller():
             monitor.last_progress = time.monotonic()
@@ -165,10 +189,7 @@ def wait_for_episode(node, monitor, graph, timeout_s, stall_s):
         if monitor.end_reason:
             drain_diagnostics(node, monitor)
             return monitor.end_reason
-        dead = graph.dead()
-        if dead:
-            names = ', '.join(f'{n.name} (exit {n.proc.returncode})' for n in dead)
-            monitor.end_reason = f'node exited: {names}'
+        if exited(monitor, graph):
             return monitor.end_reason
         now = time.monotonic()
         if now - t0 > timeout_s:

@@ -105,7 +105,7 @@ def run(args):
     fish_launch.use_env_here(env)
     import rclpy
 
-    from episode import EpisodeMonitor, wait_for_controller, wait_for_episode, write_outputs
+    from episode import EpisodeMonitor, show_exited_logs, wait_for_controller, wait_for_episode, write_outputs
 
     os.makedirs(args.out, exist_ok=True)
     out = os.path.abspath(args.out)
@@ -124,13 +124,11 @@ def run(args):
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
     package, executable = CONTROLLERS[args.controller]
-    cparams = params[executable]['ros__parameters']
     t0 = time.monotonic()
     rclpy.init(args=[])
     node = rclpy.create_node('run_real_monitor')
     try:
-        monitor = EpisodeMonitor(node, cparams.get('goal_tolerance', 0.025), args.max_steps,
-                                 cparams.get('step_end_tolerance', 0.005), cparams.get('settle_time', 0.0))
+        monitor = EpisodeMonitor.for_controller(node, params[executable]['ros__parameters'], args.max_steps)
         graph = fish_launch.Graph(env, os.path.join(out, 'logs'), params_file)
         try:
             if bag:
@@ -145,9 +143,7 @@ def run(args):
             reason = wait_for_controller(node, monitor, graph, 120.0)
             if reason is None:
                 reason = wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
-            if reason.startswith('node exited'):
-                for n in [n for n in graph.dead() if n.proc.returncode] or graph.dead():
-                    sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
+            show_exited_logs(graph, reason)
         finally:
             # the controller first, then the bridge (its shutdown stop still reaches the robot), then the rest
             graph.stop(order=[(executable,), ('bridge_node',)])

@@ -83,7 +83,7 @@ def run(args):
     fish_launch.use_env_here(env)
     import rclpy
 
-    from episode import EpisodeMonitor, wait_for_controller, wait_for_episode, write_outputs
+    from episode import EpisodeMonitor, show_exited_logs, wait_for_controller, wait_for_episode, write_outputs
 
     os.makedirs(args.out, exist_ok=True)
     params = merged_params(args)
@@ -92,12 +92,11 @@ def run(args):
     with open(params_file, 'w') as f:
         yaml.safe_dump(params, f, sort_keys=False)
     package, executable = CONTROLLERS[args.controller]
-    controller_params = params[executable]['ros__parameters']
     t0 = time.monotonic()
     rclpy.init(args=[])
     node = rclpy.create_node('run_sim_monitor')
     try:
-        monitor = EpisodeMonitor(node, controller_params.get('goal_tolerance', 0.025), args.max_steps)
+        monitor = EpisodeMonitor.for_controller(node, params[executable]['ros__parameters'], args.max_steps)
         with fish_launch.Graph(env, os.path.join(args.out, 'logs'), params_file) as graph:
             if bag:
                 graph.start('fish_record', 'recorder_node')
@@ -108,10 +107,7 @@ def run(args):
             if reason is None:
                 graph.start('fish_fdm_sim', 'fdm_sim_node')
                 reason = wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
-            failed = [n for n in graph.dead() if n.proc.returncode]
-            if reason.startswith('node exited'):
-                for n in failed or graph.dead():
-                    sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
+            show_exited_logs(graph, reason)
         info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
                 'path': args.path or 'paper_bezier', 'domain_id': env.get('ROS_DOMAIN_ID', '0')}
         if bag:
