@@ -54,13 +54,14 @@ class ControllerProbe(RosProbe):
         from std_msgs.msg import Float64MultiArray
         self.path_pub = self.node.create_publisher(Path, 'fish/path', self.latched)
         self.odom_pub = self.node.create_publisher(Odometry, 'fish/odom', self.reliable)
-        self.commands, self.errors, self.solves = [], [], []
+        self.commands, self.errors, self.solves, self.statuses = [], [], [], []
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(list(m.data)),
                                       self.reliable)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
 
     def on_diag(self, msg):
         self.errors += [s.message for s in msg.status if level(s) == 2]
+        self.statuses += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status]
         self.solves += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
                         if any(kv.key == 'solve_ms' for kv in s.values)]
 
@@ -69,11 +70,16 @@ class ControllerProbe(RosProbe):
                          and self.node.count_publishers('/diagnostics') > 0), 'the controller did not come up'
         self.spin(1.0)  # let the endpoints match
 
-    def publish_odometry(self, x=0.1, y=0.45, yaw=0.0, age=0.0):
-        """A state at rest, stamped `age` seconds before now."""
+    def status_since(self, index, test):
+        """A (level, message, values) status after the first `index` ones for which test() holds."""
+        return any(test(s) for s in self.statuses[index:])
+
+    def publish_odometry(self, x=0.1, y=0.45, yaw=0.0, age=0.0, twist=(0.0, 0.0, 0.0)):
+        """A state (at rest unless a body twist is given), stamped `age` seconds before now; its stamp."""
         from fish_core.msg_conv import make_odometry
         stamp = self.node.get_clock().now().nanoseconds - int(round(age * 1e9))
-        self.odom_pub.publish(make_odometry(stamp, (x, y, yaw), (0.0, 0.0, 0.0)))
+        self.odom_pub.publish(make_odometry(stamp, (x, y, yaw), twist))
+        return stamp
 
     def publish_path(self, points=None):
         from nav_msgs.msg import Path

@@ -26,6 +26,8 @@ from fish_core.tank import near_wall, random_pose_away_from_walls
 
 class ExcitationNode(ControllerNode):
     follows_path = False
+    # the bag cut (bag_to_dataset) drops a step whose start state is older than 0.1 s at the command
+    default_max_state_age = 0.1
 
     def __init__(self):
         super().__init__('excitation_node')
