@@ -174,18 +174,34 @@ class SyntheticCamera:
         self._glare = np.exp(-((u - gu) ** 2 + (v - gv) ** 2) / (2.0 * self.effects.glare_sigma_px ** 2))
         self._glare = self._glare.astype(np.float32)
         self._blocks = {}
+        self._skin = None                          # colour of a hand over the scene, when there is one
+        self._texture_pm = np.concatenate([self.texture[..., :3] * self.texture[..., 3:4], self.texture[..., 3:]], 2)
+        self._background = self._background_terms()
+        e = self.effects
+        self._noisy = e.read_noise_dn > 0 or e.shot_noise_dn > 0
+        self._noise_bank = _noise_bank(self.seed, h, 3 * w) if self._noisy else None
+        self._sigma_lut = np.sqrt(e.read_noise_dn ** 2 + e.shot_noise_dn * np.arange(256.0)).astype(np.float32)
 
     # --- public ------------------------------------------------------------------------------
-    def render(self, t_s, pose, twist=(0.0, 0.0, 0.0)):
-        """The frame captured at t_s (the middle of the exposure), BGR uint8, and its FrameInfo."""
-        info = FrameInfo(t_s=float(t_s))
-        albedo = self.albedo.copy()
+    def render(self, t_s, pose, twist=(0.0, 0.0, 0.0), full_frame=False):
+        """The frame captured at t_s (the middle of the exposure), BGR uint8, and its FrameInfo.
+
+        Without a hand or shadow over the scene the frame is the precomputed exposure of the empty
+        scene with the robot's neighbourhood exposed anew and pasted in; with one (or full_frame=True,
+        the reference) the whole frame is exposed. Both give the same image up to float rounding.
+        """
+        info = FrameInfo(t_s=float(t_s), light_gain=self.light_gain(t_s))
+        layer = None
         if pose is not None:
             pose = np.asarray(pose, dtype=float)
-            self._draw_robot(albedo, pose, np.asarray(twist, dtype=float))
+            layer = self._robot_layer(pose, np.asarray(twist, dtype=float))
             info.marker_px = self.marker_pixels(pose)
-        info.light_gain = self.light_gain(t_s)
         events = self.events_at(t_s)
+        if not events and not full_frame:
+            return self._sense(self._signal_fast(t_s, layer), t_s), info
+        albedo = self.albedo.copy()
+        if layer is not None:
+            _composite(albedo, layer)
         hand = np.zeros(albedo.shape[:2], np.float32)
         shade = np.zeros(albedo.shape[:2], np.float32)
         centre = pose[:2] if pose is not None else np.array(self.scene.look_at)
@@ -195,8 +211,11 @@ class SyntheticCamera:
             elif ev.kind == 'shadow':
                 shade = np.maximum(shade, self._shadow_mask(ev, t_s, centre))
         if hand.any():
-            skin = np.array([0.50, 0.62, 0.82], np.float32) * (0.9 + 0.1 * self._vn[..., None])
-            albedo += hand[..., None] * (skin - albedo)
+            if self._skin is None:
+                self._skin = np.array([0.50, 0.62, 0.82], np.float32) * (0.9 + 0.1 * self._vn[..., None])
+            over = self._skin - albedo
+            over *= hand[..., None]
+            albedo += over
         image = self._expose(albedo, t_s, shade if shade.any() else None)
         if pose is not None:
             info.hand_cover, info.hand_cover_max = self._coverage(hand, info.marker_px)
@@ -243,20 +262,75 @@ class SyntheticCamera:
 
     def _expose(self, albedo, t_s, shade):
         """Light, lens blur and sensor noise: albedo (H, W, 3) -> 8-bit BGR frame."""
+        return self._sense(self._signal(albedo, t_s, shade), t_s)
+
+    def _signal(self, albedo, t_s, shade=None, window=(slice(None), slice(None))):
+        """Light and lens blur: the albedo of a window of the frame -> its signal (DN, float32), before noise."""
         e = self.effects
-        light = self._lighting(t_s)
+        light = self._lighting(t_s, window)
         if shade is not None:
             light = light * (1.0 - e.shadow_depth * shade)
         img = albedo * (light * e.white_dn)[..., None]
         if e.glare_dn > 0:
-            img += (e.glare_dn * self.light_gain(t_s) * self._glare)[..., None]
-        if e.psf_sigma_px > 0:
-            img = cv2.GaussianBlur(img, (0, 0), e.psf_sigma_px)
-        if e.read_noise_dn > 0 or e.shot_noise_dn > 0:
+            img += (e.glare_dn * self.light_gain(t_s) * self._glare[window])[..., None]
+        return _blur(img, e.psf_sigma_px)
+
+    def _background_terms(self):
+        """The empty scene's signal, before noise, as three images: at light gain g and gradient (a, b)
+        (_gradient) it is g * (B0 + a * Bu + b * Bv). The light is g x vignette x (1 + a un + b vn) and the
+        glare g x a fixed spot; the lens blur is linear, so it commutes with that combination."""
+        e = self.effects
+        lit = self.albedo * (self._vignette * e.white_dn)[..., None]
+        b0 = lit + (e.glare_dn * self._glare)[..., None] if e.glare_dn > 0 else lit
+        return tuple(_blur(np.ascontiguousarray(x, np.float32), e.psf_sigma_px)
+                     for x in (b0, lit * self._un[..., None], lit * self._vn[..., None]))
+
+    def _signal_fast(self, t_s, layer):
+        """The signal of a frame without occluders: the precomputed empty scene at this light, and the
+        robot's neighbourhood exposed as _signal does for the whole frame (margins beyond the blur's reach)."""
+        g = self.light_gain(t_s)
+        a, b = self._gradient(t_s)
+        b0, bu, bv = self._background
+        img = cv2.addWeighted(b0, g, bu, g * a, 0.0)
+        cv2.scaleAdd(bv, g * b, img, dst=img)
+        if layer is None:
+            return img
+        h, w = img.shape[:2]
+        r = _blur_radius(self.effects.psf_sigma_px)
+        u0, v0 = layer[0], layer[1]
+        u1, v1 = u0 + layer[2].shape[1], v0 + layer[2].shape[0]
+        # window: the robot's ROI grown by 2 r (the pixels its blur reaches and the blur's support of those);
+        # kept: the window shrunk by r where it is inside the frame (the frame's own border is the same border)
+        wu0, wv0, wu1, wv1 = max(0, u0 - 2 * r), max(0, v0 - 2 * r), min(w, u1 + 2 * r), min(h, v1 + 2 * r)
+        window = (slice(wv0, wv1), slice(wu0, wu1))
+        albedo = self.albedo[window].copy()
+        _composite(albedo, (u0 - wu0, v0 - wv0) + layer[2:])
+        sig = self._signal(albedo, t_s, None, window)
+        ku0, kv0 = wu0 + r if wu0 > 0 else 0, wv0 + r if wv0 > 0 else 0
+        ku1, kv1 = wu1 - r if wu1 < w else w, wv1 - r if wv1 < h else h
+        img[kv0:kv1, ku0:ku1] = sig[kv0 - wv0:kv1 - wv0, ku0 - wu0:ku1 - wu0]
+        return img
+
+    def _sense(self, img, t_s):
+        """Sensor noise and 8-bit quantisation: signal (H, W, 3) float32 -> BGR uint8.
+
+        Read noise and shot noise, sigma = sqrt(read^2 + shot x signal) (from the signal rounded to 1 DN,
+        a lookup table), times unit noise read from the seed's noise bank at an offset (and sign) drawn
+        from (seed, t): the noise of a frame depends only on (seed, t) and its signal."""
+        h = img.shape[0]
+        flat = np.ascontiguousarray(img, np.float32).reshape(h, -1)
+        if self._noisy:
             rng = np.random.default_rng([self.seed, 7, int(round(t_s * 1e6)) & 0x7FFFFFFFFFFF])
-            sigma = np.sqrt(e.read_noise_dn ** 2 + e.shot_noise_dn * np.clip(img, 0.0, None))
-            img += sigma * _unit_noise(rng, img.shape)
-        return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+            bank = self._noise_bank
+            dv = int(rng.integers(bank.shape[0] - h + 1))
+            du = int(rng.integers(bank.shape[1] - flat.shape[1] + 1))
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            sigma = cv2.LUT(cv2.convertScaleAbs(flat), self._sigma_lut)        # the signal is >= 0
+            noise = cv2.multiply(sigma, bank[dv:dv + h, du:du + flat.shape[1]], scale=sign)
+            out = cv2.add(flat, noise, dtype=cv2.CV_8U)                           # rounded, saturated
+        else:
+            out = cv2.addWeighted(flat, 1.0, flat, 0.0, 0.0, dtype=cv2.CV_8U)
+        return out.reshape(img.shape)
 
     def marker_pixels(self, pose):
         """(4, 2) distorted pixel positions of the robot marker's corners at pose (OpenCV order)."""
@@ -305,15 +379,20 @@ class SyntheticCamera:
                     g *= 1.0 - ev.depth * max(0.0, s)
         return g
 
-    def _lighting(self, t_s):
-        e = self.effects
+    def _gradient(self, t_s):
+        """(a, b) of the lighting gradient 1 + a un + b vn (un, vn: -1 .. 1 across the image), turning once per 40 s."""
         phi = 2.0 * math.pi * t_s / 40.0
-        grad = 1.0 + e.light_gradient * (math.cos(phi) * self._un + math.sin(phi) * self._vn)
-        return (self.light_gain(t_s) * self._vignette * grad).astype(np.float32)
+        return self.effects.light_gradient * math.cos(phi), self.effects.light_gradient * math.sin(phi)
+
+    def _lighting(self, t_s, window=(slice(None), slice(None))):
+        a, b = self._gradient(t_s)
+        grad = 1.0 + (a * self._un[window] + b * self._vn[window])
+        return (self.light_gain(t_s) * self._vignette[window] * grad).astype(np.float32)
 
     # --- robot -------------------------------------------------------------------------------
-    def _draw_robot(self, albedo, pose, twist):
-        """Composite the robot into albedo, area-sampled and averaged over the exposure."""
+    def _robot_layer(self, pose, twist):
+        """The robot over its ROI, area-sampled and averaged over the exposure: (u0, v0, alpha (h, w),
+        colour premultiplied by alpha (h, w, 3)) with (u0, v0) the ROI's top-left pixel; None outside the frame."""
         s, e = self.SUPERSAMPLE, self.effects
         n = max(1, e.exposure_samples)
         offsets = [0.0] if n == 1 else np.linspace(-e.exposure_s / 2.0, e.exposure_s / 2.0, n)
@@ -321,36 +400,28 @@ class SyntheticCamera:
         # ROI: the texture's outline at the first and last instant of the exposure, plus 2 px
         box = np.vstack([_body_to_tank(self.tex_box, p, self.scene.robot_top_m) for p in (poses[0], poses[-1])])
         px = self.camera.project(box)
-        h, w = albedo.shape[:2]
+        h, w = self.scene.height, self.scene.width
         u0, v0 = np.clip(np.floor(px.min(axis=0)).astype(int) - 2, 0, (w, h))
         u1, v1 = np.clip(np.ceil(px.max(axis=0)).astype(int) + 3, 0, (w, h))
         if u1 <= u0 or v1 <= v0:
-            return
+            return None
         # the robot-plane point seen by each sub-sample centre u0 - 0.5 + (k + 0.5) / s of the ROI's
         # pixels: cv2.resize's bilinear sampling uses exactly these centres (float weights for float32)
         x0, y0 = self.robot_plane_origin
         plane = cv2.resize(self.robot_plane[v0:v1, u0:u1], ((u1 - u0) * s, (v1 - v0) * s),
-                           interpolation=cv2.INTER_LINEAR)
-        px_, py_ = plane[..., 0], plane[..., 1]                     # relative to (x0, y0), float32
-        acc_a = np.zeros(plane.shape[:2], np.float32)
-        acc_c = np.zeros(plane.shape[:2] + (3,), np.float32)
+                           interpolation=cv2.INTER_LINEAR)                  # relative to (x0, y0), float32
+        acc = np.zeros(plane.shape[:2] + (4,), np.float32)
         k = self.tex_ppm
         for p in poses:
             c, sn = math.cos(p[2]), math.sin(p[2])
             # tank -> body frame -> texture pixel, as one affine map of the plane coordinates
             ox, oy = float(p[0] - x0), float(p[1] - y0)
-            mx = (c * k) * px_ + (sn * k) * py_ + (-(c * ox + sn * oy) - self.tex_origin[0]) * k - 0.5
-            my = (sn * k) * px_ - (c * k) * py_ + (self.tex_origin[1] + (-sn * ox + c * oy)) * k - 0.5
-            rgba = cv2.remap(self.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                             borderValue=(0, 0, 0, 0))
-            acc_a += rgba[..., 3]
-            acc_c += rgba[..., :3] * rgba[..., 3:4]
-        size = (u1 - u0, v1 - v0)
-        a = cv2.resize(acc_a / n, size, interpolation=cv2.INTER_AREA)
-        c = cv2.resize(acc_c / n, size, interpolation=cv2.INTER_AREA)
-        roi = albedo[v0:v1, u0:u1]
-        roi *= (1.0 - a)[..., None]
-        roi += c
+            m = np.array([[c * k, sn * k, (-(c * ox + sn * oy) - self.tex_origin[0]) * k - 0.5],
+                          [sn * k, -c * k, (self.tex_origin[1] + (-sn * ox + c * oy)) * k - 0.5]])
+            acc += cv2.remap(self._texture_pm, cv2.transform(plane, m), None, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+        layer = cv2.resize(acc, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA) * np.float32(1.0 / n)
+        return int(u0), int(v0), layer[..., 3], layer[..., :3]
 
     # --- occluders ---------------------------------------------------------------------------
     def _hand_mask(self, ev, t_s, robot_xy):
@@ -503,6 +574,34 @@ def _block_events(e, seed, block):
             events.append(Event('dip', t, dur, 0.0, 0.0, e.dip_depth * rng.uniform(0.5, 1.0)))
             t += dur + rng.exponential(1.0 / e.dip_rate_hz)
     return events
+
+
+def _composite(albedo, layer):
+    """Lay a _robot_layer (u0, v0, alpha, premultiplied colour) over albedo, in place."""
+    u0, v0, alpha, colour = layer
+    roi = albedo[v0:v0 + alpha.shape[0], u0:u0 + alpha.shape[1]]
+    roi *= (1.0 - alpha)[..., None]
+    roi += colour
+
+
+def _blur_radius(sigma):
+    """Half-width (px) of the Gaussian lens blur's kernel; 0 without blur."""
+    return int(math.ceil(4.0 * sigma)) if sigma > 0 else 0
+
+
+def _blur(img, sigma):
+    """Gaussian lens blur (OpenCV's default border, kernel 2 _blur_radius + 1)."""
+    r = _blur_radius(sigma)
+    return cv2.GaussianBlur(img, (2 * r + 1, 2 * r + 1), sigma) if r else img
+
+
+@lru_cache(maxsize=4)
+def _noise_bank(seed, rows, cols):
+    """Unit noise for frames of rows x cols values, twice as large each way (read-only, float32): a
+    frame reads it at an offset drawn from (seed, t), a million different offsets."""
+    bank = _unit_noise(np.random.default_rng([seed, 8]), (2 * rows, 2 * cols))
+    bank.flags.writeable = False
+    return bank
 
 
 def _unit_noise(rng, shape):

@@ -1,6 +1,7 @@
 """The synthetic overhead camera: geometry true to its camera model, seeded, occlusions reported."""
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -69,6 +70,48 @@ def test_the_robot_is_drawn_where_its_marker_projects():
     assert abs(np.median(u) - centre[0]) < 6 and abs(np.median(v) - centre[1]) < 6
     side = np.mean(np.linalg.norm(info.marker_px - np.roll(info.marker_px, 1, axis=0), axis=1))
     assert 12.0 < side < 16.0             # a 20 mm marker is about 14 px at 640 x 480 over the tank
+
+
+@pytest.mark.parametrize('effects', [EffectsConfig().without_occlusions(), EffectsConfig().clean()],
+                         ids=['noisy', 'clean'])
+def test_the_fast_frame_is_the_full_frame_exposure(effects):
+    """Without a hand or shadow only the robot's neighbourhood is exposed anew over the precomputed
+    empty scene; the frame is the one the whole-frame exposure gives, noise included, up to rounding
+    (a few values off by 1 DN). Poses in the middle, at the frame's left and top border, none."""
+    cam = SyntheticCamera(effects=effects, seed=3)
+    twist = (0.03, 0.01, 0.5)
+    for t, pose in ((0.4, (0.3, 0.3, 0.4)), (7.3, (0.05, 0.55, 2.0)), (23.1, (-0.16, 0.3, 1.0)),
+                    (11.0, (0.76, 0.61, -1.0)), (2.0, None)):
+        fast, info = cam.render(t, pose, twist)
+        full, full_info = cam.render(t, pose, twist, full_frame=True)
+        diff = np.abs(fast.astype(int) - full)
+        assert diff.max() <= 1 and np.count_nonzero(diff) < 50, (t, pose)
+        np.testing.assert_array_equal(info.marker_px, full_info.marker_px)
+        if pose is not None:
+            u0, v0 = np.floor(info.marker_px.min(axis=0)).astype(int) - 8
+            u1, v1 = np.ceil(info.marker_px.max(axis=0)).astype(int) + 8
+            roi = (slice(max(v0, 0), v1), slice(max(u0, 0), u1))
+            assert np.count_nonzero(diff[roi]) <= 2, (t, pose)
+
+
+def test_sensor_noise_has_the_modelled_spread_and_is_new_in_every_frame():
+    """Read noise 2 DN and shot noise 0.08 DN per DN around the noise-free frame, independent from
+    pixel to pixel and from one frame to the next."""
+    effects = EffectsConfig().without_occlusions()
+    noisy = SyntheticCamera(effects=effects, seed=9)
+    ideal = SyntheticCamera(effects=replace(effects, read_noise_dn=0.0, shot_noise_dn=0.0), seed=9)
+    region = (slice(200, 300), slice(250, 400))          # the tank floor, about 130 DN
+    res, level = [], []
+    for k in range(12):
+        image, _ = noisy.render(k / 30.0, None)
+        clean, _ = ideal.render(k / 30.0, None)
+        res.append(image[region].astype(float) - clean[region])
+        level.append(clean[region].astype(float))
+    res, level = np.array(res), np.array(level)
+    expected = math.sqrt(2.0 ** 2 + 0.08 * level.mean() + 2 / 12.0)     # + both frames' rounding
+    assert abs(res.mean()) < 0.05 and abs(res.std() / expected - 1.0) < 0.05
+    assert abs(np.corrcoef(res[:, :, :-1].ravel(), res[:, :, 1:].ravel())[0, 1]) < 0.02        # neighbours
+    assert max(abs(np.corrcoef(res[k].ravel(), res[k + 1].ravel())[0, 1]) for k in range(11)) < 0.03  # frames
 
 
 def test_a_hand_hides_the_marker_and_is_reported():
