@@ -36,10 +36,10 @@ test: build
 results: build
 	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md
 
-# Every benchmark in bench/, each writing bench/results/<name>.json (not part of the tests).
+# Every benchmark in bench/ (not bench/_*.py: shared code), each writing bench/results/<name>.json (not tests).
 bench: build
 	mkdir -p bench/results
-	set -e; for b in bench/*.py; do echo "== $$b"; $(PY) $$b --json bench/results/$$(basename $$b .py).json; done
+	set -e; for b in $$(ls bench/*.py | grep -v '/_'); do echo "== $$b"; $(PY) $$b --json bench/results/$$(basename $$b .py).json; done
 
 # Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it.
 fdm: $(REQ_STAMP)

@@ -134,8 +134,13 @@ def run(args):
             if bag:
                 graph.start('fish_record', 'recorder_node')
             if args.emulate:
-                graph.start('fish_bridge', 'robot_emulator')
+                emulator = graph.start('fish_bridge', 'robot_emulator')
                 graph.start('fish_tracker', 'camera_emulator')
+                # the bridge opens the emulator's pty: start it once the link exists, as a dongle would
+                link = params['robot_emulator']['ros__parameters']['link_path']
+                deadline = time.monotonic() + 120.0
+                while not os.path.exists(link) and emulator.alive() and time.monotonic() < deadline:
+                    time.sleep(0.05)
             graph.start('fish_tracker', 'tracker_node')
             graph.start('fish_bridge', 'bridge_node')
             graph.start('fish_gmpc', 'path_publisher')

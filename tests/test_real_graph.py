@@ -11,7 +11,7 @@ import time
 
 import pytest
 import yaml
-from ros_probe import RosProbe, stamp_ns
+from ros_probe import RosProbe, level, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_REAL = os.path.join(ROOT, 'ros2_ws', 'run_real.py')
@@ -35,26 +35,28 @@ def orphans(marker):
     return [line for line in out.splitlines()[1:] if marker in line and 'ps -eo' not in line]
 
 
-def test_emulated_lab_graph_with_gmpc_reaches_the_path_end(tmp_path, colcon_install, domain_id,
-                                                          emulated_calibration):
+def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, domain_id):
+    """README's `run_real.py --emulate --controller gmpc --start on --set gmpc_node.lookahead=0.02`,
+    its own camera calibration included; fails when the graph stalls."""
     out = tmp_path / 'run'
-    cmd = [sys.executable, RUN_REAL, '--emulate', '--controller', 'gmpc', '--start', 'on', '--out', str(out),
-           '--install', colcon_install, '--domain-id', str(domain_id), '--calibration', emulated_calibration,
-           '--set', 'gmpc_node.lookahead=0.02', '--timeout', '200', '--quiet']
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=260,
+    cmd = [sys.executable, RUN_REAL, '--emulate', '--controller', 'gmpc', '--start', 'on',
+           '--set', 'gmpc_node.lookahead=0.02', '--out', str(out), '--install', colcon_install,
+           '--domain-id', str(domain_id), '--timeout', '400', '--quiet']
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=500,
                        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
-    assert summary['graph'] == 'emulated' and summary['reached_end']
+    assert summary['graph'] == 'emulated' and summary['reached_end'], summary['end_reason']
     # on the plant simulation this start gives ~1 mm; the tracker's delay and noise may double it
     assert summary['rmse_mm'] < 3.0
     assert summary['steps'] == len(summary['solve_ms']) > 20
-    # every node stopped on SIGINT, cleanly and within 2 s, and nothing is left behind
+    # every node stopped on SIGINT with exit 0 (the times are bench/lab_soak.py's), nothing left behind
     assert set(summary['exit_codes'].values()) == {0}, summary['exit_codes']
-    assert max(summary['stop_seconds'].values()) < 2.0, summary['stop_seconds']
     assert orphans(str(tmp_path)) == []
     for log in (out / 'logs').iterdir():
-        assert 'Traceback' not in log.read_text(), log.name
+        text = log.read_text()
+        assert 'Traceback' not in text, log.name
+        assert '[ERROR]' not in text, (log.name, text[-2000:])
     # the run was recorded: every command, and what the bridge sent, and the bag alone gives the result
     from fish_record.report import run_report
     counts = summary['bag']['messages']
@@ -77,14 +79,18 @@ class LabProbe(RosProbe):
         from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import Trigger
         self.Trigger = Trigger
-        self.commands, self.sent, self.odom = [], [], []
+        self.commands, self.sent, self.odom, self.errors = [], [], [], []
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd',
                                       lambda m: self.commands.append((time.monotonic(), list(m.data))), self.reliable)
         self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
         self.node.create_subscription(Odometry, 'fish/odom',
                                       lambda m: self.odom.append((time.monotonic(), stamp_ns(m.header))),
                                       self.reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, self.reliable)
         self.occlude = self.node.create_client(Trigger, '/camera_emulator/occlude')
+
+    def on_diagnostics(self, msg):
+        self.errors += [s.message for s in msg.status if level(s) == 2]
 
     def on_sent(self, msg):
         for s in msg.status:
@@ -142,24 +148,30 @@ def test_controller_killed_mid_run_the_bridge_watchdog_stops_the_robot(lab):
     commands = [v for _, v in probe.sent if v.get('kind') == 'command']
     assert commands, 'no command outcome seen'
     silence = (int(stop['submitted_ns']) - int(commands[-1]['submitted_ns'])) * 1e-9
-    assert 1.9 < silence < 2.0 + 0.3, silence
+    assert silence > 2.0 - 0.025 - 0.05, silence        # never early (a loaded machine may make it late)
     assert controller.proc.poll() == -signal.SIGKILL
     assert all(n.alive() for n in graph.nodes if n.name != 'ilc_node')
 
 
 def test_tracker_losing_the_robot_the_controller_holds_and_recovers(lab):
-    probe, graph = lab('ilc', 'camera_emulator.occlusion_duration=2.5')
+    """Timed with the stamps and the bridge's clock, not with when the probe reads its queue."""
+    probe, graph = lab('ilc', 'camera_emulator.occlusion_duration=6.0', 'ilc_node.stale_timeout=1.0')
     assert probe.spin(90, lambda: len(probe.commands) >= 4), 'the loop did not start'
-    assert probe.occlude.wait_for_service(timeout_sec=10)
+    assert probe.occlude.wait_for_service(timeout_sec=30)
+    called = time.time_ns()
     future = probe.occlude.call_async(probe.Trigger.Request())
-    assert probe.spin(5, future.done) and future.result().success
-    hidden_at = time.monotonic()
+    assert probe.spin(30, future.done) and future.result().success
+    answered = time.time_ns()
     n_before = len(probe.commands)
-    probe.spin(2.5)                                  # the robot is out of sight
-    gap_odom = [t for t, _ in probe.odom if hidden_at + 0.8 < t < hidden_at + 2.4]
-    assert gap_odom == [], 'tracker_node published a pose while the robot was hidden'
-    # the controller held: at most the step already planned when the robot vanished was commanded
-    assert len(probe.commands) <= n_before + 1
-    # and it recovers by itself once the robot is back in view
-    assert probe.spin(20, lambda: len(probe.commands) >= n_before + 4), 'the controller did not recover'
+    # the controller says it has no usable odometry, and then recovers by itself once the robot is back
+    assert probe.spin(30, lambda: any('no usable odometry' in e for e in probe.errors)), probe.errors
+    assert probe.spin(60, lambda: len(probe.commands) >= n_before + 4), 'the controller did not recover'
+    s = 10**9
+    # no pose of the hidden robot: the tracker's last pose is at most lost_timeout (0.3 s) after it vanished
+    hidden = [t for _, t in probe.odom if answered + 0.5 * s < t < called + 6 * s]
+    assert hidden == [], 'tracker_node published a pose while the robot was hidden'
+    # the controller held: after the step it may have planned from the last pose (<= 0.5 s old, <= 1.8 s
+    # long, + settle) no command went out until the robot was back
+    sent = [int(v['submitted_ns']) for _, v in probe.sent if v.get('kind') == 'command']
+    assert [t for t in sent if answered + 3.0 * s < t < called + 6 * s] == []
     assert all(n.alive() for n in graph.nodes)

@@ -222,7 +222,8 @@ class ControllerNode(Node):
                                          'step': self.steps, 'solve_ms': f'{solve_ms:.3f}', **values,
                                          'on_time_s': f'{left:.4f},{right:.4f}',
                                          'reference_index': '' if ref_index is None else ref_index,
-                                         'state_stamp_ns': stamp_ns, 'predicted_s': f'{max(ahead_s, 0.0):.4f}',
+                                         'state_stamp_ns': stamp_ns, 'state_received_ns': now_ns,
+                                         'predicted_s': f'{max(ahead_s, 0.0):.4f}',
                                          'send_ns': send_ns, 'step_end_ns': step_end_ns})
         except Exception as e:  # a failed step must not kill the node silently
             self.report_error(f'control step failed: {e!r}; no command')
