@@ -10,16 +10,23 @@ emulator holds (like a USB dongle's /dev/ttyUSB0 or /dev/serial/by-id/... link).
 the pty and removes the symlink, so the bridge's pyserial reads and writes fail with EIO and
 reopening fails with ENOENT, as when a dongle is pulled; replug() makes a new pty and points the
 symlink at it.
+
+Two threads: the I/O thread reads frames, lets the firmware decide and writes each ACK at once;
+the firmware thread then runs what the accepted frames ask for (on_command / on_stop, in order of
+receipt, each with its receipt time), so no ACK ever waits for the robot's reaction to a frame.
 """
 
 import collections
 import copy
+import functools
+import math
 import os
 import random
 import select
 import socket
 import threading
 import time
+import traceback
 import tty
 from dataclasses import dataclass
 
@@ -31,11 +38,13 @@ FIRMWARE_MAX_ON_TIME_MS = 1500
 
 # --- firmware --------------------------------------------------------------------------------
 class Firmware:
-    """Protocol handling of the robot's firmware: ACK every valid frame, run each command once.
+    """Protocol handling of the robot's firmware: ACK every valid frame on receipt, run each command once.
 
     A frame with the same type, seq and payload as the last one accepted is a retry (its ACK was
-    lost or late): it is acknowledged DUPLICATE and not executed again. on_command(left_ms,
-    right_ms, now) and on_stop(now) are called for what is executed.
+    lost or late): it is acknowledged DUPLICATE and not executed again. handle() only decides
+    (cheap: OK, DUPLICATE, OUT_OF_RANGE); what an accepted frame asks for, on_command(left_ms,
+    right_ms, now) or on_stop(now), comes back as work to run once the ACK is on its way, so the
+    robot's reaction (e.g. a plant simulation) never holds up an ACK.
     """
 
     def __init__(self, max_on_time_ms=FIRMWARE_MAX_ON_TIME_MS, on_command=None, on_stop=None):
@@ -45,26 +54,29 @@ class Firmware:
         self.last_accepted = None
 
     def handle(self, msg, now):
-        """A decoded frame -> the Ack to send (None for frames that get no ACK)."""
+        """A decoded frame received at now -> (the Ack to send, the work to run after it).
+
+        The Ack is None for frames that get none; the work is None or a callable without arguments:
+        on_command or on_stop bound to the frame and its receipt time (the time the robot acts on).
+        """
         if isinstance(msg, Command):
             key = ('command', msg.seq, msg.left_ms, msg.right_ms)
             if key == self.last_accepted:
-                return Ack(msg.seq, AckStatus.DUPLICATE)
+                return Ack(msg.seq, AckStatus.DUPLICATE), None
             if msg.left_ms > self.max_on_time_ms or msg.right_ms > self.max_on_time_ms:
-                return Ack(msg.seq, AckStatus.OUT_OF_RANGE)
+                return Ack(msg.seq, AckStatus.OUT_OF_RANGE), None
             self.last_accepted = key
-            if self.on_command is not None:
-                self.on_command(msg.left_ms, msg.right_ms, now)
-            return Ack(msg.seq, AckStatus.OK)
+            hook = self.on_command
+            work = None if hook is None else functools.partial(hook, msg.left_ms, msg.right_ms, now)
+            return Ack(msg.seq, AckStatus.OK), work
         if isinstance(msg, Stop):
             key = ('stop', msg.seq)
             if key == self.last_accepted:
-                return Ack(msg.seq, AckStatus.DUPLICATE)
+                return Ack(msg.seq, AckStatus.DUPLICATE), None
             self.last_accepted = key
-            if self.on_stop is not None:
-                self.on_stop(now)
-            return Ack(msg.seq, AckStatus.OK)
-        return None                                     # an ACK sent to the robot: ignored
+            hook = self.on_stop
+            return Ack(msg.seq, AckStatus.OK), None if hook is None else functools.partial(hook, now)
+        return None, None                               # an ACK sent to the robot: ignored
 
     @staticmethod
     def refuse(error):
@@ -123,10 +135,11 @@ class Faults:
 
 @dataclass(frozen=True)
 class Event:
-    """One thing the emulator saw or did, for tests and benchmarks (times on time.monotonic)."""
+    """One thing the emulator saw or did, for tests and benchmarks (times on the emulator's clock)."""
 
     at: float
-    what: str           # received: executed duplicate refused ignored dropped corrupted;
+    what: str           # received: executed (accepted, its work runs after the ACK) duplicate refused
+    #                     ignored dropped corrupted;
     #                     ACKs: ack_sent ack_dropped ack_corrupted write_failed
     kind: str           # command | stop | ack | ?
     seq: int | None
@@ -138,7 +151,13 @@ class Event:
 
 # --- the emulator ---------------------------------------------------------------------------
 class RobotEmulator:
-    """Firmware + faults on a pty (link_path) or a 127.0.0.1 TCP port (tcp_port, 0 = any free)."""
+    """Firmware + faults on a pty (link_path) or a 127.0.0.1 TCP port (tcp_port, 0 = any free).
+
+    clock (default time.monotonic) stamps receipt times, events and ACK delays; a test may pass its
+    own. wait_for(predicate, timeout) blocks until predicate() holds, re-checked whenever an event
+    is logged or a piece of the firmware's work is done; work_pending() counts the accepted frames
+    whose work has not finished yet.
+    """
 
     def __init__(self, link_path=None, faults=None, firmware=None, tcp_port=None, clock=time.monotonic):
         if (link_path is None) == (tcp_port is None):
@@ -161,11 +180,18 @@ class RobotEmulator:
         self.wake_r, self.wake_w = os.pipe()
         self.thread = None
         self.closing = False
-        self.error = None
+        self.error = None                 # the first exception of either thread
+        self.changed = threading.Condition()   # notified on every event logged and every work done
+        self.work = collections.deque()   # what accepted frames ask for, run by the firmware thread
+        self.work_queued = self.work_done = 0
+        self.worker = None
+        self.worker_closing = False
 
     # --- lifecycle ---------------------------------------------------------------------------
     def start(self):
         self._plug()
+        self.worker = threading.Thread(target=self._work, name='robot-firmware', daemon=True)
+        self.worker.start()
         self.thread = threading.Thread(target=self._run, name='robot-emulator', daemon=True)
         self.thread.start()
         return self
@@ -176,6 +202,12 @@ class RobotEmulator:
             os.write(self.wake_w, b'x')
             self.thread.join(timeout=5.0)
             self.thread = None
+        if self.worker is not None:       # after the I/O thread: it queues no more; what is queued still runs
+            with self.changed:
+                self.worker_closing = True
+                self.changed.notify_all()
+            self.worker.join(timeout=5.0)
+            self.worker = None
         self._unplug()
         for fd in (self.wake_r, self.wake_w):
             try:
@@ -222,6 +254,16 @@ class RobotEmulator:
 
     def count(self, what, kind=None):
         return sum(1 for e in self.snapshot() if e.what == what and (kind is None or e.kind == kind))
+
+    def work_pending(self):
+        """Accepted frames whose work (on_command / on_stop) has not finished yet."""
+        with self.changed:
+            return self.work_queued - self.work_done
+
+    def wait_for(self, predicate, timeout):
+        """Block until predicate() holds or timeout s pass; returns its last value."""
+        with self.changed:
+            return self.changed.wait_for(predicate, timeout)
 
     # --- endpoint ------------------------------------------------------------------------------
     def _plug(self):
@@ -352,14 +394,19 @@ class RobotEmulator:
                 self._send(ack, now)
             return
         with self.lock:
-            ack = self.firmware.handle(msg, now)
+            ack, work = self.firmware.handle(msg, now)
         kind = 'command' if isinstance(msg, Command) else 'stop' if isinstance(msg, Stop) else 'ack'
         what = 'ignored' if ack is None else {AckStatus.OK: 'executed', AckStatus.DUPLICATE: 'duplicate'}.get(
             ack.status, 'refused')
         self._log(Event(now, what, kind, msg.seq, getattr(msg, 'left_ms', None), getattr(msg, 'right_ms', None),
                         None if ack is None else int(ack.status)))
         if ack is not None:
-            self._send(ack, now)
+            self._send(ack, now)          # the ACK first (written now, or queued if delayed) ...
+        if work is not None:              # ... then what the frame asks for, on the firmware thread
+            with self.changed:
+                self.work.append(work)
+                self.work_queued += 1
+                self.changed.notify_all()
 
     def _send(self, ack, now):
         fate, delay = self.faults.fate('tx')
@@ -398,6 +445,27 @@ class RobotEmulator:
             self.events.append(event)
             if len(self.events) > self.max_events:
                 del self.events[:len(self.events) - self.max_events]
+        with self.changed:
+            self.changed.notify_all()
+
+    # --- the firmware thread -----------------------------------------------------------------
+    def _work(self):
+        while True:
+            with self.changed:
+                while not self.work and not self.worker_closing:
+                    self.changed.wait()
+                if not self.work:
+                    return
+                work = self.work.popleft()
+            try:
+                work()
+            except Exception as e:  # keep the cause (the node reports it) and go on with the next frame
+                if self.error is None:
+                    self.error = e
+                traceback.print_exc()
+            with self.changed:
+                self.work_done += 1
+                self.changed.notify_all()
 
 
 # --- the plant behind the firmware --------------------------------------------------------
@@ -418,13 +486,20 @@ class StepDone:
 class PlantDriver:
     """Runs the firmware's commands on a Plant in wall-clock time (fish_fdm_sim's reference plant).
 
-    A command starts a step now (or when the running one ends: commands queue); the step's motion
-    is computed at once but reported by poll() only when its duration (link delay + b + d) has
-    passed. A stop cuts the running step at the moment it arrives (the step is recomputed with the
-    on-times truncated to the time elapsed) and drops queued commands. Between steps the robot
-    coasts with both coils off, so plant time follows the wall clock. With sample_period_s the
-    true state is also sampled on that grid of wall times (a camera's capture times); take them
-    with take_samples(now). Thread-safe.
+    A command starts a step at its receipt time now, or when the running step ends (commands
+    queue); the step's motion is computed at once but reported by poll() only when its duration
+    (link delay + b + d) has passed. A stop cuts the running step at the moment it arrives (the
+    step is recomputed from a snapshot with the on-times truncated to the time elapsed) and drops
+    queued commands. Between steps the robot coasts with both coils off, so plant time follows the
+    wall clock: every call (poll() above all, called often) coasts the plant up to less than two
+    integration substeps behind its now, so a command after a long idle gap has only those few ms
+    left to coast and the cost of idling is spread over the polls. With sample_period_s the true
+    state is also sampled on that grid of wall times (a camera's capture times); take them with
+    take_samples(now).
+
+    pose, twist (measured) and true_pose, true_twist hold the state at the end of the last step (at
+    reset before the first). Thread-safe: command() and stop() are meant for the emulator's firmware
+    thread, poll() for a timer; each call does its simulation under the driver's lock.
     """
 
     def __init__(self, plant, pose, twist=(0.0, 0.0, 0.0), sample_period_s=None):
@@ -434,7 +509,7 @@ class PlantDriver:
         self.pose, self.twist = (tuple(float(v) for v in x) for x in measured)
         self.true_pose = tuple(float(v) for v in plant.state.pose())
         self.true_twist = tuple(float(v) for v in plant.state.twist())
-        self.queue = []
+        self.queue = []                   # (left_s, right_s, received at) not started yet
         self.running = None               # (started_at, left_s, right_s, snapshot, StepResult)
         self.done = []
         self.steps = 0
@@ -446,39 +521,31 @@ class PlantDriver:
     def command(self, left_s, right_s, now):
         with self.lock:
             self._clock(now)
-            self.queue.append((float(left_s), float(right_s)))
-            if self.running is None:
-                self._coast_to(now)
-                self._start_next(now)
+            self.queue.append((float(left_s), float(right_s), now))
+            self._advance(now)
 
     def stop(self, now):
         with self.lock:
             self._clock(now)
+            self._advance(now)            # what ended before the stop is over; what was due has started
             self.queue.clear()
             if self.running is None:
                 return
-            started, left, right, snapshot, result = self.running
-            if now >= started + result.duration_s:
-                return                    # it had ended; poll() will report it
-            elapsed = now - started
+            started, left, right, snapshot, _ = self.running
+            elapsed = max(0.0, now - started)
             delay = snapshot.params.link_delay_s
             cut_left = min(left, max(0.0, elapsed - delay))
             cut_right = min(right, max(0.0, elapsed - delay - left))
             self.plant = snapshot
             self.samples = [x for x in self.samples if x[0] <= started]
             self.running = (started, cut_left, cut_right, None, self._step(cut_left, cut_right, started))
-            self._finish(now, stopped=True)
+            self._finish(started + elapsed, stopped=True)
 
     def poll(self, now):
-        """Steps that have ended by now, oldest first."""
+        """Steps that have ended by now, oldest first (and the plant coasted up to about now)."""
         with self.lock:
             self._clock(now)
-            while self.running is not None and now >= self.running[0] + self.running[4].duration_s:
-                end = self.running[0] + self.running[4].duration_s
-                self._finish(end, stopped=False)
-                self._start_next(end)
-            if self.sample_period_s and self.running is None:
-                self._coast_to(now)       # keep the camera's truth flowing while the robot drifts
+            self._advance(now)
             done, self.done = self.done, []
             return done
 
@@ -499,17 +566,39 @@ class PlantDriver:
             self.offset = now - self.plant.time_s
             self.simulated_until = now
 
+    def _advance(self, now):
+        """Finish the steps that ended by now, start the queued commands that are due, coast the rest."""
+        while True:
+            if self.running is not None:
+                started, *_, result = self.running
+                if started + result.duration_s > now:
+                    return
+                self._finish(started + result.duration_s, stopped=False)
+            elif self.queue and self.queue[0][2] <= now:
+                left, right, received = self.queue.pop(0)
+                # received before the plant's frontier only when a poll read its clock later but took the
+                # lock first (a race of microseconds): the step starts at the frontier then
+                start = max(received, self.simulated_until)
+                self._coast(start - self.simulated_until)
+                self._start(left, right, start)
+            else:
+                # whole substeps, and at least one left for the command that ends the coast: a coast shorter
+                # than half a substep would let plant time pass without integrating it
+                dt = self.plant.params.dt_s
+                n = math.floor((now - self.simulated_until) / dt) - 1
+                if n >= 1:
+                    self._coast(n * dt)
+                return
+
     def _keep(self, samples):
         if samples is not None:
             times, poses, twists = samples
             self.samples += [(self.offset + t, p, w) for t, p, w in zip(times, poses, twists)]
 
-    def _coast_to(self, now):
-        if now > self.simulated_until:
-            self._keep(self.plant.coast(now - self.simulated_until, self.sample_period_s))
-            self.simulated_until = now
-            self.true_pose = tuple(float(v) for v in self.plant.state.pose())
-            self.true_twist = tuple(float(v) for v in self.plant.state.twist())
+    def _coast(self, duration_s):
+        if duration_s > 0.0:
+            self._keep(self.plant.coast(duration_s, self.sample_period_s))
+            self.simulated_until += duration_s
 
     def _step(self, left, right, started):
         result = self.plant.step(left, right, sample_period_s=self.sample_period_s)
@@ -517,12 +606,9 @@ class PlantDriver:
         self.simulated_until = started + result.duration_s
         return result
 
-    def _start_next(self, now):
-        if not self.queue:
-            return
-        left, right = self.queue.pop(0)
+    def _start(self, left, right, start):
         snapshot = copy.deepcopy(self.plant)
-        self.running = (now, left, right, snapshot, self._step(left, right, now))
+        self.running = (start, left, right, snapshot, self._step(left, right, start))
 
     def _finish(self, end_at, stopped):
         started, left, right, _, r = self.running

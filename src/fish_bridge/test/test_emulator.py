@@ -1,7 +1,9 @@
 """The robot-side emulator without the bridge: firmware rules, seeded faults, the pty endpoint
 (unplug / replug seen through pyserial), the TCP endpoint, and the plant driver."""
 
+import math
 import os
+import threading
 import time
 
 import pytest
@@ -13,18 +15,25 @@ from fish_bridge.protocol import Ack, AckStatus, Command, Receiver, Stop
 from fish_fdm_sim.plant import Plant, PlantParams
 
 
-def test_firmware_executes_once_and_acks_retries_as_duplicates():
+def test_firmware_decides_first_executes_once_and_acks_retries_as_duplicates():
     ran, stopped = [], []
-    fw = Firmware(max_on_time_ms=1500, on_command=lambda b, d, t: ran.append((b, d)),
+    fw = Firmware(max_on_time_ms=1500, on_command=lambda b, d, t: ran.append((b, d, t)),
                   on_stop=lambda t: stopped.append(t))
-    assert fw.handle(Command(1, 500, 300), 0.0) == Ack(1, AckStatus.OK)
-    assert fw.handle(Command(1, 500, 300), 0.1) == Ack(1, AckStatus.DUPLICATE)
-    assert fw.handle(Command(2, 500, 300), 0.2) == Ack(2, AckStatus.OK)      # same on-times, new seq: runs
-    assert fw.handle(Command(3, 1501, 300), 0.3) == Ack(3, AckStatus.OUT_OF_RANGE)
-    assert fw.handle(Stop(4), 0.4) == Ack(4, AckStatus.OK)
-    assert fw.handle(Stop(4), 0.5) == Ack(4, AckStatus.DUPLICATE)
-    assert fw.handle(Ack(5, 0), 0.6) is None
-    assert ran == [(500, 300), (500, 300)] and stopped == [0.4]
+    ack, work = fw.handle(Command(1, 500, 300), 0.0)
+    assert ack == Ack(1, AckStatus.OK) and ran == []                         # decided; nothing run yet
+    work()
+    assert ran == [(500, 300, 0.0)]                                          # with its receipt time
+    assert fw.handle(Command(1, 500, 300), 0.1) == (Ack(1, AckStatus.DUPLICATE), None)
+    ack, work = fw.handle(Command(2, 500, 300), 0.2)                       # same on-times, new seq: runs
+    assert ack == Ack(2, AckStatus.OK)
+    work()
+    assert fw.handle(Command(3, 1501, 300), 0.3) == (Ack(3, AckStatus.OUT_OF_RANGE), None)
+    ack, work = fw.handle(Stop(4), 0.4)
+    assert ack == Ack(4, AckStatus.OK)
+    work()
+    assert fw.handle(Stop(4), 0.5) == (Ack(4, AckStatus.DUPLICATE), None)
+    assert fw.handle(Ack(5, 0), 0.6) == (None, None)
+    assert ran == [(500, 300, 0.0), (500, 300, 0.2)] and stopped == [0.4]
     assert Firmware.refuse(protocol.VersionError('v2', 9)) == Ack(9, AckStatus.BAD_VERSION)
 
 
@@ -43,7 +52,7 @@ def test_faults_are_seeded_and_near_their_rates():
         Faults(drop=1.5)
 
 
-def read_acks(port, receiver, n, timeout=2.0):
+def read_acks(port, receiver, n, timeout=10.0):
     got, end = [], time.monotonic() + timeout
     while len(got) < n and time.monotonic() < end:
         got += receiver.feed(port.read(64))
@@ -78,18 +87,14 @@ def test_pty_endpoint_acks_and_unplugs_like_a_dongle(tmp_path):
 
 def test_faults_on_the_pty_drop_corrupt_and_delay(tmp_path):
     link = str(tmp_path / 'robot')
-    with RobotEmulator(link, Faults(drop=1.0)) as emu:
-        port = serial.serial_for_url(link, timeout=0.05)
-        port.write(protocol.encode(Command(1, 400, 400)))
-        assert read_acks(port, Receiver(), 1, timeout=0.3) == []
-        assert emu.executed() == [] and emu.count('dropped') == 1
-        port.close()
-    with RobotEmulator(link, Faults(corrupt=1.0, seed=3)) as emu:
-        port = serial.serial_for_url(link, timeout=0.05)
-        port.write(protocol.encode(Command(1, 400, 400)))
-        assert read_acks(port, Receiver(), 1, timeout=0.3) == []
-        assert emu.executed() == [] and emu.count('corrupted') == 1
-        port.close()
+    for faults, what in ((Faults(drop=1.0), 'dropped'), (Faults(corrupt=1.0, seed=3), 'corrupted')):
+        with RobotEmulator(link, faults) as emu:
+            port = serial.serial_for_url(link, timeout=0.05)
+            port.write(protocol.encode(Command(1, 400, 400)))
+            assert emu.wait_for(lambda: emu.count(what) == 1, 10), emu.snapshot()
+            assert emu.executed() == [] and emu.count('ack_sent') == 0 and emu.work_pending() == 0
+            assert read_acks(port, Receiver(), 1, timeout=0.1) == []
+            port.close()
     with RobotEmulator(link, Faults(delay=1.0, delay_min_s=0.2, delay_max_s=0.2)) as emu:
         port = serial.serial_for_url(link, timeout=0.05)
         t0 = time.monotonic()
@@ -138,3 +143,125 @@ def test_plant_driver_queues_and_stop_cuts_the_step_short():
     whole = plant()
     whole.reset((0.1, 0.3, 0.0))
     assert whole.step(0.9, 0.9).pose[0] > step.true_pose[0] > 0.1
+
+
+# --- the ACK goes out on receipt; the robot's work follows on the firmware thread ----------------
+def test_acks_leave_before_the_firmware_work_and_never_wait_for_it(tmp_path):
+    link = str(tmp_path / 'robot')
+    started, release, ran = threading.Event(), threading.Event(), []
+
+    def on_command(left_ms, right_ms, now):
+        started.set()
+        assert release.wait(30)                    # the work of command 1 blocks until the test lets it go
+        ran.append(('command', left_ms, right_ms))
+
+    fw = Firmware(on_command=on_command, on_stop=lambda now: ran.append(('stop',)))
+    try:
+        with RobotEmulator(link, firmware=fw) as emu:
+            port = serial.serial_for_url(link, timeout=0.05)
+            rx = Receiver()
+            port.write(protocol.encode(Command(1, 400, 500)))
+            assert read_acks(port, rx, 1) == [Ack(1, AckStatus.OK)]
+            assert started.wait(10)                # its work is running now and cannot finish ...
+            port.write(protocol.encode(Stop(2)) + protocol.encode(Command(3, 200, 200)))
+            assert read_acks(port, rx, 2) == [Ack(2, AckStatus.OK), Ack(3, AckStatus.OK)]   # ... yet ACKs flow
+            assert ran == [] and emu.work_pending() == 3
+            release.set()
+            assert emu.wait_for(lambda: emu.work_pending() == 0, 10)
+            port.close()
+    finally:
+        release.set()
+    assert ran == [('command', 400, 500), ('stop',), ('command', 200, 200)]     # in the order received
+    assert emu.error is None
+
+
+def gated_plant(calls, gate=None, entered=None):
+    """A noiseless Plant that logs its coasts and steps; with gate, each coast waits until it is set."""
+    class GatedPlant(Plant):
+        def coast(self, duration_s, sample_period_s=None):
+            calls.append(('coast', duration_s))
+            if entered is not None:
+                entered.set()
+            if gate is not None:
+                assert gate.wait(30)
+            return super().coast(duration_s, sample_period_s)
+
+        def step(self, left_on_time_s, right_on_time_s, sample_period_s=None):
+            calls.append(('step', left_on_time_s, right_on_time_s))
+            return super().step(left_on_time_s, right_on_time_s, sample_period_s)
+
+    return GatedPlant(PlantParams().noiseless(), seed=0)
+
+
+def test_after_a_long_idle_gap_the_ack_does_not_wait_for_the_plant_to_coast_it(tmp_path):
+    link = str(tmp_path / 'robot')
+    now = [1000.0]                                 # the emulator's clock: 60 s pass without waiting
+    calls, gate, entered = [], threading.Event(), threading.Event()
+    drv = PlantDriver(gated_plant(calls, gate, entered), (0.1, 0.3, 0.0))
+    fw = Firmware(on_command=lambda b, d, t: drv.command(protocol.on_time_s(b), protocol.on_time_s(d), t),
+                  on_stop=drv.stop)
+    drv.poll(now[0])
+    now[0] += 60.0                                 # idle, and no poll: the command has all 60 s to coast
+    try:
+        with RobotEmulator(link, firmware=fw, clock=lambda: now[0]) as emu:
+            port = serial.serial_for_url(link, timeout=0.05)
+            rx = Receiver()
+            port.write(protocol.encode(Command(1, 300, 300)))
+            assert read_acks(port, rx, 1) == [Ack(1, AckStatus.OK)]
+            assert entered.wait(10)                # coasting the gap, held there by the gate
+            assert calls == [('coast', pytest.approx(60.0))]
+            port.write(protocol.encode(Command(2, 200, 400)))
+            assert read_acks(port, rx, 1) == [Ack(2, AckStatus.OK)]   # not held up by the coast either
+            gate.set()
+            assert emu.wait_for(lambda: emu.work_pending() == 0, 30)
+            port.close()
+    finally:
+        gate.set()
+    first, second = drv.poll(now[0] + 10.0)
+    assert first.started_at == 1060.0 and (first.left_s, first.right_s) == (0.3, 0.3)
+    assert second.started_at == first.end_at and (second.left_s, second.right_s) == (0.2, 0.4)
+    assert emu.error is None
+
+
+def test_polls_coast_the_idle_time_so_a_command_coasts_only_the_last_ms():
+    calls = []
+    drv = PlantDriver(gated_plant(calls), (0.1, 0.3, 0.0))
+    dt = PlantParams().dt_s
+    for k in range(121):                           # 6 s idle, a poll every 50 ms
+        drv.poll(k * 0.05)
+    coasts = [d for what, d, *_ in calls]
+    assert all(what == 'coast' for what, *_ in calls) and len(coasts) > 100
+    assert all(math.isclose(d / dt, round(d / dt), abs_tol=1e-6) for d in coasts)   # whole substeps
+    assert 6.0 - 2 * dt - 1e-9 < sum(coasts) <= 6.0 - dt + 1e-9       # one or two substeps left behind
+    calls.clear()
+    drv.command(0.3, 0.3, 6.0 + 0.03)
+    (what, last), step = calls
+    assert what == 'coast' and 0.03 + dt - 1e-9 <= last < 0.03 + 2 * dt + 1e-9
+    assert step == ('step', 0.3, 0.3)
+
+
+def test_coasting_in_pieces_leaves_the_physics_unchanged():
+    start = (0.1, 0.3, 0.0)
+    ref = plant()                                  # by hand: a step, one coast over the whole gap, a step
+    ref.reset(start)
+    first = ref.step(0.5, 0.5)
+    ref.coast(3.0 - first.duration_s)
+    second = ref.step(0.3, 0.7)
+    for polls in (0, 600):                         # no poll in the gap, or one every 5 ms
+        drv = PlantDriver(plant(), start)
+        drv.command(0.5, 0.5, 0.0)
+        done = [s for k in range(polls) for s in drv.poll(k * 0.005)]
+        drv.command(0.3, 0.7, 3.0)
+        done += drv.poll(10.0)
+        assert [s.started_at for s in done] == [0.0, 3.0]
+        assert done[0].true_pose == pytest.approx(tuple(first.pose), abs=1e-12)
+        assert done[1].true_pose == pytest.approx(tuple(second.pose), abs=1e-9)
+        assert done[1].true_twist == pytest.approx(tuple(second.twist), abs=1e-9)
+        assert done[1].true_pose[0] > done[0].true_pose[0] > start[0]
+
+
+def test_a_command_received_after_a_step_ended_starts_when_received():
+    drv = PlantDriver(plant(), (0.1, 0.3, 0.0))
+    drv.command(0.2, 0.2, now=0.0)                 # ends at 0.42 s; no poll before the next command
+    drv.command(0.2, 0.2, now=1.0)
+    assert [s.started_at for s in drv.poll(5.0)] == [0.0, 1.0]
