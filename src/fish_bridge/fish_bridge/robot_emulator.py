@@ -10,9 +10,14 @@ fish/ground_truth), like fdm_sim_node does in simulation. So
 
 is a closed loop through the real serial code. The services ~/unplug and ~/replug pull and put
 back the "dongle". The ROS-free parts are emulator.RobotEmulator, Firmware and PlantDriver.
+
+Threads: the emulator's I/O thread ACKs each frame on receipt; its firmware thread then hands the
+accepted commands and stops to the PlantDriver (each with its receipt time); the node's 5 ms poll
+timer reports the steps that ended and keeps the plant coasting up to the present between them.
 """
 
 import math
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -94,7 +99,7 @@ class RobotEmulatorNode(Node):
                                f'{faults["corrupt_rate"]}, delay {faults["delay_rate"]}; plant '
                                f'{"from " + str(list(pose)) if use_plant else "off"}')
 
-    # --- firmware hooks (emulator thread) -------------------------------------------------
+    # --- firmware hooks (the emulator's firmware thread, after the ACK) ----------------------
     def on_firmware_command(self, left_ms, right_ms, now):
         if self.driver is not None:
             self.driver.command(protocol.on_time_s(left_ms), protocol.on_time_s(right_ms), now)
@@ -179,6 +184,9 @@ class RobotEmulatorNode(Node):
 
 
 def main(args=None):
+    # the I/O thread must answer while the firmware thread simulates a step (pure Python, holding the
+    # GIL): hand the GIL over every 1 ms instead of 5, so an ACK waits at most a few ms for it
+    sys.setswitchinterval(0.001)
     return run(RobotEmulatorNode, args)
 
 

@@ -119,6 +119,12 @@ class SerialLink:
                 self.cond.wait(left)
             return self.outcomes[seq]
 
+    def wait_for(self, predicate, timeout):
+        """Block until predicate() holds or timeout s pass; returns its last value. predicate runs under
+        the link's lock, again on every change: a request, an ACK, an outcome, the port going up or down."""
+        with self.cond:
+            return self.cond.wait_for(predicate, timeout)
+
     def stats(self):
         with self.cond:
             s = dict(self.core.counts)
@@ -240,5 +246,6 @@ class SerialLink:
                 self.connects += 1
             elif changed and self.connects > 0:
                 self.disconnects += 1
+            self.cond.notify_all()
         if changed:
             self._callback(self.on_port, (up, text))

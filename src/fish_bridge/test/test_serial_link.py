@@ -1,7 +1,11 @@
-"""SerialLink (LinkCore on pyserial) against the robot emulator on a pty: no ROS, real port I/O."""
+"""SerialLink (LinkCore on pyserial) against the robot emulator on a pty: no ROS, real port I/O.
+
+No wall-clock upper bounds: the ACK timeout is generous (0.5 s) wherever an ACK is expected and
+the test is not about retries; waits are on the link's and the emulator's own notifications, with
+generous time-outs. Speed figures (round trip, watchdog delay) are measured in bench/bridge.py.
+"""
 
 import threading
-import time
 
 import pytest
 
@@ -29,21 +33,16 @@ class Recorder:
 
 
 def make_link(url, rec, **core_kw):
-    core = LinkCore(**{'ack_timeout_s': 0.05, 'max_retries': 3, 'watchdog_s': 30.0, **core_kw})
+    core = LinkCore(**{'ack_timeout_s': 0.5, 'max_retries': 3, 'watchdog_s': 30.0, **core_kw})
     return SerialLink(url, core, reconnect_period_s=0.05, on_outcome=rec.outcome, on_late_ack=rec.late_ack,
                       on_port=rec.port)
 
 
-def wait_until(cond, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return False
+def connected(link, up=True, timeout=10.0):
+    return link.wait_for(lambda: link.connected is up, timeout)
 
 
-def send_and_wait(link, left_ms, right_ms, timeout=2.0):
+def send_and_wait(link, left_ms, right_ms, timeout=10.0):
     seq = link.command(left_ms, right_ms)
     out = link.wait(seq, timeout)
     assert out is not None, f'seq {seq} got no outcome'
@@ -54,26 +53,33 @@ def test_commands_are_acked_in_order(tmp_path):
     rec = Recorder()
     with RobotEmulator(str(tmp_path / 'robot')) as emu:
         link = make_link(emu.url, rec).start()
-        assert wait_until(lambda: link.connected)
+        assert connected(link)
         sent = [(200 + 10 * i, 900 - 10 * i) for i in range(20)]
         outs = [send_and_wait(link, b, d) for b, d in sent]
         link.close()
     assert all(o.result == ACKED and o.attempts == 1 for o in outs)
     assert [(b, d) for _, _, b, d in emu.executed()] == sent
     assert [s for _, s, _, _ in emu.executed()] == [o.seq for o in outs]
-    assert all(0.0 < o.rtt_s < 0.05 for o in outs)
+    # one clock (time.monotonic) on both sides: written, then received by the robot, then its ACK read
+    received = [at for at, _, _, _ in emu.executed()]
+    assert all(o.submitted_at <= o.first_sent_at <= at <= o.acked_at for o, at in zip(outs, received))
+    assert all(o.rtt_s > 0.0 for o in outs)
+    assert [o.sent_at for o in outs] == sorted(o.sent_at for o in outs)
     assert rec.port_events[0][0] is True
     assert [s for _, s in emu.stops()] and rec.outcomes[-1].kind == 'stop'   # close() stopped the robot
 
 
 def test_fault_matrix_every_command_resolves_exactly_once(tmp_path):
-    """10 % drops and 5 % corruption both ways, delayed ACKs, one unplug/replug: nothing is lost."""
+    """10 % drops and 5 % corruption both ways, delayed ACKs, one unplug/replug: nothing is lost.
+
+    The bridge's own 50 ms ACK timeout, so that retries (and late ACKs) happen; what is asserted holds
+    however the timing turns out."""
     rec = Recorder()
     faults = Faults(drop=0.10, corrupt=0.05, delay=0.10, delay_min_s=0.02, delay_max_s=0.10, seed=11)
     n = 150
     with RobotEmulator(str(tmp_path / 'robot'), faults) as emu:
-        link = make_link(emu.url, rec).start()
-        assert wait_until(lambda: link.connected)
+        link = make_link(emu.url, rec, ack_timeout_s=0.05).start()
+        assert connected(link)
         seqs = {}
         for i in range(n):
             if i == n // 2:
@@ -83,7 +89,8 @@ def test_fault_matrix_every_command_resolves_exactly_once(tmp_path):
             b, d = 200 + i, 900 - i
             seq = link.command(b, d)
             seqs[seq] = (b, d)
-            assert link.wait(seq, 2.0) is not None
+            assert link.wait(seq, 10.0) is not None
+        assert connected(link)
         link.close(stop=False)
     commands = [o for o in rec.outcomes if o.kind == 'command']
     assert sorted(o.seq for o in commands) == sorted(seqs)              # one outcome per command
@@ -107,43 +114,45 @@ def test_unplug_is_reported_and_the_link_reconnects(tmp_path):
     rec = Recorder()
     with RobotEmulator(str(tmp_path / 'robot')) as emu:
         link = make_link(emu.url, rec).start()
-        assert wait_until(lambda: link.connected)
+        assert connected(link)
         assert send_and_wait(link, 300, 300).result == ACKED
         emu.unplug()
-        assert wait_until(lambda: link.connected is False)
+        assert connected(link, False)
+        assert link.wait_for(lambda: 'No such file' in link.last_port_error, 10)   # reopening fails
         out = send_and_wait(link, 400, 400)
         assert out.result == FAILED and 'no ack after 4 attempts' in out.detail and 'port down' in out.detail
-        assert 'No such file' in link.last_port_error                   # reopening fails while unplugged
         emu.replug()
-        assert wait_until(lambda: link.connected)
+        assert connected(link)
         assert send_and_wait(link, 500, 500).result == ACKED
         link.close(stop=False)
     assert [(b, d) for _, _, b, d in emu.executed()] == [(300, 300), (500, 500)]
     assert link.stats()['disconnects'] == 1 and link.stats()['connects'] == 2
 
 
-def test_watchdog_stop_reaches_the_robot_one_period_after_the_last_command(tmp_path):
+def test_watchdog_stop_reaches_the_robot_no_earlier_than_one_period_after_the_last_command(tmp_path):
     rec = Recorder()
     with RobotEmulator(str(tmp_path / 'robot')) as emu:
         link = make_link(emu.url, rec, watchdog_s=0.3).start()
-        assert wait_until(lambda: link.connected)
-        t0 = time.monotonic()
-        send_and_wait(link, 500, 500)
-        assert wait_until(lambda: emu.stops(), timeout=2.0)
-        (t_stop, _), = emu.stops()
-        time.sleep(0.5)                                      # acknowledged: not repeated
-        assert len(emu.stops()) == 1
+        assert connected(link)
+        cmd = send_and_wait(link, 500, 500)
+        assert link.wait_for(lambda: any(o.kind == 'stop' for o in link.outcomes.values()), 10)
+        with link.cond:
+            (stop,) = [o for o in link.outcomes.values() if o.kind == 'stop']
+            assert link.core.next_deadline() is None         # acknowledged: nothing left to send
         link.close(stop=False)
-    assert 0.3 <= t_stop - t0 < 0.3 + 0.1
-    assert rec.outcomes[-1].kind == 'stop' and rec.outcomes[-1].reason == 'watchdog'
+    (t_stop, seq), = emu.stops()                             # sent once
+    assert cmd.result == ACKED and stop.result == ACKED and stop.reason == 'watchdog' and stop.seq == seq
+    # the link's own times (and the emulator's, on the same clock): one period after the command, not before
+    assert stop.submitted_at - cmd.submitted_at >= 0.3
+    assert stop.submitted_at <= stop.first_sent_at <= t_stop <= stop.acked_at
 
 
 def test_estop_latches_until_released(tmp_path):
     rec = Recorder()
     with RobotEmulator(str(tmp_path / 'robot')) as emu:
         link = make_link(emu.url, rec).start()
-        assert wait_until(lambda: link.connected)
-        assert link.wait(link.estop(), 1.0).result == ACKED
+        assert connected(link)
+        assert link.wait(link.estop(), 10.0).result == ACKED
         with pytest.raises(LinkRefused):
             link.command(500, 500)
         link.release_estop()
@@ -155,8 +164,8 @@ def test_estop_latches_until_released(tmp_path):
 
 def test_loop_url_hears_only_its_own_frames():
     rec = Recorder()
-    link = make_link('loop://', rec).start()
-    assert wait_until(lambda: link.connected)
+    link = make_link('loop://', rec, ack_timeout_s=0.05).start()      # no ACK ever comes: fail quickly
+    assert connected(link)
     out = send_and_wait(link, 500, 500)
     link.close(stop=False)
     assert out.result == FAILED and out.attempts == 4
@@ -167,7 +176,7 @@ def test_socket_url_on_loopback():
     rec = Recorder()
     with RobotEmulator(tcp_port=0) as emu:
         link = make_link(emu.url, rec).start()
-        assert wait_until(lambda: link.connected)
+        assert connected(link)
         assert send_and_wait(link, 250, 750).result == ACKED
         link.close()
     assert [(b, d) for _, _, b, d in emu.executed()] == [(250, 750)]
