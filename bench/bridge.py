@@ -18,6 +18,11 @@ publishing fish/coil_cmd and reading fish/coil_sent) run in this process. Three 
    the stop arriving at the emulator (watchdog_stop_ms is the worst trial), and the same from the
    moment bridge_node received that command (its fish/coil_sent submitted_ns), against one
    watchdog period plus one frame time at 115200 bit/s. The difference is the DDS delivery.
+4. idle gaps: faults off, the emulator's firmware now runs the reference plant (a PlantDriver, as
+   robot_emulator does) and its clock jumps by the gap before a command, with no poll in between:
+   the worst case, the command's own work coasts the whole gap. The robot ACKs on receipt, so the
+   round trip (and attempts = 1) should not depend on the gap; `work_ms` is the receipt -> step
+   computed time on the firmware thread (what the ACK used to wait for).
 
 DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set).
 """
@@ -216,12 +221,55 @@ def watchdog(ctl, emu, trials, Faults, clock_offset_ns):
     return from_publish, from_receipt
 
 
+def idle_gaps(ctl, emu, gaps_s, trials, Faults):
+    from fish_bridge.emulator import PlantDriver
+    from fish_fdm_sim.plant import Plant, PlantParams
+    emu.faults = Faults()
+    driver = PlantDriver(Plant(PlantParams(), seed=0), (0.30, 0.30, 0.0))
+    jump = [0.0]
+    emu.clock = lambda: time.monotonic() + jump[0]
+    work = {}
+
+    def on_command(left_ms, right_ms, now):
+        driver.command(left_ms / 1000.0, right_ms / 1000.0, now)
+        work[(left_ms, right_ms)] = emu.clock() - now
+
+    emu.firmware.on_command, emu.firmware.on_stop = on_command, driver.stop
+    driver.poll(emu.clock())
+    out = {}
+    for g, gap in enumerate(gaps_s):
+        rtt, attempts, results, work_s = [], {}, {}, []
+        for i in range(trials):
+            ctl.spin(WATCHDOG_S + 0.3)                      # the bridge's watchdog stop of the trial before
+            emu.wait_for(lambda: emu.work_pending() == 0, 30)
+            key = (300 + 10 * g, 300 + i)
+            jump[0] += gap
+            ctl.publish(*key)
+            if not ctl.spin(OUTCOME_TIMEOUT_S, lambda: key in ctl.outcomes):
+                results['lost'] = results.get('lost', 0) + 1
+                continue
+            v = ctl.outcomes[key][0]
+            results[v['result']] = results.get(v['result'], 0) + 1
+            attempts[v['attempts']] = attempts.get(v['attempts'], 0) + 1
+            if v['result'] == 'acked' and v['attempts'] == '1':
+                rtt.append(float(v['rtt_ms']) / 1e3)
+            emu.wait_for(lambda: emu.work_pending() == 0, 30)
+            if key in work:
+                work_s.append(work[key])
+        out[f'{gap:g}s'] = {'results': results, 'attempts': dict(sorted(attempts.items())),
+                            'round_trip_ms': summary(rtt), 'work_ms': summary(work_s)}
+    emu.clock = time.monotonic
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--json', metavar='FILE', help='write the results here')
     ap.add_argument('--commands', type=int, default=1000, help='commands in the fault matrix')
     ap.add_argument('--latency-commands', type=int, default=300)
     ap.add_argument('--watchdog-trials', type=int, default=20)
+    ap.add_argument('--idle-gaps', default='0,6,60', help='idle gaps before a command, s, comma-separated')
+    ap.add_argument('--idle-gap-trials', type=int, default=5)
     ap.add_argument('--seed', type=int, default=0, help='fault injection seed')
     ap.add_argument('--install', default=None, help='colcon install (default: sourced or ros2_ws/install)')
     ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: 150 + pid %% 80)')
@@ -260,6 +308,9 @@ def main():
         rtt, to_robot, e2e, to_bridge = latency(ctl, emu, args.latency_commands, Faults, clock_offset_ns)
         print(f'watchdog: {args.watchdog_trials} trials ...', flush=True)
         wd_pub, wd_rx = watchdog(ctl, emu, args.watchdog_trials, Faults, clock_offset_ns)
+        gaps = [float(g) for g in args.idle_gaps.split(',') if g.strip()]
+        print(f'idle gaps {gaps} s: {args.idle_gap_trials} trials each ...', flush=True)
+        gap_results = idle_gaps(ctl, emu, gaps, args.idle_gap_trials, Faults)
         alive = bridge.alive()
         codes = graph.stop()
     finally:
@@ -274,6 +325,7 @@ def main():
         'watchdog_stop_ms': wd.get('max'),
         'latency_ms': summary(rtt),
         'fault_matrix': matrix,
+        'idle_gap': gap_results,
         'watchdog': {'period_ms': WATCHDOG_S * 1e3, 'frame_time_ms': round(frame_time_s * 1e3, 3),
                      'bound_ms': round(bound_ms, 3), 'trials': len(wd_pub),
                      'from_last_publish_ms': wd, 'from_bridge_receipt_ms': summary(wd_rx),

@@ -79,9 +79,11 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
     finally:
         probe.close()
     acked = probe.acked()[:STEPS]
-    # what the controller asked for is what the robot got, in order, rounded to the wire's ms
-    assert [[round(v, 3) for v in c] for c in probe.commands[:STEPS]] == \
-        [[float(a['left_on_time_s']), float(a['right_on_time_s'])] for a in acked]
+    # what the controller asked for is what the bridge sent, in order, rounded to the wire's ms: one report
+    # per command (acked, or failed if its ACKs were lost), paired in order
+    reports = [s for s in probe.sent if s['kind'] == 'command']
+    assert [[round(v, 3) for v in c] for c in probe.commands[:len(reports)]] == \
+        [[float(r['left_on_time_s']), float(r['right_on_time_s'])] for r in reports]
     assert all(0.2 <= float(a['left_on_time_s']) <= 0.9 and 0.2 <= float(a['right_on_time_s']) <= 0.9 for a in acked)
     # the robot swam: the plant moved forward from x = 0.10 m along the path's direction
     start = probe.odom[0]

@@ -1,6 +1,10 @@
 """bridge_node as a process against the robot emulator on a pty (in this process, ROS-free), each
 test on its own ROS domain with loopback-only discovery: normal flow, each fault kind, watchdog,
-e-stop, unplug/replug, invalid commands, clamping, shutdown and dry run."""
+e-stop, unplug/replug, invalid commands, clamping, shutdown and dry run.
+
+No wall-clock upper bounds: the ACK timeout is generous (0.5 s) unless a test is about retries or
+failures; every wait is for an event (a message, an emulator event) with a generous time-out; speed
+figures (round trip, watchdog delay) are measured in bench/bridge.py."""
 
 import math
 import signal
@@ -13,8 +17,9 @@ from fish_bridge.emulator import Faults, RobotEmulator
 
 pytestmark = pytest.mark.integration
 
-BASE = {'ack_timeout': 0.05, 'max_retries': 3, 'watchdog_period': 30.0, 'reconnect_period': 0.1,
+BASE = {'ack_timeout': 0.5, 'max_retries': 3, 'watchdog_period': 30.0, 'reconnect_period': 0.1,
         'diagnostics_period': 0.2}
+QUICK = {'ack_timeout': 0.05}             # the bridge's shipped timeout, for the tests of retries and failures
 
 
 class Probe(RosProbe):
@@ -29,8 +34,8 @@ class Probe(RosProbe):
         reliable = self.reliable
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, 'fish/coil_cmd', reliable)
         self.sent, self.diag = [], []
-        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, reliable)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, reliable)
+        self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, reliable)
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, reliable)
         self.estop = self.node.create_client(Trigger, 'fish/estop')
         self.release = self.node.create_client(Trigger, 'fish/estop_release')
 
@@ -42,31 +47,32 @@ class Probe(RosProbe):
 
     def on_diag(self, msg):
         for s in msg.status:
-            self.diag.append((level(s), s.name, s.message, {kv.key: kv.value for kv in s.values}))
+            self.diag.append((level(s), s.name, s.message, {kv.key: kv.value for kv in s.values}, stamp_ns(msg.header)))
 
     def link_status(self):
         return [d for d in self.diag if d[1] == 'bridge_node: link']
 
     def wait_for_bridge(self, connected=True):
-        assert self.spin(30, lambda: self.node.count_subscribers('/fish/coil_cmd') > 0
-                         and self.node.count_publishers('/fish/coil_sent') > 0), 'bridge_node did not come up'
+        # matched endpoints, both ways, so that no command or report is lost to discovery
+        assert self.spin(30, lambda: self.cmd_pub.get_subscription_count() > 0
+                         and self.sent_sub.get_publisher_count() > 0), 'bridge_node did not come up'
+        assert self.spin(30, lambda: self.link_status()), 'no link status from bridge_node'
         if connected:
             assert self.spin(10, lambda: any(d[2] == 'connected' for d in self.link_status())), self.link_status()
-        self.spin(0.3)
 
     def publish(self, data):
         msg = self.Float64MultiArray()
         msg.data = [float(v) for v in data]
         self.cmd_pub.publish(msg)
 
-    def send(self, left_s, right_s, timeout=5.0):
+    def send(self, left_s, right_s, timeout=10.0):
         """Publish one command and wait for its outcome on fish/coil_sent."""
         n = len(self.sent)
         self.publish([left_s, right_s])
         assert self.spin(timeout, lambda: len(self.sent) > n), 'no outcome on fish/coil_sent'
         return self.sent[n]
 
-    def call(self, client, timeout=5.0):
+    def call(self, client, timeout=10.0):
         assert client.wait_for_service(timeout_sec=timeout)
         future = client.call_async(self.Trigger.Request())
         assert self.spin(timeout, future.done)
@@ -123,25 +129,31 @@ def test_commands_are_forwarded_acked_and_reported(bridge):
     assert seqs == list(range(seqs[0], seqs[0] + 5)) and seqs == [s for _, s, _, _ in emu.executed()]
     stamps = [o['stamp_ns'] for o in outs]
     assert stamps == sorted(stamps) and t0 <= stamps[0] and stamps[-1] <= time.time_ns()
-    assert all(int(o['sent_ns']) <= int(o['acked_ns']) and 0 < float(o['rtt_ms']) < 50 for o in outs)
-    assert probe.spin(2, lambda: probe.link_status() and probe.link_status()[-1][3]['acked'] == '5')
+    # the times of one report are on one clock: received, written, acknowledged, in that order
+    assert all(int(o['submitted_ns']) <= int(o['first_sent_ns']) <= int(o['sent_ns']) <= int(o['acked_ns'])
+               and float(o['rtt_ms']) > 0 for o in outs)
+    assert probe.spin(10, lambda: probe.link_status() and probe.link_status()[-1][3]['acked'] == '5')
     assert probe.link_status()[-1][0] == 0 and emu.stops() == []
 
 
-FAULTS = {
-    'drop': Faults(drop=0.3, seed=1),
-    'corrupt': Faults(corrupt=0.3, seed=2),
-    'delay': Faults(delay=1.0, delay_min_s=0.06, delay_max_s=0.08, seed=3),   # every ACK after the timeout
+FAULTS = {     # the faults, and the bridge's ACK timeout and retries against them
+    'drop': (Faults(drop=0.3, seed=1), 3),
+    'corrupt': (Faults(corrupt=0.3, seed=2), 3),
+    # every ACK after the 50 ms timeout; 9 retries, so that the first attempt's ACK is in time however slow
+    # the machine is
+    'delay': (Faults(delay=1.0, delay_min_s=0.06, delay_max_s=0.08, seed=3), 9),
 }
 
 
 @pytest.mark.parametrize('kind', sorted(FAULTS))
 def test_each_fault_kind_ends_in_acked_or_reported_failed(bridge, kind):
-    probe, emu, node = bridge(FAULTS[kind])
+    faults, retries = FAULTS[kind]
+    probe, emu, node = bridge(faults, **QUICK, max_retries=retries)
     n = 12
     outs = [probe.send(0.2 + 0.01 * i, 0.3) for i in range(n)]
-    probe.spin(0.3)                                           # late ACKs, if any, arrive
-    assert len(probe.sent) == n                               # one outcome per command, no more
+    # the bridge counted n outcomes, and reported each exactly once
+    assert probe.spin(10, lambda: sum(int(probe.link_status()[-1][3][k]) for k in ('acked', 'failed')) == n)
+    assert len(probe.sent) == n and sorted(int(o['seq']) for o in probe.sent) == sorted(int(o['seq']) for o in outs)
     ran = emu.executed()
     ran_seqs = [s for _, s, _, _ in ran]
     assert len(ran_seqs) == len(set(ran_seqs))                # retries never run a command twice
@@ -152,46 +164,47 @@ def test_each_fault_kind_ends_in_acked_or_reported_failed(bridge, kind):
     for o in outs:
         assert o['result'] in ('acked', 'failed')
         if o['result'] == 'failed':
-            assert o['level'] == 2 and 'no ack after 4 attempts' in o['detail']
+            assert o['level'] == 2 and f'no ack after {1 + retries} attempts' in o['detail']
     assert any(int(o['attempts']) > 1 for o in outs)          # the fault did bite, and retries answered it
     if kind == 'drop':
         assert emu.count('dropped') > 0 and emu.count('ack_dropped') > 0
     if kind == 'corrupt':
         assert emu.count('corrupted') > 0 and emu.count('ack_corrupted') > 0
-        assert probe.spin(2, lambda: int(probe.link_status()[-1][3]['rx_errors']) > 0)
+        assert probe.spin(10, lambda: int(probe.link_status()[-1][3]['rx_errors']) > 0)
     if kind == 'delay':
         assert len(acked) == n and emu.count('duplicate') > 0  # the late ACK of attempt 1 is taken
-        assert probe.spin(2, lambda: int(probe.link_status()[-1][3]['stale_acks']) > 0)
+        assert probe.spin(10, lambda: int(probe.link_status()[-1][3]['stale_acks']) > 0)
     failed = len(outs) - len(acked)
-    assert len(probe.errors()) >= failed
+    assert probe.spin(10, lambda: len(probe.errors()) >= failed)
 
 
 def test_total_loss_reports_every_command_failed(bridge):
-    probe, emu, node = bridge(Faults(drop=1.0))
+    probe, emu, node = bridge(Faults(drop=1.0), **QUICK)
     outs = [probe.send(0.5, 0.5) for _ in range(3)]
     assert [o['result'] for o in outs] == ['failed'] * 3 and all(o['attempts'] == '4' for o in outs)
-    assert probe.spin(2, lambda: len(probe.errors()) >= 3)
+    assert probe.spin(10, lambda: len(probe.errors()) >= 3)
     assert all('failed: no ack after 4 attempts' in e for e in probe.errors())
-    assert emu.executed() == [] and emu.count('dropped') == 12
+    assert emu.wait_for(lambda: emu.count('dropped') == 12, 10), emu.count('dropped')   # every attempt got there
+    assert emu.executed() == []
 
 
 def test_watchdog_stops_the_robot_when_the_controller_goes_silent(bridge):
-    probe, emu, node = bridge(watchdog_period=0.5)
-    for _ in range(4):                                        # a live controller: no stop
-        probe.send(0.2, 0.2)
-        probe.spin(0.3)
-    assert emu.stops() == []
-    t_last = time.monotonic()
-    probe.send(0.2, 0.2)
-    assert probe.spin(3, lambda: emu.stops())
-    (t_stop, seq), = emu.stops()
-    # one period after the last command; the stop leaves watchdog_lead (25 ms) early so it arrives in time
-    assert 0.5 - 0.025 - 0.02 <= t_stop - t_last < 0.5 + 0.15
-    assert probe.spin(2, lambda: any(s['kind'] == 'stop' for s in probe.sent))
-    stop = [s for s in probe.sent if s['kind'] == 'stop'][0]
+    period, lead = 1.0, 0.025
+    probe, emu, node = bridge(watchdog_period=period, watchdog_lead=lead)
+    outs = [probe.send(0.2, 0.2) for _ in range(5)]           # a live controller, a command after each outcome
+    assert probe.spin(10, lambda: any(s['kind'] == 'stop' for s in probe.sent))   # then silence
+    (stop,) = [s for s in probe.sent if s['kind'] == 'stop']
+    (_, seq), = emu.stops()                                   # none while the controller was live
+    assert [o['result'] for o in outs] == ['acked'] * 5
     assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked' and int(stop['seq']) == seq
-    probe.spin(1.2)
-    assert len(emu.stops()) == 1                              # acknowledged: sent once
+    # never early: submitted one period (less the lead) after the last command reached the bridge, on the
+    # bridge's clock (each report maps it to ROS time on its own: 20 ms allowed for that)
+    assert int(stop['submitted_ns']) - int(outs[-1]['submitted_ns']) >= (period - lead - 0.02) * 1e9
+    # acknowledged, so sent once: still so in a link status stamped two periods later
+    def later():
+        return [d for d in probe.link_status() if d[4] >= int(stop['acked_ns']) + 2 * period * 1e9]
+    assert probe.spin(10, later)
+    assert later()[0][3]['watchdog_stops'] == '1' and len(emu.stops()) == 1
 
 
 def test_estop_service_stops_and_latches_until_released(bridge):
@@ -201,7 +214,7 @@ def test_estop_service_stops_and_latches_until_released(bridge):
     assert res.success and 'acked' in res.message
     assert len(emu.stops()) == 1
     probe.publish([0.4, 0.4])
-    assert probe.spin(3, lambda: any('e-stop is latched' in e for e in probe.errors()))
+    assert probe.spin(10, lambda: any('e-stop is latched' in e for e in probe.errors()))
     assert len(executed(emu)) == 1
     assert probe.call(probe.release).success
     assert probe.send(0.3, 0.3)['result'] == 'acked'
@@ -212,12 +225,12 @@ def test_unplugged_port_is_reported_and_reconnected(bridge):
     probe, emu, node = bridge()
     assert probe.send(0.3, 0.3)['result'] == 'acked'
     emu.unplug()
-    assert probe.spin(5, lambda: probe.link_status()[-1][0] == 2)
+    assert probe.spin(10, lambda: probe.link_status()[-1][0] == 2)
     assert 'disconnected' in probe.link_status()[-1][2]
     out = probe.send(0.4, 0.4)
     assert out['result'] == 'failed' and 'port down' in out['detail']
     emu.replug()
-    assert probe.spin(5, lambda: probe.link_status()[-1][2] == 'connected')
+    assert probe.spin(10, lambda: probe.link_status()[-1][2] == 'connected')
     assert probe.send(0.5, 0.5)['result'] == 'acked'
     assert node.alive() and executed(emu) == [(300, 300), (500, 500)]
     assert probe.link_status()[-1][3]['disconnects'] == '1'
@@ -228,16 +241,15 @@ def test_invalid_commands_are_rejected_and_never_forwarded(bridge):
     bad = [[math.nan, 0.5], [0.5, math.inf], [0.5, 0.5, 0.5], [0.5], [], [2.0, 0.5], [0.5, -0.1]]
     for data in bad:
         probe.publish(data)
-    assert probe.spin(5, lambda: len(probe.errors()) >= len(bad)), probe.errors()
+    assert probe.spin(10, lambda: len(probe.errors()) >= len(bad)), probe.errors()
     errors = probe.errors()
     assert all('rejected command' in e and 'not forwarded' in e for e in errors)
     assert sum('NaN or infinite' in e for e in errors) == 2
     assert sum('needs 2 values' in e for e in errors) == 3
     assert sum('outside [0.0, 1.5] s' in e for e in errors) == 2
-    probe.spin(0.5)
-    assert emu.executed() == [] and probe.sent == []
-    assert probe.send(0.5, 0.5)['result'] == 'acked'          # the checks above could have failed
-    assert executed(emu) == [(500, 500)]
+    # a valid command after them (the bridge takes fish/coil_cmd in order) is the only one forwarded
+    assert probe.send(0.5, 0.5)['result'] == 'acked'
+    assert len(probe.sent) == 1 and executed(emu) == [(500, 500)]
 
 
 def test_clamping_only_where_the_parameter_says_so(bridge):
@@ -247,7 +259,7 @@ def test_clamping_only_where_the_parameter_says_so(bridge):
     assert executed(emu) == [(900, 200)]
     assert any(d[0] == 1 and 'clamped' in d[2] for d in probe.diag)
     probe.publish([math.nan, 0.5])                            # never clamped
-    assert probe.spin(3, lambda: any('rejected command' in e for e in probe.errors()))
+    assert probe.spin(10, lambda: any('rejected command' in e for e in probe.errors()))
     assert len(executed(emu)) == 1
 
 
@@ -266,6 +278,6 @@ def test_dry_run_needs_no_port(bridge):
     out = probe.send(0.5, 0.25)
     assert out['result'] == 'dry_run' and out['left_on_time_s'] == '0.500' and out['right_on_time_s'] == '0.250'
     probe.publish([math.nan, 0.5])
-    assert probe.spin(3, lambda: probe.errors())
-    assert probe.spin(2, lambda: probe.link_status() and probe.link_status()[-1][2] == 'dry run: no port')
+    assert probe.spin(10, lambda: probe.errors())
+    assert probe.spin(10, lambda: probe.link_status() and probe.link_status()[-1][2] == 'dry run: no port')
     assert node.alive()
