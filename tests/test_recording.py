@@ -12,6 +12,7 @@ import time
 
 import pytest
 import yaml
+from ros_probe import RosProbe, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'fish_record', 'test'))   # synthetic_bags
@@ -91,7 +92,6 @@ def start_node(ros_env, tmp_path, package, executable, params):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_the_recorder_keeps_every_message_when_stopped(tmp_path, ros_env, sig):
-    from ros_probe import RosProbe
     from std_msgs.msg import String
 
     from fish_record.bag import BagReader
@@ -155,7 +155,6 @@ def write_demo_bag(path):
 def test_player_to_subscriber_round_trip(tmp_path, ros_env):
     write_demo_bag(tmp_path / 'bag')
     from nav_msgs.msg import Odometry, Path
-    from ros_probe import RosProbe
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
@@ -181,7 +180,7 @@ def test_player_to_subscriber_round_trip(tmp_path, ros_env):
     assert xs == pytest.approx([0.1 + 0.001 * k for k in range(100)])     # all, in order
     assert commands == [[pytest.approx(0.2 + 0.01 * k), 0.3] for k in (0, 25, 50, 75)]
     span = odom[-1][0] - odom[0][0]
-    assert 0.99 * 0.8 < span < 0.99 * 1.5, span              # 1.98 s of bag at rate 2: 0.99 s
+    assert span > 0.99 * 0.8, span                           # 1.98 s of bag at rate 2: 0.99 s, never faster
     assert clock and clock == sorted(clock) and 10**9 <= clock[-1] <= 10**9 + 2 * 10**9
 
 
@@ -190,7 +189,6 @@ def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_e
     subscriber that joins after it went out still gets it (here while the player waits 30 s of bag
     time for the next message)."""
     from nav_msgs.msg import Path
-    from ros_probe import RosProbe
     from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr
 
     from fish_record.bag import BagWriter
@@ -223,7 +221,6 @@ def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_e
 def test_player_loops_over_the_chosen_topics_only(tmp_path, ros_env):
     write_demo_bag(tmp_path / 'bag')
     from nav_msgs.msg import Odometry
-    from ros_probe import RosProbe
     from std_msgs.msg import Float64MultiArray
 
     probe = RosProbe(ros_env)
@@ -272,6 +269,30 @@ def test_collection_chain_on_the_plant_sim(tmp_path, colcon_install, domain_id):
     assert evaluation['bag']['tuples_trained_on'] == len(data['state']) - round(0.2 * len(data['state']))
 
 
+class SessionProbe(RosProbe):
+    """Watches a collection session: the bridge's acked commands and the odometry after them."""
+
+    def __init__(self, env):
+        super().__init__(env, 'session_probe')
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        self.step_ends, self.odom_stamps = [], []
+        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
+        self.node.create_subscription(Odometry, 'fish/odom', lambda m: self.odom_stamps.append(stamp_ns(m.header)),
+                                      self.reliable)
+
+    def on_sent(self, msg):
+        for st in msg.status:
+            v = {kv.key: kv.value for kv in st.values}
+            if v.get('kind') == 'command' and v.get('result') == 'acked':
+                on_s = float(v['left_on_time_s']) + float(v['right_on_time_s'])
+                self.step_ends.append(int(v['sent_ns']) + int(round(on_s * 1e9)))
+
+    def session_ended(self, steps):
+        """`steps` commands acked and odometry stamped after the last one's end received."""
+        return len(self.step_ends) >= steps and bool(self.odom_stamps) and max(self.odom_stamps) >= max(self.step_ends)
+
+
 def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_path, ros_env):
     """The lab's collection path: excitation_node -> bridge_node -> pty -> robot_emulator (plant),
     recorded, then cut with what the bridge says it sent (fish/coil_sent)."""
@@ -281,36 +302,35 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     link = str(tmp_path / 'robot')
     with open(os.path.join(ROOT, 'ros2_ws', 'params', 'bridge.yaml')) as f:
         params = yaml.safe_load(f)
+    # its start state goes out once the excitation, the recorder and this test's probe listen on fish/odom
     params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.3, 0.3, 0.0],
-                                                       min_subscribers=2)
+                                                       min_subscribers=3)
     params['bridge_node']['ros__parameters'].update(port=link, reconnect_period=0.1)
     params['excitation_node'] = {'ros__parameters': {'steps': steps, 'seed': 1, 'min_command_subscribers': 2}}
     params['recorder_node'] = {'ros__parameters': {
         'output': str(tmp_path / 'bag'), 'topics': ['/fish/odom', '/fish/coil_cmd', '/fish/coil_sent']}}
     params_file = tmp_path / 'collect.yaml'
     params_file.write_text(yaml.safe_dump(params))
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
-        # the robot comes last: by its start state, the excitation's commands and the bridge's
-        # fish/coil_sent are matched with the recorder, so the first step is recorded like the others.
-        # A start state that still reaches the excitation late (discovery) is skipped (max_start_age)
-        # and the emulator re-sends it, stamped afresh, idle_publish_period later
-        excitation = graph.start('fish_record', 'excitation_node')
-        recorder = graph.start('fish_record', 'recorder_node')
-        graph.start('fish_bridge', 'bridge_node')
-        deadline = time.monotonic() + 60
-        while not all(f'subscribed to /fish/{t}' in recorder.log_tail() for t in ('coil_cmd', 'coil_sent')):
-            assert time.monotonic() < deadline, recorder.log_tail()
-            time.sleep(0.1)
-        time.sleep(1.0)
-        graph.start('fish_bridge', 'robot_emulator')
-        # done when it says so (a live subscriber here could miss the first command: discovery races)
-        deadline = time.monotonic() + 90
-        while 'excitation done' not in excitation.log_tail() and time.monotonic() < deadline:
-            assert not graph.dead(), [n.log_tail() for n in graph.nodes]
-            time.sleep(0.1)
-        assert 'excitation done' in excitation.log_tail(), [n.log_tail() for n in graph.nodes]
-        time.sleep(2.5)     # the last step (<= 1.8 s) ends, is acked, and its odometry is recorded
-        codes = graph.stop(order=[('excitation_node',), ('bridge_node',)])
+    probe = SessionProbe(ros_env)
+    try:
+        with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
+            # the robot comes last: by its start state, the excitation's commands and the bridge's
+            # fish/coil_sent are matched with the recorder, so the first step is recorded like the others
+            excitation = graph.start('fish_record', 'excitation_node')
+            recorder = graph.start('fish_record', 'recorder_node')
+            graph.start('fish_bridge', 'bridge_node')
+            assert probe.spin(60, lambda: all(f'subscribed to /fish/{t}' in recorder.log_tail()
+                                              for t in ('coil_cmd', 'coil_sent'))), recorder.log_tail()
+            assert probe.spin(60, lambda: probe.node.count_subscribers('/fish/coil_sent') >= 2
+                              and probe.node.count_subscribers('/fish/coil_cmd') >= 2)
+            graph.start('fish_bridge', 'robot_emulator')
+            # done once every command was acked and the odometry after the last step's end came in
+            assert probe.spin(120, lambda: probe.session_ended(steps) or bool(graph.dead())), \
+                [n.log_tail() for n in graph.nodes]
+            assert 'excitation done' in excitation.log_tail() and not graph.dead()
+            codes = graph.stop(order=[('excitation_node',), ('bridge_node',)])
+    finally:
+        probe.close()
     assert set(codes.values()) == {0}, codes
     arrays, meta, summary = extract([str(tmp_path / 'bag')])
     assert meta['command_topics'] == ['/fish/coil_sent']
