@@ -257,7 +257,7 @@ def test_clamping_only_where_the_parameter_says_so(bridge):
     out = probe.send(1.2, 0.1)
     assert out['result'] == 'acked' and out['left_on_time_s'] == '0.900' and out['right_on_time_s'] == '0.200'
     assert executed(emu) == [(900, 200)]
-    assert any(d[0] == 1 and 'clamped' in d[2] for d in probe.diag)
+    assert probe.spin(10, lambda: any(d[0] == 1 and 'clamped' in d[2] for d in probe.diag))   # another topic
     probe.publish([math.nan, 0.5])                            # never clamped
     assert probe.spin(10, lambda: any('rejected command' in e for e in probe.errors()))
     assert len(executed(emu)) == 1
