@@ -180,7 +180,7 @@ class RobotEmulator:
         self.wake_r, self.wake_w = os.pipe()
         self.thread = None
         self.closing = False
-        self.error = None                 # the first exception of either thread
+        self.error = None                 # what stopped the I/O thread, or the firmware thread's first failure
         self.changed = threading.Condition()   # notified on every event logged and every work done
         self.work = collections.deque()   # what accepted frames ask for, run by the firmware thread
         self.work_queued = self.work_done = 0
