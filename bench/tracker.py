@@ -20,6 +20,9 @@ What it does (bench/README.md, "## tracker"):
    camera's compression), and with ideal knowledge (true lens and plane height).
 4. Frame rate on one core (process pinned to one CPU, cv2.setNumThreads(1)): tracker time per
    frame on a stored 300-frame stretch that includes a hand occlusion, median of 5 passes.
+5. Renderer time on the same core (JSON `render`): SyntheticCamera.render per frame over every
+   frame of the runs (every effect, hands and shadows included), and over 300 frames with
+   camera_emulator's effects (no random occlusions): median, p95, max (ms), frames per second.
 """
 
 import argparse
@@ -143,6 +146,26 @@ def time_tracker(cal, frames, stamps, passes=5):
             'frame_ms_p99': float(np.percentile(per_frame, 99)) * 1e3, 'frame_ms_max': max(per_frame) * 1e3}
 
 
+def render_stats(seconds):
+    """Per-frame render times (s) -> median, p95, max in ms and frames per second (frames / total time)."""
+    return {'frames': len(seconds), 'render_ms_median': statistics.median(seconds) * 1e3,
+            'render_ms_p95': float(np.percentile(seconds, 95)) * 1e3, 'render_ms_max': max(seconds) * 1e3,
+            'fps': len(seconds) / sum(seconds)}
+
+
+def time_renderer(effects, seed, frames=300):
+    """SyntheticCamera.render time per frame along the plant's trajectory at 30 Hz (one core)."""
+    cam = SyntheticCamera(SceneConfig(), effects, seed=seed)
+    samples = [s for _, s in zip(range(frames), plant_samples(FPS, seed))]
+    cam.render(*samples[0])
+    times = []
+    for t, pose, twist in samples:
+        t0 = time.perf_counter()
+        cam.render(t, pose, twist)
+        times.append(time.perf_counter() - t0)
+    return render_stats(times)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--json', help='write the results here')
@@ -157,7 +180,7 @@ def main(argv=None):
     print('calibrating the lens from rendered checkerboard views ...', file=sys.stderr)
     lens, lens_info = calibrate_lens(seeds[0])
     runs = {'synthetic': [], 'mjpeg_q90': [], 'ideal_knowledge': []}
-    timing_frames, timing_stamps, timing_cal, cal_info = None, None, None, []
+    timing_frames, timing_stamps, timing_cal, cal_info, render_times = None, None, None, [], []
     n = int(math.floor(a.seconds * FPS + 1e-9)) + 1
     for seed in seeds:
         cam = SyntheticCamera(SceneConfig(), EffectsConfig(), seed=seed)
@@ -177,7 +200,9 @@ def main(argv=None):
         samples = plant_samples(FPS, seed)
         for k in tqdm(range(n), desc=f'seed {seed}', unit='frame', file=sys.stderr, mininterval=2.0):
             t, pose, twist = next(samples)
+            t0 = time.perf_counter()
             image, info = cam.render(t, pose, twist)
+            render_times.append(time.perf_counter() - t0)
             stamp = int(round(t * 1e9))
             main_run.step(image, stamp, pose, twist, info)
             ideal_run.step(image, stamp, pose, twist, info)
@@ -203,6 +228,11 @@ def main(argv=None):
         det.detect(img, expected_side_px=14.0)
         full.append(time.perf_counter() - t0)
     timing['whole_frame_search_ms_median'] = statistics.median(full) * 1e3
+    render = {'all_effects': render_stats(render_times),
+              'no_occlusions': time_renderer(EffectsConfig(occlusion_rate_hz=0.0), seeds[0]),
+              'definition': 'SyntheticCamera.render (640 x 480, BGR uint8 and FrameInfo) per frame on one pinned '
+                            'core, cv2.setNumThreads(1): all_effects over every frame of the runs (hands and '
+                            'shadows included), no_occlusions over 300 frames with camera_emulator\'s effects'}
 
     summary = {name: summarise([row for r in rs for row in r.rows]) for name, rs in runs.items()}
     per_seed = {name: [dict(seed=s, **summarise(r.rows)) for s, r in zip(seeds, rs)] for name, rs in runs.items()}
@@ -232,6 +262,7 @@ def main(argv=None):
         'summary': summary,
         'per_seed': per_seed,
         'timing': timing,
+        'render': render,
         'lens_calibration': lens_info,
         'tank_calibration': cal_info,
         'setup': {'seeds': seeds, 'seconds_per_seed': a.seconds, 'fps_camera': FPS,
@@ -254,6 +285,10 @@ def main(argv=None):
           f"(<= 1), velocity RMSE {s['velocity_rmse_mm_s']:.2f} mm/s, {timing['fps_median_of_passes']:.0f} fps on one "
           f"core (>= 60), re-acquired within {s['reacquire_frames_max']} frames (<= 3) over {s['occlusions']} "
           f"occlusions; {s['published']}/{s['frames']} frames published; {result['wall_s']:.0f} s")
+    for name, r in render.items():
+        if isinstance(r, dict):
+            print(f"render ({name}): {r['render_ms_median']:.2f} ms median, {r['render_ms_p95']:.2f} ms p95 per frame, "
+                  f"{r['fps']:.0f} fps on one core", file=sys.stderr)
     return 0
 
 
