@@ -10,7 +10,7 @@ tracker_node:
     marker_id: 0
     marker_size: 0.020
     fps: 30.0
-    image_reliability: best_effort
+    image_reliability: reliable    # source topic: reliable (camera_emulator); best_effort for a best-effort driver
     lost_timeout: 0.3
 
 bridge_node:
@@ -64,4 +64,4 @@ camera_emulator:
   ros__parameters:
     seed: 0
     occlusion_rate: 0.0            # no random hands; ~/occlude hides the robot on request
-    image_reliability: reliable
+    image_reliability: reliable    # as tracker_node subscribes

@@ -20,5 +20,5 @@ tracker_node:
     yaw_acceleration_noise: 0.2    # rad^2/s^3
     min_correlation: 0.8
     template_blur: 0.7             # px
-    image_reliability: best_effort # QoS of image_raw: best_effort (any driver) or reliable (no drops)
+    image_reliability: reliable    # QoS of image_raw: reliable (our cameras), best_effort for a best-effort driver
     diagnostics_period: 1.0        # s

@@ -5,8 +5,10 @@ blur, noise, lighting) for every true state the emulated robot publishes on fish
 (robot_emulator with truth_rate: 30, i.e. a 30 Hz camera), stamped with that state's time, the
 capture time. tracker_node then measures the robot from the images exactly as in the lab.
 
-Rendering takes ~20 ms a frame on one core; it runs on a thread of its own and, when it falls
-behind, renders the newest state and counts the frames it skipped. The ~/occlude service hides
+Rendering takes ~5 ms a frame on one core; it runs on a thread of its own and, when it falls
+behind, renders the newest state and counts the states it skipped (a throttled warning, `skipped`
+on /diagnostics, WARN while it skips). image_raw is reliable by default, as tracker_node
+subscribes (fish_tracker.image_qos). The ~/occlude service hides
 the robot from the camera for occlusion_duration seconds (as if something opaque were over it),
 for testing what the graph does when the tracker loses the robot.
 """
@@ -26,6 +28,7 @@ from fish_core.msg_conv import diagnostic_status, odometry_to_state
 from fish_core.ros_node import ConfigError, declare, run
 
 from .image_conv import array_to_image
+from .image_qos import PUBLISHER_DEPTH, image_qos
 from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -42,11 +45,13 @@ class CameraEmulatorNode(Node):
                         read_only=True)
         self.occlusion_duration = declare(self, 'occlusion_duration', 1.5, 'how long ~/occlude hides the '
                                           'robot (s)', 0.0, 60.0, read_only=True)
-        reliability = declare(self, 'image_reliability', 'reliable', "QoS of image_raw: 'reliable' or "
-                              "'best_effort'", read_only=True)
+        reliability = declare(self, 'image_reliability', 'reliable', "QoS of image_raw: 'reliable' (as "
+                              "tracker_node subscribes by default) or 'best_effort'", read_only=True)
         frame_id = declare(self, 'frame_id', 'camera', 'header.frame_id of the images', read_only=True)
-        if reliability not in ('reliable', 'best_effort'):
-            raise ConfigError(f"image_reliability must be 'reliable' or 'best_effort', got {reliability!r}")
+        try:
+            qos = image_qos(reliability, PUBLISHER_DEPTH)
+        except ValueError as e:
+            raise ConfigError(f'image_reliability: {e}') from e
         effects = EffectsConfig()
         if clean:
             effects = effects.clean()
@@ -59,10 +64,9 @@ class CameraEmulatorNode(Node):
         self.origin_ns = None       # capture time of the first frame: t = 0 of the camera's lighting/events
         self.hidden_until_ns = 0
         self.counts = {'frames': 0, 'skipped': 0, 'hidden': 0}
+        self.skipped_reported = 0   # counts['skipped'] at the last diagnostics
         self.render_ms = 0.0
         self.running = True
-        qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE if reliability == 'reliable'
-                         else ReliabilityPolicy.BEST_EFFORT)
         self.image_pub = self.create_publisher(Image, 'image_raw', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_subscription(Odometry, 'fish/ground_truth', self.on_truth, RELIABLE)
@@ -77,10 +81,14 @@ class CameraEmulatorNode(Node):
         stamp_ns, state = odometry_to_state(msg)
         pose, twist = world_state_to_body_twist(state)
         with self.lock:
-            if self.latest is not None:
+            skipped = self.latest is not None
+            if skipped:
                 self.counts['skipped'] += 1
             self.latest = (stamp_ns, pose, twist)
             self.lock.notify()
+        if skipped:
+            self.get_logger().warning(f'rendering falls behind fish/ground_truth: {self.counts["skipped"]} state(s) '
+                                      'skipped so far (the newest is rendered)', throttle_duration_sec=5.0)
 
     def render_loop(self):
         while True:
@@ -110,12 +118,18 @@ class CameraEmulatorNode(Node):
         return response
 
     def publish_diagnostics(self):
-        values = {**self.counts, 'render_ms': f'{self.render_ms:.1f}',
+        with self.lock:
+            counts = dict(self.counts)
+        values = {**counts, 'render_ms': f'{self.render_ms:.1f}',
                   'robot_hidden': self.hidden_until_ns > self.get_clock().now().nanoseconds}
+        recent = counts['skipped'] - self.skipped_reported
+        self.skipped_reported = counts['skipped']
+        level, message = DiagnosticStatus.OK, 'rendering'
+        if recent:
+            level, message = DiagnosticStatus.WARN, f'falling behind: {recent} state(s) skipped since the last report'
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [diagnostic_status('camera_emulator: camera', 'synthetic', DiagnosticStatus.OK, 'rendering',
-                                        values)]
+        arr.status = [diagnostic_status('camera_emulator: camera', 'synthetic', level, message, values)]
         self.diag_pub.publish(arr)
 
     def close(self):

@@ -23,7 +23,7 @@ from nav_msgs.msg import Odometry
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from fish_core.msg_conv import BODY_FRAME, TANK_FRAME, diagnostic_status, make_odometry, ns_to_stamp, stamp_to_ns
@@ -32,6 +32,7 @@ from fish_core.ros_node import ConfigError, declare, run
 from . import calibration as calib
 from .detector import DetectorConfig
 from .image_conv import ImageError, image_to_array
+from .image_qos import image_qos
 from .pose_filter import FilterConfig
 from .sources import SourceError, open_source
 from .tracking import COASTING, LOST, TRACKING, Tracker, TrackerConfig
@@ -80,10 +81,10 @@ class TrackerNode(Node):
                                                     'with the marker pattern', 0.0, 1.0, read_only=True),
                             blur_px=declare(self, 'template_blur', 0.7, 'blur of the marker template (lens + pixel), '
                                             'image pixels', 0.0, 5.0, read_only=True))
-        reliability = declare(self, 'image_reliability', 'best_effort', "QoS of the image_raw subscription: "
-                              "'best_effort' (matches every camera driver; large images may be dropped by the "
-                              "transport, counted on /diagnostics) or 'reliable' (no drops, needs a reliable "
-                              "publisher)", read_only=True)
+        reliability = declare(self, 'image_reliability', 'reliable', "QoS of the image_raw subscription (KEEP_LAST "
+                              "1: the newest frame): 'reliable' (no transport drops; the project's camera "
+                              "publishers) or 'best_effort' (for a driver that publishes best effort; large images "
+                              "may be dropped by the transport, counted on /diagnostics)", read_only=True)
         diag_period = declare(self, 'diagnostics_period', 1.0, 'period of /diagnostics (s); also sent on every '
                               'change of track status', 0.1, 60.0, read_only=True)
         if not cal_file:
@@ -111,9 +112,10 @@ class TrackerNode(Node):
         self.source = None
         self.thread = None
         if source == 'topic':
-            if reliability not in ('best_effort', 'reliable'):
-                raise ConfigError(f"image_reliability must be 'best_effort' or 'reliable', got {reliability!r}")
-            qos = qos_profile_sensor_data if reliability == 'best_effort' else RELIABLE
+            try:
+                qos = image_qos(reliability)
+            except ValueError as e:
+                raise ConfigError(f'image_reliability: {e}') from e
             self.source_name = f'topic {self.resolve_topic_name("image_raw")} ({reliability})'
             events = SubscriptionEventCallbacks(incompatible_qos=self.on_incompatible_qos,
                                                 message_lost=self.on_images_lost)
@@ -150,7 +152,8 @@ class TrackerNode(Node):
 
     def on_incompatible_qos(self, status):
         self.count_problem('incompatible_qos', 'an image_raw publisher has QoS incompatible with this subscription '
-                           f'({self.source_name}): its images do not arrive; set image_reliability to best_effort')
+                           f'({self.source_name}): its images do not arrive; for a best-effort publisher set '
+                           'image_reliability to best_effort')
 
     def on_images_lost(self, status):
         with self.lock:
