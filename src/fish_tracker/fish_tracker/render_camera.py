@@ -10,10 +10,14 @@ t = k / fps, and what hid the marker), camera_info.yaml (the camera's intrinsics
 camera_calibration would write them), calibration_frame.png (the empty tank, for
 calibrate_camera) and scene.yaml (every setting of the rendering).
 
-With --topic it publishes sensor_msgs/Image (bgr8, frame_id camera) on image_raw and the true
-pose on fish/ground_truth (nav_msgs/Odometry), paced at --rate times real time; stamps are the
-capture times (the node clock at the start + t). --wait-subscribers holds the first frame until the
-tracker (and --wait-truth-subscribers a ground-truth recorder) has connected, so none is lost.
+With --topic it publishes sensor_msgs/Image (bgr8, frame_id camera, reliable) on image_raw and
+the true pose on fish/ground_truth (nav_msgs/Odometry), paced on the wall clock at --rate times
+real time (fish_tracker.live_camera): it renders the frame of the newest capture time that has
+come, skipping (and counting, with a warning) capture times it had no time for, so a frame's stamp
+is the time it shows (the node clock at the start + t) and never falls behind the clock.
+--wait-subscribers holds the first frame until the tracker (and --wait-truth-subscribers a
+ground-truth recorder) has connected, so none is lost. Ctrl-C (SIGINT) or SIGTERM stops it with
+status 0.
 """
 
 import argparse
@@ -21,7 +25,6 @@ import dataclasses
 import math
 import os
 import sys
-import time
 
 import cv2
 import yaml
@@ -42,7 +45,8 @@ def parse_args(argv):
     p.add_argument('--clean', action='store_true', help='an ideal camera: no blur, noise, lighting or occlusions')
     p.add_argument('--no-occlusions', action='store_true', help='no hand or shadow passes')
     p.add_argument('--topic', action='store_true', help='publish live on image_raw instead of writing files')
-    p.add_argument('--rate', type=float, default=1.0, help='--topic: pace at this multiple of real time')
+    p.add_argument('--rate', type=float, default=1.0, help='--topic: pace at this multiple of real time '
+                   '(0: unpaced, every frame as fast as it renders)')
     p.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
                    help='--topic: before the first frame, wait (up to 30 s) for N subscribers on image_raw')
     p.add_argument('--wait-truth-subscribers', type=int, default=0, metavar='N',
@@ -52,6 +56,8 @@ def parse_args(argv):
         p.error('--out is required (or --topic)')
     if not (a.fps > 0 and math.isfinite(a.fps)):
         p.error('--fps must be positive')
+    if not (a.rate >= 0 and math.isfinite(a.rate)):
+        p.error('--rate must be 0 or positive')
     if a.seconds < 0 or (a.seconds == 0 and not a.topic):
         p.error('--seconds must be positive (0 only with --topic)')
     if a.start:
@@ -118,59 +124,44 @@ def render_files(args):
     return 0
 
 
+def frame_due(elapsed_s, fps, last_index):
+    """Pacing of a live camera: which frame to render next, `elapsed_s` after frame 0's capture time.
+
+    Frame k is captured at k / fps; last_index is the last frame rendered (-1: none yet). Returns
+    (index, skipped, wait_s): while frame last_index + 1 is not due, that frame, 0 and the time until
+    it is; once it is due, the newest frame that is due, the frames before it that will not be
+    rendered, and 0.
+    """
+    following = last_index + 1
+    newest = math.floor(elapsed_s * fps + 1e-9)
+    if newest <= following:
+        return following, 0, max(0.0, following / fps - elapsed_s)
+    return newest, newest - following, 0.0
+
+
 def publish_live(args):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    import rclpy
-    from nav_msgs.msg import Odometry
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Image
+    from fish_core.ros_node import run
 
-    from fish_core.msg_conv import make_odometry
-
-    from .image_conv import array_to_image
+    from .live_camera import LiveCameraNode
 
     cam = make_camera(args)
     if args.out:
         write_side_files(args.out, cam, args)
-    rclpy.init()
-    node = rclpy.create_node('render_camera')
-    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    image_pub = node.create_publisher(Image, 'image_raw', reliable)
-    truth_pub = node.create_publisher(Odometry, 'fish/ground_truth', reliable)
-    rows, frames = [], 0
-    deadline = time.monotonic() + 30.0
-    while (image_pub.get_subscription_count() < args.wait_subscribers
-           or truth_pub.get_subscription_count() < args.wait_truth_subscribers):
-        if time.monotonic() > deadline:
-            print(f'render_camera: after 30 s, {image_pub.get_subscription_count()} subscriber(s) on image_raw and '
-                  f'{truth_pub.get_subscription_count()} on fish/ground_truth; starting anyway', file=sys.stderr)
-            break
-        rclpy.spin_once(node, timeout_sec=0.05)
-    origin_ns = node.get_clock().now().nanoseconds
-    wall0 = time.monotonic()
-    try:
-        for k, (t, pose, twist) in enumerate(plant_samples(args.fps, args.seed, args.start)):
-            if args.seconds and t > args.seconds + 1e-9:
-                break
-            image, info = cam.render(t, pose, twist)
-            delay = wall0 + t / args.rate - time.monotonic() if args.rate > 0 else 0.0
-            if delay > 0:
-                time.sleep(delay)
-            stamp = origin_ns + int(round(t * 1e9))
-            image_pub.publish(array_to_image(image, stamp, 'camera'))
-            truth_pub.publish(make_odometry(stamp, pose, twist))
-            rows.append(truth_row(k, t, pose, twist, info))
-            frames += 1
-            rclpy.spin_once(node, timeout_sec=0.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
+    nodes = []
+
+    def factory():
+        nodes.append(LiveCameraNode(args, cam))
+        return nodes[-1]
+
+    status = run(factory, [sys.argv[0]])
+    if nodes:
+        node = nodes[0]
         if args.out:
-            write_truth(os.path.join(args.out, 'ground_truth.csv'), rows)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    print(f'published {frames} frames on image_raw', file=sys.stderr)
-    return 0
+            write_truth(os.path.join(args.out, 'ground_truth.csv'), node.rows)
+        print(f'published {node.counts["frames"]} frames on image_raw, skipped {node.counts["skipped"]}',
+              file=sys.stderr)
+    return status
 
 
 def _plain(v):
