@@ -3,6 +3,7 @@ synthetic camera's ground truth; lost track on /diagnostics; bad sources end cle
 
 import math
 import os
+import signal
 import subprocess
 import time
 
@@ -78,6 +79,10 @@ def odom_rows(msgs):
                       m.twist.twist.angular.z) for m in msgs])
 
 
+def diag_values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
 def wrap(a):
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
@@ -92,7 +97,8 @@ def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_pat
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(60, lambda: not node.alive()), 'tracker_node did not end with the video'
-        probe.spin(1.0)
+        probe.spin(10, lambda: probe.diags and diag_values(probe.diags[-1]).get('end_of_stream') == 'True'
+                   and diag_values(probe.diags[-1]).get('published') == str(len(probe.odom)))
     log = node.log_tail(200)
     assert node.proc.returncode == 0, log
     assert 'Traceback' not in log and 'end of video' in log
@@ -115,8 +121,7 @@ def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_pat
     assert np.sqrt(np.mean(body ** 2)) < 0.005 and np.sqrt(np.mean(body ** 2)) < 0.5 * np.sqrt(np.mean(as_world ** 2))
     cov = np.array([m.pose.covariance for m in probe.odom])[:, [0, 7, 35]]
     assert np.all(cov > 0) and np.all(np.sqrt(cov[:, :2]) < 0.001)
-    last = probe.diags[-1]
-    values = {kv.key: kv.value for kv in last.values}
+    values = diag_values(probe.diags[-1])
     assert values['published'] == str(len(rows)) and values['end_of_stream'] == 'True'
 
 
@@ -134,8 +139,7 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
     base_ns = 1_700_000_000 * 10 ** 9
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
-        assert probe.spin(30, lambda: probe.node.count_subscribers('/image_raw') > 0 and probe.diags)
-        probe.spin(0.5)
+        assert probe.spin(30, lambda: probe.image_pub.get_subscription_count() > 0 and probe.diags)
         wall0 = time.monotonic()
         for k, image in enumerate(frames):
             probe.spin(max(0.0, wall0 + t[k] - time.monotonic()))
@@ -159,17 +163,17 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
 
 
 def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, colcon_install, tmp_path):
-    """render_camera --topic (the later lab emulation): Image and ground truth live, tracked on the way."""
+    """render_camera --topic (the later lab emulation): Image and ground truth live, tracked on the way,
+    with tracker_node's default image QoS."""
     import fish_launch
-    params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'),
-                         image_reliability='reliable')
+    params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'))
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(30, lambda: probe.diags)
         r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '2',
                             '--seed', '8', '--no-occlusions', '--wait-subscribers', '1',
                             '--wait-truth-subscribers', '1'], env=ros_env, capture_output=True, text=True, timeout=120)
-        probe.spin(3.0, lambda: len(probe.truth) == 61 and probe.diags and any(
+        probe.spin(10.0, lambda: len(probe.truth) == 61 and probe.diags and any(
             kv.key == 'frames' and kv.value == '61' for kv in probe.diags[-1].values))
     assert r.returncode == 0, r.stderr[-2000:]
     odom, truth = odom_rows(probe.odom), odom_rows(probe.truth)
@@ -178,6 +182,56 @@ def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, 
     assert len(common) == len(odom)                                  # every odometry stamp is a frame's
     err = np.hypot(odom[i, 1] - truth[j, 1], odom[i, 2] - truth[j, 2])
     assert np.sqrt(np.mean(err ** 2)) < 1e-3
+
+
+def test_render_camera_stops_cleanly_on_sigint(probe, ros_env, colcon_install):
+    """Ctrl-C while render_camera --topic runs: status 0, no Traceback; frames stamped with capture times."""
+    proc = subprocess.Popen([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '0',
+                             '--seed', '3', '--no-occlusions'], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        assert probe.spin(60, lambda: len(probe.truth) >= 10 or proc.poll() is not None)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0 and 'Traceback' not in out and 'published' in out, out[-2000:]
+    stamps = np.array([m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in probe.truth], np.int64)
+    steps = np.diff(stamps) * 1e-9 * FPS
+    assert np.all(steps > 0.5)
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)           # capture times on the 30 Hz grid
+
+
+def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ros_env, tmp_path):
+    """camera_emulator renders each fish/ground_truth state as an image stamped with the state's time,
+    with the QoS tracker_node subscribes with by default; SIGINT ends it with status 0."""
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    import fish_launch
+    from fish_core.msg_conv import make_odometry
+    images = []
+    probe.node.create_subscription(Image, 'image_raw', images.append,
+                                   QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    truth_pub = probe.node.create_publisher(Odometry, 'fish/ground_truth', probe.reliable)
+    base_ns = 1_700_000_000 * 10 ** 9
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs')) as graph:
+        node = graph.start('fish_tracker', 'camera_emulator')
+        assert probe.spin(60, lambda: truth_pub.get_subscription_count() > 0 or not node.alive()), node.log_tail()
+        sent, deadline = [], time.monotonic() + 60.0
+        while not images and node.alive() and time.monotonic() < deadline:   # until image_raw has matched too
+            sent.append(base_ns + len(sent) * 10 ** 9 // 30)
+            truth_pub.publish(make_odometry(sent[-1], (0.3, 0.3, 0.5), (0.0, 0.0, 0.0)))
+            probe.spin(1 / 30, lambda: bool(images))
+        assert images, node.log_tail()
+        codes = graph.stop()
+    log = node.log_tail(100)
+    assert codes['camera_emulator'] == 0 and 'Traceback' not in log, log
+    image = images[0]
+    assert (image.width, image.height, image.encoding) == (640, 480, 'bgr8')
+    assert image.header.stamp.sec * 10 ** 9 + image.header.stamp.nanosec in sent
 
 
 @pytest.mark.parametrize('source, message', [
