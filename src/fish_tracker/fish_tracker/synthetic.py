@@ -17,8 +17,11 @@ No ROS here. The model (docs/tracker.md, "The synthetic camera") in short:
   (opaque, out of focus) or a shadow passing over it.
 
 Every random choice comes from the seed: events (occlusions, dips) from (seed, 30 s block), the
-sensor noise of a frame from (seed, its time in microseconds), so a frame depends only on
-(seed, t, pose, twist) and render() can serve a live emulation.
+sensor noise of a frame from the seed's bank of unit noise read at an offset drawn from (seed, its
+time in microseconds), so a frame depends only on (seed, t, pose, twist) and render() can serve a
+live emulation. It does so in ~4 ms on one core: the empty scene's exposure is precomputed (the
+lighting is a gain times fixed images, the lens blur linear) and only the robot's neighbourhood is
+exposed anew; a hand or shadow in view exposes the whole frame, the reference both paths agree with.
 
 Not modelled: refraction of the floor seen through the water (nothing measured lies under water),
 waves and caustics, rolling shutter, Bayer demosaicing, auto exposure.
@@ -606,7 +609,7 @@ def _noise_bank(seed, rows, cols):
 
 def _unit_noise(rng, shape):
     """Zero-mean, unit-variance noise: the sum of three uniform bytes (Irwin-Hall, near Gaussian,
-    bounded at 3 sigma), several times faster than normal deviates for a whole frame."""
+    bounded at 3 sigma), several times faster than normal deviates."""
     n = int(np.prod(shape))
     b = np.frombuffer(rng.bytes(3 * n), dtype=np.int8).reshape(3, n)
     total = b[0].astype(np.float32) + b[1] + b[2] + 1.5           # int8 has mean -0.5
