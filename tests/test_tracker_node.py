@@ -184,6 +184,37 @@ def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, 
     assert np.sqrt(np.mean(err ** 2)) < 1e-3
 
 
+@pytest.mark.parametrize('reliability', ['reliable', 'best_effort'])
+def test_a_best_effort_camera_needs_a_best_effort_tracker(rendered, probe, ros_env, tmp_path, reliability):
+    """Against tracker_node's reliable default a best-effort driver's images do not arrive, and
+    /diagnostics says why (ERROR); with image_reliability best_effort they are tracked."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    import fish_launch
+    from fish_tracker.image_conv import array_to_image
+    from fish_tracker.synthetic import EffectsConfig, SyntheticCamera
+    params = {} if reliability == 'reliable' else {'image_reliability': 'best_effort'}
+    params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'), **params)
+    image, _ = SyntheticCamera(effects=EffectsConfig().without_occlusions(), seed=8).render(0.5, (0.3, 0.3, 0.0))
+    driver = probe.node.create_publisher(Image, 'image_raw',
+                                         QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+        node = graph.start('fish_tracker', 'tracker_node')
+        assert probe.spin(60, lambda: probe.diags or not node.alive()), node.log_tail()
+        deadline, k = time.monotonic() + 60.0, 0
+        while time.monotonic() < deadline and node.alive() and not (
+                any('incompatible' in d.message for d in probe.diags) if reliability == 'reliable' else probe.odom):
+            driver.publish(array_to_image(image, (k + 1) * 10 ** 9 // 30, 'camera'))
+            k += 1
+            probe.spin(1 / 30)
+    if reliability == 'reliable':
+        errors = [d for d in probe.diags if d.level == b'\x02']
+        assert errors and 'image_reliability to best_effort' in errors[-1].message and not probe.odom
+    else:
+        assert probe.odom and not any('incompatible' in d.message for d in probe.diags)
+
+
 def test_render_camera_stops_cleanly_on_sigint(probe, ros_env, colcon_install):
     """Ctrl-C while render_camera --topic runs: status 0, no Traceback; frames stamped with capture times."""
     proc = subprocess.Popen([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '0',
