@@ -85,7 +85,6 @@ def merged_params(args, calibration_file, link_path):
         put('robot_emulator', 'initial_pose', [float(v) for v in args.start])
         put('bridge_node', 'port', link_path)
         put('tracker_node', 'source', 'topic')
-        put('tracker_node', 'image_reliability', 'reliable')
         if args.seed is not None:
             put('robot_emulator', 'seed', args.seed)
             put('camera_emulator', 'seed', args.seed)

@@ -66,9 +66,11 @@ class ControllerProbe(RosProbe):
                         if any(kv.key == 'solve_ms' for kv in s.values)]
 
     def wait_for_controller(self):
-        assert self.spin(60, lambda: self.node.count_subscribers('/fish/odom') > 0
-                         and self.node.count_publishers('/diagnostics') > 0), 'the controller did not come up'
-        self.spin(1.0)  # let the endpoints match
+        # matched, not merely discovered: the controller's subscriptions with this probe's publishers,
+        # and its diagnostics (its status goes out once a second) with this probe
+        assert self.spin(60, lambda: self.odom_pub.get_subscription_count() > 0
+                         and self.path_pub.get_subscription_count() > 0 and self.statuses), \
+            'the controller did not come up'
 
     def status_since(self, index, test):
         """A (level, message, values) status after the first `index` ones for which test() holds."""

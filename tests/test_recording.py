@@ -105,11 +105,12 @@ def test_the_recorder_keeps_every_message_when_stopped(tmp_path, ros_env, sig):
         rec = start_node(ros_env, tmp_path, 'fish_record', 'recorder_node',
                          {'output': str(tmp_path / 'bag'), 'topics': ['/chatter']})
         assert probe.spin(30, lambda: pub.get_subscription_count() > 0), rec.log_tail()
-        probe.spin(0.5)
         for k in range(300):
             pub.publish(String(data=f'message {k}'))
             probe.spin(0.002)
-        probe.spin(1.0)
+        # delivered (in the recorder's queue, maybe not yet written): the recorder keeps all of them
+        from rclpy.duration import Duration
+        assert pub.wait_for_all_acked(Duration(seconds=30))
         rec.signal(sig)
         rec.proc.wait(timeout=10)
         assert rec.proc.returncode == 0, rec.log_tail()

@@ -143,7 +143,7 @@ def test_no_usable_odometry_is_reported_and_the_controller_recovers_by_itself(lo
 def test_diagnostics_report_each_solve(lone_controller):
     probe, _ = lone_controller
     probe.publish_path()
-    probe.spin(1.0)
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
     probe.publish_odometry()
     assert probe.spin(30, lambda: probe.solves)
     level, message, values = probe.solves[0]
@@ -159,7 +159,7 @@ def test_a_solve_longer_than_its_step_is_reported(lone_controller):
     """Faithful with 300 iterations takes ~2 s here; the step it plans lasts at most 0.5 s."""
     probe, _ = lone_controller
     probe.publish_path()
-    probe.spin(1.0)
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
     probe.publish_odometry()
     assert probe.spin(60, lambda: probe.solves)
     level, message, values = probe.solves[0]

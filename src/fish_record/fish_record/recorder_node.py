@@ -87,7 +87,21 @@ class RecorderNode(Node):
             if self.writer is not None:
                 self.writer.write(topic, stamp, data)
 
+    def drain(self):
+        """Take what arrived but was not yet handed to on_message (the executor has stopped): on
+        SIGINT/SIGTERM every message received before it is kept."""
+        for topic, sub in list(self.subscriptions_by_topic.items()):
+            if sub is None:
+                continue
+            while True:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    break
+                self.on_message(topic, taken[0])
+
     def close(self):
+        self.drain()
         with self.lock:
             writer, self.writer = self.writer, None
         if writer is None:
