@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
 """Latency of the emulated lab graph, per stage and end to end, quiet and with one busy loop per core.
 
-    python bench/latency.py [--json FILE] [--episodes 3] [--no-load]
+    python bench/latency.py [--json FILE] [--episodes 3] [--no-load] [--controllers gmpc,ilc]
 
-Runs the README's lab command (run_real.py --emulate, G-MPC, L = 20 mm) from the paper's starts
+Runs the README's lab command (run_real.py --emulate; G-MPC with L = 20 mm, and the ILC) from the paper's starts
 while a probe node on the same ROS domain records when each message arrives (wall clock, the
 clock the stamps are in; image_raw is taken raw, only its stamp is read, so the probe adds no
 image copy). Per camera frame (stamp S = capture time) and per control step:
 
-    stamp_to_image     S -> the frame at a subscriber (camera_emulator: truth sample, render, publish)
+    stamp_to_truth     S -> robot_emulator's true state of S (fish/ground_truth) at a subscriber
+    truth_to_image     that -> the frame of S at a subscriber (camera_emulator: render, publish, transport)
+    stamp_to_image     S -> the frame at a subscriber (the two above)
     image_to_odom      that -> tracker_node's odometry of S at a subscriber (image transport, detection, filter)
     stamp_to_odom      S -> odometry at a subscriber (the two above)
     odom_to_command    odometry the step was planned from, at a subscriber -> controller published the command
@@ -49,10 +51,11 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('latency_probe', context=self.context)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.images, self.odom, self.steps, self.sent = {}, {}, [], []
+        self.images, self.odom, self.truth, self.steps, self.sent = {}, {}, {}, [], []
         self.node.create_subscription(Image, 'image_raw', self.on_image, QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, reliable)
+        self.node.create_subscription(Odometry, 'fish/ground_truth', self.on_truth, reliable)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, reliable)
         self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, reliable)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
@@ -75,6 +78,10 @@ class Probe:
     def on_odom(self, msg):
         now = time.time_ns()
         self.odom.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, now)
+
+    def on_truth(self, msg):
+        now = time.time_ns()
+        self.truth.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, now)
 
     def on_diagnostics(self, msg):
         for s in msg.status:
@@ -100,7 +107,10 @@ def stages(probe):
     """The per-stage delays (ms) from one probe's records."""
     ms = 1e-6
     frames = sorted(set(probe.images) & set(probe.odom))
-    out = {'stamp_to_image': [(probe.images[s] - s) * ms for s in probe.images],
+    rendered = sorted(set(probe.images) & set(probe.truth))
+    out = {'stamp_to_truth': [(probe.truth[s] - s) * ms for s in probe.truth],
+           'truth_to_image': [(probe.images[s] - probe.truth[s]) * ms for s in rendered],
+           'stamp_to_image': [(probe.images[s] - s) * ms for s in probe.images],
            'image_to_odom': [(probe.odom[s] - probe.images[s]) * ms for s in frames],
            'stamp_to_odom': [(probe.odom[s] - s) * ms for s in probe.odom],
            'odom_to_command': [], 'command_to_wire': [], 'wire_to_ack': [], 'stamp_to_wire': [], 'solve': []}
@@ -119,7 +129,7 @@ def stages(probe):
     return out
 
 
-def measure(episodes, tmp, domain_id, label):
+def measure(controller, episodes, tmp, domain_id, label):
     merged = {}
     runs = []
     for k in range(episodes):
@@ -127,7 +137,7 @@ def measure(episodes, tmp, domain_id, label):
         probe = Probe(domain_id)
         try:
             out = os.path.join(tmp, f'{label}{k}')
-            code, summary, err = _bench.run(_bench.lab_command('gmpc', start, out, domain_id), timeout=900)
+            code, summary, err = _bench.run(_bench.lab_command(controller, start, out, domain_id), timeout=900)
         finally:
             probe.close()
         reached = bool(summary and summary.get('reached_end'))
@@ -148,22 +158,31 @@ def main(argv=None):
     ap.add_argument('--json', metavar='FILE')
     ap.add_argument('--episodes', type=int, default=3, help='lab episodes per condition (the paper\'s starts in turn)')
     ap.add_argument('--no-load', dest='load', action='store_false', help='skip the loaded condition')
+    ap.add_argument('--controllers', default='gmpc,ilc', help='comma-separated: gmpc (the README command), ilc')
     ap.add_argument('--domain-id', type=int, default=87)
     args = ap.parse_args(argv)
+    controllers = [c for c in args.controllers.split(',') if c]
     result = {}
     with tempfile.TemporaryDirectory() as tmp:
-        print('quiet:')
-        result['quiet'] = measure(args.episodes, tmp, args.domain_id, 'quiet')
+        for controller in controllers:
+            print(f'{controller}, quiet:')
+            result.setdefault('quiet', {})[controller] = measure(controller, args.episodes, tmp, args.domain_id, 'q')
         if args.load:
             with _bench.busy_load() as n:
-                print(f'loaded ({n} busy loops):')
-                result['loaded'] = measure(args.episodes, tmp, args.domain_id, 'loaded')
-                result['loaded']['busy_loops'] = n
+                for controller in controllers:
+                    print(f'{controller}, loaded ({n} busy loops):')
+                    r = measure(controller, args.episodes, tmp, args.domain_id, 'l')
+                    result.setdefault('loaded', {})[controller] = dict(r, busy_loops=n)
+    # the README command's figures at the top level, as {"quiet": {"stamp_to_wire_ms": ..., "stages": ...}}
+    for cond in list(result):
+        by_controller = result[cond]
+        result[cond] = dict(by_controller.get('gmpc') or by_controller[controllers[0]], controllers=by_controller)
     for cond, r in result.items():
-        print(f'{cond}: stamp -> wire median {r["stamp_to_wire_ms"]["median"]} ms, p99 {r["stamp_to_wire_ms"]["p99"]} '
-              f'ms (n={r["stamp_to_wire_ms"]["n"]})')
-        for name, s in r['stages'].items():
-            print(f'    {name:22s} median {s["median"]:8.2f}  p99 {s["p99"]:8.2f}  (n={s["n"]})')
+        for controller, c in r['controllers'].items():
+            w = c['stamp_to_wire_ms']
+            print(f'{cond}, {controller}: stamp -> wire median {w["median"]} ms, p99 {w["p99"]} ms (n={w["n"]})')
+            for name, st in c['stages'].items():
+                print(f'    {name:22s} median {st["median"]:8.2f}  p99 {st["p99"]:8.2f}  (n={st["n"]})')
     _bench.write_json(args.json, result)
 
 

@@ -7,7 +7,9 @@ AMENT_PREFIX_PATH, which is what `ros2 run` does. When AMENT_PREFIX_PATH does no
 AMENT_PREFIX_PATH and its site-packages on PYTHONPATH, the same as sourcing install/setup.bash.
 
 DDS discovery stays on this machine unless the user chose otherwise:
-ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST for every process started here.
+ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST for every process started here, and with it
+Fast DDS gets fastdds_localhost.xml (shared memory large enough for camera frames, UDP on
+127.0.0.1 only) unless FASTRTPS_DEFAULT_PROFILES_FILE is set.
 """
 
 import argparse
@@ -21,6 +23,7 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_INSTALL = os.path.join(HERE, 'install')
+FASTDDS_LOCALHOST = os.path.join(HERE, 'fastdds_localhost.xml')
 PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge', 'fish_record')
 
 
@@ -134,6 +137,8 @@ def ros_env(install_dir=None, domain_id=None, base=None):
     """Environment for nodes: our install on AMENT_PREFIX_PATH/PYTHONPATH, discovery on loopback."""
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST':
+        env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', FASTDDS_LOCALHOST)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
@@ -155,7 +160,8 @@ def use_env_here(env):
     for p in reversed(env.get('PYTHONPATH', '').split(os.pathsep)):
         if p and p not in sys.path:
             sys.path.insert(0, p)
-    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH', 'PYTHONPATH'):
+    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH',
+              'PYTHONPATH'):
         if k in env:
             os.environ[k] = env[k]
 

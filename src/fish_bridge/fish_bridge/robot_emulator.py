@@ -17,7 +17,6 @@ timer reports the steps that ended and keeps the plant coasting up to the presen
 """
 
 import math
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -34,6 +33,7 @@ from . import protocol
 from .emulator import Faults, Firmware, PlantDriver, RobotEmulator
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+POLL_PERIOD_S = 0.002      # a step's end and a camera sample go out at most this late
 
 
 class RobotEmulatorNode(Node):
@@ -92,7 +92,7 @@ class RobotEmulatorNode(Node):
         self.started = False
         self.last_publish = 0.0
         if self.driver is not None:
-            self.create_timer(0.005, self.on_poll)
+            self.create_timer(POLL_PERIOD_S, self.on_poll)
         self.create_timer(1.0, self.publish_diagnostics)
         self.emulator.start()
         self.get_logger().info(f'robot emulator on {link_path}; faults drop {faults["drop_rate"]}, corrupt '
@@ -184,9 +184,8 @@ class RobotEmulatorNode(Node):
 
 
 def main(args=None):
-    # the I/O thread must answer while the firmware thread simulates a step (pure Python, holding the
-    # GIL): hand the GIL over every 1 ms instead of 5, so an ACK waits at most a few ms for it
-    sys.setswitchinterval(0.001)
+    # the I/O thread answers while the firmware thread simulates a step (pure Python, holding the
+    # GIL): ros_node.run hands the GIL over every 1 ms, so an ACK waits at most a few ms for it
     return run(RobotEmulatorNode, args)
 
 

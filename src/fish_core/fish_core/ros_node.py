@@ -49,6 +49,9 @@ def run(node_factory, args=None, multithreaded=False):
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    # every node runs at least two threads (the executor's, and a worker, renderer or serial link):
+    # hand the GIL over every 1 ms instead of 5, so a message waits at most ~1 ms for it
+    sys.setswitchinterval(0.001)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

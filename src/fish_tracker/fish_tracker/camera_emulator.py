@@ -27,7 +27,7 @@ from fish_core.frames import world_state_to_body_twist
 from fish_core.msg_conv import diagnostic_status, odometry_to_state
 from fish_core.ros_node import ConfigError, declare, run
 
-from .image_conv import array_to_image
+from .image_conv import array_to_image, single_threaded_opencv
 from .image_qos import PUBLISHER_DEPTH, image_qos
 from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 
@@ -140,6 +140,7 @@ class CameraEmulatorNode(Node):
 
 
 def main(args=None):
+    single_threaded_opencv()
     return run(CameraEmulatorNode, args)
 
 

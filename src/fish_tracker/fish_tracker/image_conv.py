@@ -77,3 +77,9 @@ def array_to_image(pixels, stamp_ns=0, frame_id='camera', encoding=None):
     msg.step = a.shape[1] * (3 if a.ndim == 3 else 1)
     msg.data = array.array('B', a.tobytes())     # rclpy takes array('B') as is; bytes are copied slowly
     return msg
+
+
+def single_threaded_opencv():
+    """One OpenCV thread per node: a frame's work is a few small ROIs, and on a machine where the
+    graph's other processes want the cores too, OpenCV's thread pool costs more than it saves."""
+    cv2.setNumThreads(1)

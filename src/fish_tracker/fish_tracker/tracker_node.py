@@ -31,7 +31,7 @@ from fish_core.ros_node import ConfigError, declare, run
 
 from . import calibration as calib
 from .detector import DetectorConfig
-from .image_conv import ImageError, image_to_array
+from .image_conv import ImageError, image_to_array, single_threaded_opencv
 from .image_qos import image_qos
 from .pose_filter import FilterConfig
 from .sources import SourceError, open_source
@@ -293,6 +293,7 @@ class TrackerNode(Node):
 
 
 def main(args=None):
+    single_threaded_opencv()
     nodes = []
 
     def factory():
