@@ -13,15 +13,17 @@ image copy). Per camera frame (stamp S = capture time) and per control step:
     stamp_to_image     S -> the frame at a subscriber (the two above)
     image_to_odom      that -> tracker_node's odometry of S at a subscriber (image transport, detection, filter)
     stamp_to_odom      S -> odometry at a subscriber (the two above)
-    odom_to_command    odometry the step was planned from, at a subscriber -> controller published the command
-                       (the controller's queue, prediction and solve: send_ns of its diagnostics)
+    stamp_to_controller  the planning state's capture time -> the controller took it (its state_received_ns)
+    controller         that -> the controller published the command (prediction, solve, publish: send_ns)
     command_to_wire    command published -> bridge_node wrote its frame to the serial port (first_sent_ns)
     wire_to_ack        frame written -> ACK received (acked_ns)
     stamp_to_wire      end to end: the planning state's capture time -> the command on the wire
     solve              the controller's own solve time (solve_ms)
 
-Reports median and p99 of each, in ms. Targets (issue 12), quiet: stamp_to_wire median <= 20 ms,
-p99 <= 50 ms. Nothing here is a test: the figures depend on the machine and its load.
+The frame stages are timed at this probe (a subscriber like the others; under load it may read
+late), the step stages with the nodes' own stamps. Reports median and p99 of each, in ms.
+Targets (issue 12), quiet: stamp_to_wire median <= 20 ms, p99 <= 50 ms. Nothing here is a test:
+the figures depend on the machine and its load.
 """
 
 import argparse
@@ -113,12 +115,14 @@ def stages(probe):
            'stamp_to_image': [(probe.images[s] - s) * ms for s in probe.images],
            'image_to_odom': [(probe.odom[s] - probe.images[s]) * ms for s in frames],
            'stamp_to_odom': [(probe.odom[s] - s) * ms for s in probe.odom],
-           'odom_to_command': [], 'command_to_wire': [], 'wire_to_ack': [], 'stamp_to_wire': [], 'solve': []}
+           'stamp_to_controller': [], 'controller': [], 'command_to_wire': [], 'wire_to_ack': [], 'stamp_to_wire': [],
+           'solve': []}
     sent = sorted(probe.sent, key=lambda o: o['submitted_ns'])
     for step in sorted(probe.steps, key=lambda s: s['send_ns']):
         out['solve'].append(step.get('solve_ms'))
-        if step['state_stamp_ns'] in probe.odom:
-            out['odom_to_command'].append((step['send_ns'] - probe.odom[step['state_stamp_ns']]) * ms)
+        if 'state_received_ns' in step:
+            out['stamp_to_controller'].append((step['state_received_ns'] - step['state_stamp_ns']) * ms)
+            out['controller'].append((step['send_ns'] - step['state_received_ns']) * ms)
         match = next((o for o in sent if o['submitted_ns'] >= step['send_ns']), None)
         if match is None:
             continue

@@ -11,6 +11,8 @@
 - real: the lab graph (run_real.py) against the emulated robot and camera, G-MPC (fast, L = 20 mm)
   and the ILC from the paper's three starts, next to the same controllers on the plant simulation
   (run_sim.py --model plant); real time, one episode at a time (~6 min).
+- live: the latency and soak figures of the lab graph, from bench/latency.py and bench/lab_soak.py's last
+  JSON in bench/results/ (the benches are not rerun here; run them first, bench/README.md).
 A section not asked for keeps its last results (out/results/results.json).
 """
 
@@ -283,6 +285,63 @@ def real_section(graph, fig_rel):
     return lines
 
 
+def live_section(bench_dir):
+    """The lab graph live: bench/latency.py and bench/lab_soak.py's last JSON (not rerun here)."""
+    def load(name):
+        path = os.path.join(bench_dir, f'{name}.json')
+        if not os.path.exists(path):
+            return None
+        with open(path) as f:
+            return json.load(f)
+
+    latency, quiet, loaded = load('latency'), load('lab_soak'), load('lab_soak_loaded')
+    if not (latency or quiet or loaded):
+        return []
+    lines = ['## Live: latency and soak of the lab graph', '',
+             'The emulated lab graph in real time, from the README\'s lab command (`run_real.py --emulate`, its '
+             'own camera calibration included). Figures from the last runs of `bench/latency.py --json '
+             'bench/results/latency.json` and `bench/lab_soak.py --json bench/results/lab_soak.json [--runs 5 '
+             '--load --json bench/results/lab_soak_loaded.json]`; "loaded" is one busy-loop process per core.', '']
+    if latency:
+        lines += ['| condition | controller | stamp → wire median (ms) | p99 (ms) | steps |', '|---|---|---|---|---|']
+        for cond, r in latency.items():
+            for ctrl, c in r.get('controllers', {'gmpc': r}).items():
+                w = c['stamp_to_wire_ms']
+                lines.append(f"| {cond} | {'G-MPC' if ctrl == 'gmpc' else 'ILC'} | {fmt(w['median'], 1)} "
+                             f"| {fmt(w['p99'], 1)} | {w['n']} |")
+        lines += ['', 'Per stage, median / p99 in ms (G-MPC; bench/README.md says what each stage holds):', '',
+                  '| stage | ' + ' | '.join(latency) + ' |', '|---|' + '---|' * len(latency)]
+        names = list(next(iter(latency.values()))['stages'])
+        for name in names:
+            cells = [f"{fmt(r['stages'][name]['median'], 1)} / {fmt(r['stages'][name]['p99'], 1)}"
+                     for r in latency.values()]
+            lines.append(f"| {name.removesuffix('_ms')} | " + ' | '.join(cells) + ' |')
+        q = latency.get('quiet', {}).get('stamp_to_wire_ms')
+        if q:
+            met = q['median'] <= 20 and q['p99'] <= 50
+            lines += ['', f"Target, quiet: stamp → wire median ≤ 20 ms and p99 ≤ 50 ms: "
+                          f"{'met' if met else 'missed'} (G-MPC {fmt(q['median'], 1)} / {fmt(q['p99'], 1)} ms)."]
+        lines.append('')
+    for name, soak, target in (('quiet', quiet, 10), ('loaded', loaded, 5)):
+        if not soak:
+            continue
+        n = soak['of']
+        lines += [f"Soak, {name}: reached the end {soak['reached_end']}/{n} (target {target}/{target}), RMSE within "
+                  f"2× of the plant simulation from the same start {soak['within_2x']}/{n} (worst ratio "
+                  f"{fmt(soak['worst_rmse_ratio'])}), every node stopped on SIGINT with exit 0 within 2 s in "
+                  f"{soak['clean_stops']}/{n} runs (slowest stop {fmt(soak['slowest_stop_s'])} s).", '',
+                  '| run | controller | start | reached | steps | RMSE (mm) | plant sim (mm) | ratio '
+                  '| slowest stop (s) |',
+                  '|---|---|---|---|---|---|---|---|---|']
+        for k, r in enumerate(soak['runs'], 1):
+            lines.append(f"| {k} | {'G-MPC' if r['controller'] == 'gmpc' else 'ILC'} | {r['start']} | "
+                         f"{'yes' if r['reached_end'] else 'no (' + str(r['end_reason']) + ')'} | {r['steps']} | "
+                         f"{fmt(r['rmse_mm'])} | {fmt(r['plant_rmse_mm'])} | {fmt(r['rmse_ratio'])} | "
+                         f"{fmt(r['max_stop_s'])} |")
+        lines.append('')
+    return lines
+
+
 def previous_sections(doc):
     """{heading prefix: lines} of the '## ' sections of an existing results doc."""
     if not os.path.exists(doc):
@@ -290,7 +349,8 @@ def previous_sections(doc):
     out, current = {}, None
     for line in open(doc).read().splitlines():
         if line.startswith('## '):
-            current = next((p for p in ('## G-MPC', '## ILC', '## The lab graph') if line.startswith(p)), None)
+            current = next((p for p in ('## G-MPC', '## ILC', '## The lab graph', '## Live') if line.startswith(p)),
+                           None)
             if current:
                 out[current] = []
         if current:
@@ -302,7 +362,7 @@ def previous_sections(doc):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--sections', default='gmpc,ilc,real', help='comma-separated: gmpc, ilc, real')
+    ap.add_argument('--sections', default='gmpc,ilc,real,live', help='comma-separated: gmpc, ilc, real, live')
     ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
     ap.add_argument('--out', default=os.path.join(ROOT, 'out', 'results'))
     ap.add_argument('--doc', default=os.path.join(ROOT, 'docs', 'results.md'))
@@ -311,7 +371,7 @@ def main(argv=None):
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     args = ap.parse_args(argv)
     sections = [x.strip() for x in args.sections.split(',') if x.strip()]
-    unknown = set(sections) - {'gmpc', 'ilc', 'real'}
+    unknown = set(sections) - {'gmpc', 'ilc', 'real', 'live'}
     if unknown:
         ap.error(f'unknown sections {sorted(unknown)}')
     env = fish_launch.ros_env()
@@ -357,7 +417,7 @@ def main(argv=None):
     lines = ['# Results', '',
              f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
              f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine'
-             + ('' if set(sections) == {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
+             + ('' if set(sections) >= {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
              + '). Per-run summaries are in out/results/.', '']
     # a section neither rerun nor in out/results/results.json keeps its text from the current doc
     kept = previous_sections(args.doc)
@@ -373,6 +433,7 @@ def main(argv=None):
         lines += real_section(results['graph'], 'results')
     else:
         lines += kept.get('## The lab graph', [])
+    lines += live_section(os.path.join(ROOT, 'bench', 'results')) if 'live' in sections else kept.get('## Live', [])
     with open(args.doc, 'w') as f:
         f.write('\n'.join(lines))
     print(f'wrote {args.doc}')

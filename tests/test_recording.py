@@ -199,15 +199,17 @@ def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_e
     w.write('/fish/path', 10**9, empty_path_cdr(10**9))
     w.write('/fish/coil_cmd', 31 * 10**9, command_cdr(0.3, 0.3))
     w.close()
+    from std_msgs.msg import Float64MultiArray
     probe = RosProbe(ros_env)
-    paths = []
+    paths, seen_live = [], []
     try:
+        # a volatile subscriber on each topic, so the player starts (min_subscribers 1) and this test
+        # sees when the path has gone out; the late subscriber joins only after that
+        probe.node.create_subscription(Path, 'fish/path', seen_live.append, probe.reliable)
+        probe.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: None, probe.reliable)
         player = start_node(ros_env, tmp_path, 'fish_record', 'player_node',
-                            {'bag': str(tmp_path / 'bag'), 'start_delay': 0.0})
-        deadline = time.monotonic() + 30
-        while 'playing' not in player.log_tail() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        probe.spin(1.0)                      # the path has gone out by now (start_delay 0)
+                            {'bag': str(tmp_path / 'bag'), 'start_delay': 0.0, 'min_subscribers': 1})
+        assert probe.spin(30, lambda: len(seen_live) == 1), player.log_tail()
         probe.node.create_subscription(Path, 'fish/path', paths.append, probe.latched)
         assert probe.spin(20, lambda: len(paths) == 1), player.log_tail()
         assert player.alive()
