@@ -239,8 +239,7 @@ class ControllerNode(Node):
         if self.active() and quiet_s > self.stale_timeout:
             last = 'none yet' if self.last_age_s is None else f'the last was {self.last_age_s:.3f} s old on arrival'
             text = f'no usable odometry for {quiet_s:.1f} s ({last}): not planning'
-            if not self.stale:
-                self.stale = True
+            self.stale = True
             self.get_logger().warning(text, throttle_duration_sec=5.0)
             level = DiagnosticStatus.ERROR
         else:

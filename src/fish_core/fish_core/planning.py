@@ -64,10 +64,6 @@ class StepGate:
         self.step_end_ns = int(send_ns) + self.settle_ns + _ns(left_s + right_s)
         return self.step_end_ns
 
-    def reset(self):
-        """Forget the running step (a new path): the next usable odometry starts a step."""
-        self.step_end_ns = None
-
 
 def predict_state(state, dt_s):
     """World state (x, y, theta, v_x^W, v_y^W, omega) after dt_s with its body twist held constant.

@@ -18,8 +18,6 @@ def test_the_first_step_takes_any_usable_odometry_later_steps_wait_for_the_step_
     assert gate.classify(end - 4 * MS, end) == READY               # within the tolerance
     assert gate.classify(end + 10 * MS, end + 400 * MS) == READY
     assert gate.effect_ns(end) == end + 40 * MS
-    gate.reset()
-    assert gate.classify(end - S, end - S) == READY
 
 
 @pytest.mark.parametrize('age_ms, kind', [(499, READY), (501, STALE), (5000, STALE)])
