@@ -183,18 +183,19 @@ class ControllerNode(Node):
             self.hold_timer.cancel()
             return
         stamp_ns, state, received = self.held
-        ahead_s = (stamp_ns - self.get_clock().now().nanoseconds) * 1e-9
-        if ahead_s * 1e9 <= self.gate.future_tolerance_ns:
-            self.held = None
-            self.hold_timer.cancel()
+        now_ns = self.get_clock().now().nanoseconds
+        reached = self.gate.classify(stamp_ns, now_ns) != AHEAD
+        if not reached and time.monotonic() - received <= self.future_hold:
+            return                  # the clock may still get there
+        self.held = None
+        self.hold_timer.cancel()
+        if reached:
             self.consider(stamp_ns, state, received)
-        elif time.monotonic() - received > self.future_hold:
-            self.held = None
-            self.hold_timer.cancel()
-            self.counts['ahead_rejected'] += 1
-            self.report_error(f'rejected odometry: stamped {ahead_s:.3f} s after the clock (future_tolerance '
-                              f'{self.gate.future_tolerance_ns * 1e-9:g} s) and not reached within future_hold '
-                              f'{self.future_hold:g} s; no command from it')
+            return
+        self.counts['ahead_rejected'] += 1
+        self.report_error(f'rejected odometry: stamped {(stamp_ns - now_ns) * 1e-9:.3f} s after the clock '
+                          f'(future_tolerance {self.gate.future_tolerance_ns * 1e-9:g} s) and not reached within '
+                          f'future_hold {self.future_hold:g} s; no command from it')
 
     def _step(self, stamp_ns, state_si, now_ns, path_si, path_mm):
         try:
