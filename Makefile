@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 REQ_STAMP := $(VENV)/.requirements.stamp
 BUILD_STAMP := ros2_ws/install/.fish_build.stamp
-SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.npz' -o -name '*.pt' -o -path '*/resource/*' \) -not -path '*/test/*' -not -path '*/__pycache__/*')
+SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.npz' -o -name '*.pt' -o -name '*.yaml' -o -path '*/resource/*' \) -not -path '*/test/*' -not -path '*/__pycache__/*')
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 OUT ?= out
 
@@ -20,6 +20,8 @@ $(REQ_STAMP): requirements.txt
 $(BUILD_STAMP): $(REQ_STAMP) $(SOURCES)
 	cd ros2_ws && ../$(VENV)/bin/colcon --log-base log build --base-paths src \
 	  --build-base build --install-base install --event-handlers console_cohesion- summary+
+	# the venv's python imports the installed fish_* packages (the start scripts, benches), as after sourcing
+	ls -d $$PWD/ros2_ws/install/*/lib/python3*/site-packages > $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/fish_ws.pth
 	touch $@
 
 build: $(BUILD_STAMP)

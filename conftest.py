@@ -12,6 +12,9 @@ for pkg in sorted(os.listdir(os.path.join(ROOT, 'src'))):
     path = os.path.join(ROOT, 'src', pkg)
     if os.path.isfile(os.path.join(path, 'package.xml')) and path not in sys.path:
         sys.path.insert(0, path)
-sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
+# shared test helpers: tests/ros_probe.py (the topic-level probes), src/fish_record/test/synthetic_bags.py
+for path in (os.path.join(ROOT, 'tests'), os.path.join(ROOT, 'src', 'fish_record', 'test')):
+    if path not in sys.path:
+        sys.path.insert(0, path)
 # DDS discovery never leaves loopback in tests; each integration test picks its own domain
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

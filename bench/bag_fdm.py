@@ -19,8 +19,7 @@ import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
-import fish_launch  # noqa: E402
+from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
 
 
 def one_seed(seed, steps, tmp, domain_id):

@@ -4,7 +4,7 @@
     .venv/bin/python bench/bridge.py --json bench/results/bridge.json
 
 bridge_node runs as its own process from the colcon install (make build), exactly as in the lab;
-the robot emulator (fish_bridge.emulator, ROS-free) and a controller stand-in (an rclpy node
+the robot emulator (fish_emulation.emulator, ROS-free) and a controller stand-in (an rclpy node
 publishing fish/coil_cmd and reading fish/coil_sent) run in this process. Three phases:
 
 1. fault matrix: --commands commands with seeded faults on the pty (10 % of frames dropped and 5 %
@@ -33,7 +33,6 @@ import math
 import os
 import platform
 import statistics
-import sys
 import tempfile
 import threading
 import time
@@ -41,8 +40,7 @@ import time
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
-import fish_launch  # noqa: E402
+from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
 
 ACK_TIMEOUT_S = 0.05
 MAX_RETRIES = 3
@@ -222,7 +220,7 @@ def watchdog(ctl, emu, trials, Faults, clock_offset_ns):
 
 
 def idle_gaps(ctl, emu, gaps_s, trials, Faults):
-    from fish_bridge.emulator import PlantDriver
+    from fish_emulation.emulator import PlantDriver
     from fish_fdm_sim.plant import Plant, PlantParams
     emu.faults = Faults()
     driver = PlantDriver(Plant(PlantParams(), seed=0), (0.30, 0.30, 0.0))
@@ -280,7 +278,7 @@ def main():
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     fish_launch.use_env_here(env)
     from fish_bridge import protocol
-    from fish_bridge.emulator import Faults, RobotEmulator
+    from fish_emulation.emulator import Faults, RobotEmulator
 
     tmp = tempfile.mkdtemp(prefix='bench_bridge_')
     link = os.path.join(tmp, 'robot')

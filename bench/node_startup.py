@@ -17,8 +17,7 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
-import fish_launch  # noqa: E402
+from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
 
 READY = re.compile(r'G-MPC fast: H=')
 

@@ -45,9 +45,9 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from fish_emulation.lens import calibrate_lens  # noqa: E402
+from fish_emulation.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples  # noqa: E402
 from fish_tracker import calibration  # noqa: E402
-from fish_tracker.lens import calibrate_lens  # noqa: E402
-from fish_tracker.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples  # noqa: E402
 from fish_tracker.tracking import Tracker, TrackerConfig, angle_error  # noqa: E402
 
 TARGETS = {'position_rmse_mm': 1.0, 'heading_rmse_deg': 1.0, 'fps': 60.0, 'reacquire_frames': 3}

@@ -10,8 +10,6 @@ import sys
 import pytest
 import yaml
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # tests/ros_probe.py
-
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WS = os.path.join(ROOT, 'ros2_ws')
 COLCON = os.path.join(os.path.dirname(sys.executable), 'colcon')
@@ -39,7 +37,7 @@ def domain_id():
 
 @pytest.fixture
 def ros_env(colcon_install, domain_id):
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     env = fish_launch.ros_env(colcon_install, domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
@@ -49,9 +47,8 @@ def ros_env(colcon_install, domain_id):
 def lone_controller(tmp_path, ros_env, request):
     """A controller node alone, named by the test's mark controller(package, executable, params), and a
     ControllerProbe on its domain; both stopped afterwards."""
+    from fish_bringup import launch as fish_launch
     from ros_probe import ControllerProbe
-
-    import fish_launch
     package, executable, values = request.node.get_closest_marker('controller').args
     params = tmp_path / 'p.yaml'
     params.write_text(yaml.safe_dump({executable: {'ros__parameters': dict(values)}}))

@@ -78,7 +78,7 @@ class ControllerProbe(RosProbe):
 
     def publish_odometry(self, x=0.1, y=0.45, yaw=0.0, age=0.0, twist=(0.0, 0.0, 0.0)):
         """A state (at rest unless a body twist is given), stamped `age` seconds before now; its stamp."""
-        from fish_core.msg_conv import make_odometry
+        from fish_ros.msg_conv import make_odometry
         stamp = self.node.get_clock().now().nanoseconds - int(round(age * 1e9))
         self.odom_pub.publish(make_odometry(stamp, (x, y, yaw), twist))
         return stamp
@@ -86,7 +86,7 @@ class ControllerProbe(RosProbe):
     def publish_path(self, points=None):
         from nav_msgs.msg import Path
 
-        from fish_core.msg_conv import make_path
         from fish_core.path import bezier_path
+        from fish_ros.msg_conv import make_path
         self.path_pub.publish(Path() if points is not None and len(points) == 0
                               else make_path(bezier_path() if points is None else points))

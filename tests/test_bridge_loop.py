@@ -2,18 +2,18 @@
 robot_emulator (reference plant) -> fish/odom -> gmpc_node, every node its own process, in wall-clock
 time, bounded. Own ROS domain, discovery on loopback only."""
 
-import os
 import signal
 
 import pytest
 import yaml
+
+from fish_bringup.paths import params_file
 from ros_probe import RosProbe, stamp_ns
 
 pytestmark = pytest.mark.integration
 
 STEPS = 3
-BRIDGE_YAML = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'ros2_ws', 'params',
-                           'bridge.yaml')
+BRIDGE_YAML = params_file('bridge')
 
 
 class LoopProbe(RosProbe):
@@ -44,7 +44,7 @@ class LoopProbe(RosProbe):
 
 
 def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     link = str(tmp_path / 'robot')
     with open(BRIDGE_YAML) as f:
         params = yaml.safe_load(f)          # the shipped defaults, so the test also loads that file
@@ -58,7 +58,7 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
     probe = LoopProbe(ros_env)
     try:
         with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
-            graph.start('fish_bridge', 'robot_emulator')
+            graph.start('fish_emulation', 'robot_emulator')
             bridge = graph.start('fish_bridge', 'bridge_node')
             graph.start('fish_gmpc', 'path_publisher')
             graph.start('fish_gmpc', 'gmpc_node')

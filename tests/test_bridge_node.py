@@ -11,9 +11,9 @@ import signal
 import time
 
 import pytest
-from ros_probe import RosProbe, level, stamp_ns
 
-from fish_bridge.emulator import Faults, RobotEmulator
+from fish_emulation.emulator import Faults, RobotEmulator
+from ros_probe import RosProbe, level, stamp_ns
 
 pytestmark = pytest.mark.integration
 
@@ -87,7 +87,7 @@ def bridge(tmp_path, ros_env):
     """start(faults=..., **params) -> (probe, emulator, node process); everything stopped afterwards."""
     import yaml
 
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     probe = Probe(ros_env)
     emulators, graphs = [], []
 

@@ -25,8 +25,8 @@ def console_scripts(setup_py):
 
 
 def test_every_package_is_built_and_indexed(colcon_install):
-    assert PACKAGES == ['fish_bridge', 'fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_record',
-                        'fish_tracker']
+    assert PACKAGES == ['fish_bridge', 'fish_bringup', 'fish_core', 'fish_emulation', 'fish_fdm_sim', 'fish_gmpc',
+                        'fish_ilc', 'fish_record', 'fish_ros', 'fish_tracker']
     for pkg in PACKAGES:
         prefix = os.path.join(colcon_install, pkg)
         assert os.path.isfile(os.path.join(prefix, 'share', 'ament_index', 'resource_index', 'packages', pkg))
@@ -50,3 +50,47 @@ def test_shipped_model_is_installed(colcon_install):
     site = glob.glob(os.path.join(colcon_install, 'fish_core', 'lib', 'python3*', 'site-packages',
                                   'fish_core', 'data'))
     assert site and {'fdm.pt', 'transitions.npz'} <= set(os.listdir(site[0]))
+
+
+def test_the_shipped_params_are_installed_into_share(colcon_install):
+    share = os.path.join(colcon_install, 'fish_bringup', 'share', 'fish_bringup', 'params')
+    shipped = sorted(os.path.basename(p) for p in glob.glob(os.path.join(ROOT, 'src', 'fish_bringup', 'params', '*')))
+    assert shipped and sorted(os.listdir(share)) == shipped
+
+
+def imported_modules(package):
+    """Top-level names every module of src/<package>/<package> imports (absolute imports only)."""
+    names = set()
+    for path in glob.glob(os.path.join(ROOT, 'src', package, package, '**', '*.py'), recursive=True):
+        for node in ast.walk(ast.parse(open(path).read())):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split('.')[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names.add(node.module.split('.')[0])
+    return names
+
+
+def exec_depends(package):
+    import xml.etree.ElementTree as ET
+    root = ET.parse(os.path.join(ROOT, 'src', package, 'package.xml')).getroot()
+    return {e.text for e in root.iter('exec_depend')}
+
+
+def test_fish_core_is_free_of_ros():
+    ros = {n for n in imported_modules('fish_core') if n in ('rclpy', 'rosbags') or n.endswith('_msgs')
+           or n.endswith('_srvs')}
+    assert not ros and not {'rclpy', 'fish_ros'} & exec_depends('fish_core')
+
+
+def test_the_lab_packages_need_no_simulator():
+    """A lab machine installs fish_tracker and fish_bridge without the plant, the emulators or torch."""
+    for package in ('fish_tracker', 'fish_bridge'):
+        sims = {'fish_fdm_sim', 'fish_emulation', 'torch'}
+        assert not sims & imported_modules(package), package
+        assert not sims & exec_depends(package), package
+
+
+def test_every_imported_fish_package_is_declared():
+    for package in PACKAGES:
+        used = {n for n in imported_modules(package) if n.startswith('fish_') and n != package}
+        assert used <= exec_depends(package), (package, used - exec_depends(package))

@@ -11,6 +11,8 @@ import time
 
 import pytest
 import yaml
+
+from fish_bringup import launch as fish_launch
 from ros_probe import RosProbe, level, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -21,9 +23,8 @@ pytestmark = pytest.mark.integration
 @pytest.fixture(scope='session')
 def emulated_calibration(tmp_path_factory, colcon_install):
     """The emulated camera calibrated once per session, as a lab would (lens, then corner markers)."""
-    import fish_launch
     fish_launch.use_env_here(fish_launch.ros_env(colcon_install))
-    from fish_tracker.lens import emulated_calibration as calibrate
+    from fish_emulation.lens import emulated_calibration as calibrate
     path, info = calibrate(str(tmp_path_factory.mktemp('calibration')), seed=0)
     assert info['views_used'] >= 10 and info['rms_px'] < 0.5
     return path
@@ -43,7 +44,7 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
            '--set', 'gmpc_node.lookahead=0.02', '--out', str(out), '--install', colcon_install,
            '--domain-id', str(domain_id), '--timeout', '400', '--quiet']
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=500,
-                       env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+                       env=fish_launch.ros_env(colcon_install))
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['graph'] == 'emulated' and summary['reached_end'], summary['end_reason']
@@ -103,10 +104,8 @@ class LabProbe(RosProbe):
 @pytest.fixture
 def lab(tmp_path, ros_env, emulated_calibration):
     """start(controller, **sets) -> (probe, graph): the emulated lab graph as separate processes."""
-    sys.path.insert(0, os.path.join(ROOT, 'ros2_ws'))
-    import run_real
+    from fish_bringup import real as run_real
 
-    import fish_launch
     started = []
 
     def start(controller='ilc', *sets):
@@ -121,7 +120,7 @@ def lab(tmp_path, ros_env, emulated_calibration):
         probe = LabProbe(ros_env)
         graph = fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file))
         started.append((probe, graph))
-        for pkg, exe in (('fish_bridge', 'robot_emulator'), ('fish_tracker', 'camera_emulator'),
+        for pkg, exe in (('fish_emulation', 'robot_emulator'), ('fish_emulation', 'camera_emulator'),
                          ('fish_tracker', 'tracker_node'), ('fish_bridge', 'bridge_node'),
                          ('fish_gmpc', 'path_publisher'), (package, executable)):
             graph.start(pkg, exe)

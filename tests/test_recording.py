@@ -12,17 +12,19 @@ import time
 
 import pytest
 import yaml
+
+from fish_bringup.paths import params_file as shipped_params
 from ros_probe import RosProbe, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, 'src', 'fish_record', 'test'))   # synthetic_bags
 pytestmark = pytest.mark.integration
 
 
 def run_script(name, colcon_install, domain_id, *args, timeout=240):
     cmd = [sys.executable, os.path.join(ROOT, 'ros2_ws', name), '--install', colcon_install,
            '--domain-id', str(domain_id), '--quiet', *args]
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    from fish_bringup.launch import ros_env
+    env = ros_env(colcon_install)    # the script imports the packages of the install under test
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -84,7 +86,7 @@ def test_a_recorded_sim_run_reads_back(tmp_path, colcon_install, domain_id):
 
 
 def start_node(ros_env, tmp_path, package, executable, params):
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     params_file = tmp_path / f'{executable}.yaml'
     params_file.write_text(yaml.safe_dump({executable: {'ros__parameters': params}}))
     return fish_launch.NodeProcess(package, executable, ros_env, str(params_file), log_dir=str(tmp_path))
@@ -136,9 +138,8 @@ def test_a_killed_recorder_leaves_a_bag_that_says_so(tmp_path, ros_env):
 
 def write_demo_bag(path):
     """A 2 s bag: a latched path, odometry at 50 Hz, a command every 0.5 s."""
-    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr, odom_cdr
-
     from fish_record.bag import BagWriter
+    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr, odom_cdr
     w = BagWriter(str(path))
     w.add_topic('/fish/path', 'nav_msgs/msg/Path', [LATCHED])
     w.add_topic('/fish/odom', 'nav_msgs/msg/Odometry', [RELIABLE])
@@ -190,9 +191,9 @@ def test_a_late_subscriber_gets_the_latched_path_from_the_player(tmp_path, ros_e
     subscriber that joins after it went out still gets it (here while the player waits 30 s of bag
     time for the next message)."""
     from nav_msgs.msg import Path
-    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr
 
     from fish_record.bag import BagWriter
+    from synthetic_bags import LATCHED, RELIABLE, command_cdr, empty_path_cdr
     w = BagWriter(str(tmp_path / 'bag'))
     w.add_topic('/fish/path', 'nav_msgs/msg/Path', [LATCHED])
     w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
@@ -299,11 +300,11 @@ class SessionProbe(RosProbe):
 def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_path, ros_env):
     """The lab's collection path: excitation_node -> bridge_node -> pty -> robot_emulator (plant),
     recorded, then cut with what the bridge says it sent (fish/coil_sent)."""
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     from fish_record.bag_dataset import extract
     steps = 6
     link = str(tmp_path / 'robot')
-    with open(os.path.join(ROOT, 'ros2_ws', 'params', 'bridge.yaml')) as f:
+    with open(shipped_params('bridge')) as f:
         params = yaml.safe_load(f)
     # its start state goes out once the excitation, the recorder and this test's probe listen on fish/odom
     params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.3, 0.3, 0.0],
@@ -326,7 +327,7 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
                                               for t in ('coil_cmd', 'coil_sent'))), recorder.log_tail()
             assert probe.spin(60, lambda: probe.node.count_subscribers('/fish/coil_sent') >= 2
                               and probe.node.count_subscribers('/fish/coil_cmd') >= 2)
-            graph.start('fish_bridge', 'robot_emulator')
+            graph.start('fish_emulation', 'robot_emulator')
             # done once every command was acked and the odometry after the last step's end came in
             assert probe.spin(120, lambda: probe.session_ended(steps) or bool(graph.dead())), \
                 [n.log_tail() for n in graph.nodes]

@@ -23,7 +23,8 @@ def run_sim(tmp_path, colcon_install, domain_id, *extra, timeout=300):
     out = tmp_path / 'run'
     cmd = [sys.executable, RUN_SIM, '--install', colcon_install, '--domain-id', str(domain_id),
            '--out', str(out), '--stall-timeout', '30', '--timeout', str(timeout - 30), '--quiet', *extra]
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    from fish_bringup.launch import ros_env
+    env = ros_env(colcon_install)    # the script imports the packages of the install under test
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     return r, out
 

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+
 from ros_probe import RosProbe
 
 pytestmark = pytest.mark.integration
@@ -23,10 +24,10 @@ def exe(install, pkg, name):
 @pytest.fixture(scope='module')
 def rendered(colcon_install, tmp_path_factory):
     """A 3 s MJPEG video of the plant from render_camera, and calibrate_camera's calibration of it."""
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     env = fish_launch.ros_env(colcon_install)
     out = tmp_path_factory.mktemp('tracker_run')
-    r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--out', str(out), '--seconds', '3',
+    r = subprocess.run([exe(colcon_install, 'fish_emulation', 'render_camera'), '--out', str(out), '--seconds', '3',
                         '--seed', '8', '--codec', 'MJPG', '--start', '0.3,0.3,2.0'],
                        env=env, capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -73,7 +74,7 @@ def params_file(tmp_path, **params):
 
 
 def odom_rows(msgs):
-    from fish_core.msg_conv import quaternion_to_yaw, stamp_to_ns
+    from fish_ros.msg_conv import quaternion_to_yaw, stamp_to_ns
     return np.array([(stamp_to_ns(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y,
                       quaternion_to_yaw(m.pose.pose.orientation), m.twist.twist.linear.x, m.twist.twist.linear.y,
                       m.twist.twist.angular.z) for m in msgs])
@@ -88,8 +89,8 @@ def wrap(a):
 
 
 def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_path):
-    import fish_launch
-    from fish_tracker.synthetic import read_truth
+    from fish_bringup import launch as fish_launch
+    from fish_emulation.synthetic import read_truth
     truth = read_truth(rendered / 'ground_truth.csv')
     params = params_file(tmp_path, source=str(rendered / 'video.avi'),
                          calibration_file=str(rendered / 'calibration.yaml'), stamp_origin=0.0, min_subscribers=1,
@@ -127,9 +128,9 @@ def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_pat
 
 def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ros_env, tmp_path):
     """Frames published as sensor_msgs/Image; the robot leaves the view for half a second and returns."""
-    import fish_launch
+    from fish_bringup import launch as fish_launch
+    from fish_emulation.synthetic import EffectsConfig, SyntheticCamera, plant_trajectory
     from fish_tracker.image_conv import array_to_image
-    from fish_tracker.synthetic import EffectsConfig, SyntheticCamera, plant_trajectory
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'),
                          lost_timeout=0.3, diagnostics_period=0.5, image_reliability='reliable')
     cam = SyntheticCamera(effects=EffectsConfig().without_occlusions(), seed=8)
@@ -165,12 +166,12 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
 def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, colcon_install, tmp_path):
     """render_camera --topic (the later lab emulation): Image and ground truth live, tracked on the way,
     with tracker_node's default image QoS."""
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'))
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(30, lambda: probe.diags)
-        r = subprocess.run([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '2',
+        r = subprocess.run([exe(colcon_install, 'fish_emulation', 'render_camera'), '--topic', '--seconds', '2',
                             '--seed', '8', '--no-occlusions', '--wait-subscribers', '1',
                             '--wait-truth-subscribers', '1'], env=ros_env, capture_output=True, text=True, timeout=120)
         probe.spin(10.0, lambda: len(probe.truth) == 61 and probe.diags and any(
@@ -191,9 +192,9 @@ def test_a_best_effort_camera_needs_a_best_effort_tracker(rendered, probe, ros_e
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    import fish_launch
+    from fish_bringup import launch as fish_launch
+    from fish_emulation.synthetic import EffectsConfig, SyntheticCamera
     from fish_tracker.image_conv import array_to_image
-    from fish_tracker.synthetic import EffectsConfig, SyntheticCamera
     params = {} if reliability == 'reliable' else {'image_reliability': 'best_effort'}
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'), **params)
     image, _ = SyntheticCamera(effects=EffectsConfig().without_occlusions(), seed=8).render(0.5, (0.3, 0.3, 0.0))
@@ -217,7 +218,7 @@ def test_a_best_effort_camera_needs_a_best_effort_tracker(rendered, probe, ros_e
 
 def test_render_camera_stops_cleanly_on_sigint(probe, ros_env, colcon_install):
     """Ctrl-C while render_camera --topic runs: status 0, no Traceback; frames stamped with capture times."""
-    proc = subprocess.Popen([exe(colcon_install, 'fish_tracker', 'render_camera'), '--topic', '--seconds', '0',
+    proc = subprocess.Popen([exe(colcon_install, 'fish_emulation', 'render_camera'), '--topic', '--seconds', '0',
                              '--seed', '3', '--no-occlusions'], env=ros_env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
@@ -241,15 +242,15 @@ def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ro
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    import fish_launch
-    from fish_core.msg_conv import make_odometry
+    from fish_bringup import launch as fish_launch
+    from fish_ros.msg_conv import make_odometry
     images = []
     probe.node.create_subscription(Image, 'image_raw', images.append,
                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     truth_pub = probe.node.create_publisher(Odometry, 'fish/ground_truth', probe.reliable)
     base_ns = 1_700_000_000 * 10 ** 9
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs')) as graph:
-        node = graph.start('fish_tracker', 'camera_emulator')
+        node = graph.start('fish_emulation', 'camera_emulator')
         assert probe.spin(60, lambda: truth_pub.get_subscription_count() > 0 or not node.alive()), node.log_tail()
         sent, deadline = [], time.monotonic() + 60.0
         while not images and node.alive() and time.monotonic() < deadline:   # until image_raw has matched too
@@ -271,7 +272,7 @@ def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ro
     ('camera:99', 'cannot be opened'),
 ])
 def test_bad_sources_end_the_node_cleanly(rendered, ros_env, tmp_path, source, message):
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     (tmp_path / 'corrupt.avi').write_bytes(np.random.default_rng(0).bytes(20000))
     params = params_file(tmp_path, source=source.format(tmp=tmp_path),
                          calibration_file=str(rendered / 'calibration.yaml'))
@@ -287,7 +288,7 @@ def test_bad_sources_end_the_node_cleanly(rendered, ros_env, tmp_path, source, m
 
 
 def test_missing_calibration_ends_the_node_cleanly(rendered, ros_env, tmp_path):
-    import fish_launch
+    from fish_bringup import launch as fish_launch
     params = params_file(tmp_path, source=str(rendered / 'video.avi'), calibration_file=str(tmp_path / 'none.yaml'))
     with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')

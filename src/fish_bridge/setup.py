@@ -21,7 +21,6 @@ setup(
     entry_points={
         'console_scripts': [
             'bridge_node = fish_bridge.bridge_node:main',
-            'robot_emulator = fish_bridge.robot_emulator:main',
         ],
     },
 )

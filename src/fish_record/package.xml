@@ -9,6 +9,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>fish_core</exec_depend>
+  <exec_depend>fish_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

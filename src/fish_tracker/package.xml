@@ -8,8 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>fish_core</exec_depend>
-  <!-- render_camera drives the reference plant for its trajectories -->
-  <exec_depend>fish_fdm_sim</exec_depend>
+  <exec_depend>fish_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -20,7 +19,6 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

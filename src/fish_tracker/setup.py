@@ -22,8 +22,6 @@ setup(
         'console_scripts': [
             'tracker_node = fish_tracker.tracker_node:main',
             'calibrate_camera = fish_tracker.calibrate_camera:main',
-            'render_camera = fish_tracker.render_camera:main',
-            'camera_emulator = fish_tracker.camera_emulator:main',
         ],
     },
 )

@@ -18,8 +18,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from fish_core.msg_conv import MessageError, coil_command_to_on_times, diagnostic_status, ns_to_stamp
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.msg_conv import MessageError, coil_command_to_on_times, diagnostic_status, ns_to_stamp
+from fish_ros.ros_node import ConfigError, declare, run
 
 from . import protocol
 from .link import ACKED, DRY_RUN, FAILED, CommandError, LinkCore, LinkRefused, check_on_times
@@ -230,7 +230,7 @@ class BridgeNode(Node):
         self.diag_pub.publish(arr)
 
     def close(self):
-        # the context is still up (fish_core.ros_node.run): the shutdown stop is reported on fish/coil_sent
+        # the context is still up (fish_ros.ros_node.run): the shutdown stop is reported on fish/coil_sent
         out = self.link.close(stop=True, timeout=self.stop_budget_s)
         self.closing = True
         if out is None or out.result == FAILED:

@@ -9,9 +9,9 @@ import threading
 
 import pytest
 
-from fish_bridge.emulator import Faults, RobotEmulator
 from fish_bridge.link import ACKED, DRY_RUN, FAILED, LinkCore, LinkRefused
 from fish_bridge.serial_link import SerialLink
+from fish_emulation.emulator import Faults, RobotEmulator
 
 
 class Recorder:

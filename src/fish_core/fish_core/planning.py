@@ -1,6 +1,6 @@
 """The planning rule every controller node follows (docs/interfaces.md, "The control step").
 
-No ROS here; fish_core.controller_node applies it to the messages.
+No ROS here; fish_ros.controller_node applies it to the messages.
 
 When to plan. A controller plans from the first odometry whose stamp is at or after the end of
 its previous command: send time + settle + b + d (settle: the radio and firmware delay before the

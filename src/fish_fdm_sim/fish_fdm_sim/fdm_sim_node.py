@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from fish_core import assets, fdm
-from fish_core.msg_conv import (
+from fish_ros.msg_conv import (
     BODY_FRAME,
     TANK_FRAME,
     MessageError,
@@ -33,7 +33,7 @@ from fish_core.msg_conv import (
     ns_to_stamp,
     quaternion_to_yaw,
 )
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.ros_node import ConfigError, declare, run
 
 from .simulator import FdmRobot, PlantRobot, validate_start
 

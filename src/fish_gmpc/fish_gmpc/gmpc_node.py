@@ -1,6 +1,6 @@
 """gmpc_node: G-MPC on fish/odom and fish/path, publishing fish/coil_cmd, fish/reference, fish/plan.
 
-The controller shell (fish_core.controller_node) applies the planning rule and runs each solve on
+The controller shell (fish_ros.controller_node) applies the planning rule and runs each solve on
 a worker thread. Parameters are SI (m, s, rad); the conversion into the paper's mm and ms for the
 solver happens once, in solver_from_parameters().
 """
@@ -10,10 +10,10 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 
 from fish_core import assets, fdm
-from fish_core.controller_node import RELIABLE, ControllerNode
-from fish_core.msg_conv import TANK_FRAME, make_path
-from fish_core.ros_node import ConfigError, declare, run
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
+from fish_ros.controller_node import RELIABLE, ControllerNode
+from fish_ros.msg_conv import TANK_FRAME, make_path
+from fish_ros.ros_node import ConfigError, declare, run
 
 from .gmpc import GmpcConfig, GmpcSolver
 from .gmpc_fast import warm_up

@@ -8,9 +8,9 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from fish_core.msg_conv import TANK_FRAME, make_path
 from fish_core.path import PathError, bezier_path, load_waypoints_csv, polyline_path
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.msg_conv import TANK_FRAME, make_path
+from fish_ros.ros_node import ConfigError, declare, run
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -1,14 +1,14 @@
 """ilc_node: the imitation-learning controller on fish/odom and fish/path.
 
-Same topics and planning rule as gmpc_node (fish_core.controller_node): at each step GetRef picks
+Same topics and planning rule as gmpc_node (fish_ros.controller_node): at each step GetRef picks
 p_ref,k+1 with the look-ahead and heading weight the ILC was trained with, and one forward pass
 gives the on-times. Publishes fish/coil_cmd, fish/reference and /diagnostics.
 """
 
-from fish_core.controller_node import ControllerNode
-from fish_core.ros_node import ConfigError, declare, run
 from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
 from fish_gmpc.gmpc_fast import BlockGetRef, warm_up
+from fish_ros.controller_node import ControllerNode
+from fish_ros.ros_node import ConfigError, declare, run
 
 from . import assets
 from .policy import ModelError, load

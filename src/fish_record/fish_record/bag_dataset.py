@@ -37,9 +37,9 @@ import numpy as np
 
 from fish_core import dataset
 from fish_core.frames import relative_state, world_to_robot, wrap_angle
-from fish_core.msg_conv import MessageError, coil_command_to_on_times, odometry_to_state
 from fish_core.tank import near_wall
 from fish_core.units import s_to_ms, state_si_to_paper
+from fish_ros.msg_conv import MessageError, coil_command_to_on_times, odometry_to_state
 
 from .bag import BagError, BagReader
 

@@ -18,10 +18,10 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 
-from fish_core.controller_node import RELIABLE, ControllerNode
-from fish_core.msg_conv import TANK_FRAME, ns_to_stamp, yaw_to_quaternion
-from fish_core.ros_node import ConfigError, declare, run
 from fish_core.tank import near_wall, random_pose_away_from_walls
+from fish_ros.controller_node import RELIABLE, ControllerNode
+from fish_ros.msg_conv import TANK_FRAME, ns_to_stamp, yaw_to_quaternion
+from fish_ros.ros_node import ConfigError, declare, run
 
 
 class ExcitationNode(ControllerNode):

@@ -19,8 +19,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from fish_core.msg_conv import ns_to_stamp
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.msg_conv import ns_to_stamp
+from fish_ros.ros_node import ConfigError, declare, run
 
 from .bag import BagError, BagReader
 from .topics import declare_topics, matching_qos, message_class

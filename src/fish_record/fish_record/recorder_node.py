@@ -18,7 +18,7 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.ros_node import ConfigError, declare, run
 
 from .bag import STORAGES, BagError, BagWriter
 from .topics import declare_topics, matching_qos, message_class, offered_qos

@@ -17,9 +17,9 @@ import sys
 import numpy as np
 
 from fish_core.metrics import tracking_summary
-from fish_core.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 from fish_core.path import reached_end
 from fish_core.plot import plot_run
+from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
 from .bag import BagError, BagReader
 from .bag_dataset import bracket, read_bag

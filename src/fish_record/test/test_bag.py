@@ -2,14 +2,11 @@
 
 import glob
 import os
-import sys
 
 import pytest
+from rosbags.interfaces import QosDurability, QosReliability
 
 from fish_record.bag import BagError, BagReader, BagWriter
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from rosbags.interfaces import QosDurability, QosReliability
 from synthetic_bags import LATCHED, RELIABLE, command_cdr, odom_cdr  # noqa: E402
 
 

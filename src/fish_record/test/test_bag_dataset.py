@@ -4,11 +4,11 @@ import math
 
 import numpy as np
 import pytest
-from synthetic_bags import RELIABLE, command_cdr, odom_cdr, sent_cdr
 
 from fish_core.frames import body_twist_to_world_state
 from fish_record.bag import BagWriter
 from fish_record.bag_dataset import Command, CutSettings, cut, extract, main
+from synthetic_bags import RELIABLE, command_cdr, odom_cdr, sent_cdr
 
 V = 0.02            # m/s along the heading
 YAW = math.pi / 2   # heading +y: the robot's forward (its x) is the tank's y

@@ -63,7 +63,7 @@ def array_to_image(pixels, stamp_ns=0, frame_id='camera', encoding=None):
     """(H, W, 3) BGR or (H, W) grey uint8 array -> sensor_msgs/Image (bgr8 or mono8)."""
     from sensor_msgs.msg import Image
 
-    from fish_core.msg_conv import ns_to_stamp
+    from fish_ros.msg_conv import ns_to_stamp
 
     a = np.ascontiguousarray(pixels)
     if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] != 3):

@@ -26,8 +26,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from fish_core.msg_conv import BODY_FRAME, TANK_FRAME, diagnostic_status, make_odometry, ns_to_stamp, stamp_to_ns
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, diagnostic_status, make_odometry, ns_to_stamp, stamp_to_ns
+from fish_ros.ros_node import ConfigError, declare, run
 
 from . import calibration as calib
 from .detector import DetectorConfig

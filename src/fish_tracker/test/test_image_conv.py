@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import Image
 
-from fish_core.msg_conv import stamp_to_ns
+from fish_ros.msg_conv import stamp_to_ns
 from fish_tracker.image_conv import ImageError, array_to_image, image_to_array
 
 RNG = np.random.default_rng(0)

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from fish_emulation.synthetic import EffectsConfig, Event, SyntheticCamera
 from fish_tracker import calibration
 from fish_tracker.detector import DetectorConfig, MarkerDetector, marker_pose_in_tank
-from fish_tracker.synthetic import EffectsConfig, Event, SyntheticCamera
 from fish_tracker.tracking import angle_error
 
 

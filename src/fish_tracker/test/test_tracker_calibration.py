@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import yaml
 
+from fish_emulation.synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 from fish_tracker import calibration as calib
 from fish_tracker.camera_model import CameraParamsError, load_intrinsics
-from fish_tracker.synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 
 PLANE = 0.105
 GRID = np.stack(np.meshgrid(np.linspace(0.02, 0.58, 9), np.linspace(0.02, 0.58, 9)), -1).reshape(-1, 2)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from fish_emulation.synthetic import EffectsConfig, Event, SyntheticCamera, plant_trajectory
 from fish_tracker import calibration
-from fish_tracker.synthetic import EffectsConfig, Event, SyntheticCamera, plant_trajectory
 from fish_tracker.tracking import LOST, TRACKING, Tracker, TrackerConfig, angle_error
 
 FPS = 30.0

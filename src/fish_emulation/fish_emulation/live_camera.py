@@ -1,6 +1,6 @@
 """The ROS shell of `render_camera --topic`: the synthetic camera along a plant trajectory, live.
 
-A thread renders and publishes; fish_core.ros_node.run() spins the node and stops it on SIGINT or
+A thread renders and publishes; fish_ros.ros_node.run() spins the node and stops it on SIGINT or
 SIGTERM (exit status 0), or when the run's --seconds are over. Paced on the node's clock (the wall
 clock): frame k is captured at origin + k / (fps x rate), and each time the thread is free it
 renders the newest frame whose capture time has come (render_camera.frame_due), so its stamps never
@@ -21,10 +21,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from fish_core.msg_conv import diagnostic_status, make_odometry, ns_to_stamp
+from fish_ros.msg_conv import diagnostic_status, make_odometry, ns_to_stamp
+from fish_tracker.image_conv import array_to_image
+from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
-from .image_conv import array_to_image
-from .image_qos import PUBLISHER_DEPTH, image_qos
 from .render_camera import frame_due
 from .synthetic import plant_samples, truth_row
 

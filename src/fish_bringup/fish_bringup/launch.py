@@ -21,9 +21,8 @@ import subprocess
 import sys
 import time
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_INSTALL = os.path.join(HERE, 'install')
-FASTDDS_LOCALHOST = os.path.join(HERE, 'fastdds_localhost.xml')
+from .paths import DEFAULT_INSTALL, FASTDDS_LOCALHOST
+
 PACKAGES = ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_tracker', 'fish_bridge', 'fish_record')
 
 
@@ -156,12 +155,8 @@ def ros_env(install_dir=None, domain_id=None, base=None):
 
 
 def use_env_here(env):
-    """Make this process import the same packages as the nodes (the install's site-packages)."""
-    for p in reversed(env.get('PYTHONPATH', '').split(os.pathsep)):
-        if p and p not in sys.path:
-            sys.path.insert(0, p)
-    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH',
-              'PYTHONPATH'):
+    """Give this process's own rclpy (the episode monitor) the graph's domain and DDS settings."""
+    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'AMENT_PREFIX_PATH'):
         if k in env:
             os.environ[k] = env[k]
 

@@ -22,6 +22,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from fish_core.path import reached_end
+from fish_core.planning import AHEAD, EARLY, STALE, StepGate, predict_state
+from fish_core.units import pose_si_to_paper
+
 from .msg_conv import (
     MessageError,
     diagnostic_status,
@@ -30,10 +34,7 @@ from .msg_conv import (
     odometry_to_state,
     path_to_points,
 )
-from .path import reached_end
-from .planning import AHEAD, EARLY, STALE, StepGate, predict_state
 from .ros_node import declare
-from .units import pose_si_to_paper
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -10,8 +10,8 @@ import pytest
 import serial
 
 from fish_bridge import protocol
-from fish_bridge.emulator import Faults, Firmware, PlantDriver, RobotEmulator
 from fish_bridge.protocol import Ack, AckStatus, Command, Receiver, Stop
+from fish_emulation.emulator import Faults, Firmware, PlantDriver, RobotEmulator
 from fish_fdm_sim.plant import Plant, PlantParams
 
 

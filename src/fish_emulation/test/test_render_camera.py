@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from fish_tracker.render_camera import frame_due, parse_args
+from fish_emulation.render_camera import frame_due, parse_args
 
 FPS = 30.0
 

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from fish_tracker.synthetic import (
+from fish_emulation.synthetic import (
     EffectsConfig,
     Event,
     SceneConfig,

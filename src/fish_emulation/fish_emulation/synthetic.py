@@ -34,8 +34,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from .camera_model import Camera, Intrinsics, look_at_rotation
-from .markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY, marker_bits, robot_marker_corners_body
+from fish_tracker.camera_model import Camera, Intrinsics, look_at_rotation
+from fish_tracker.markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY, marker_bits, robot_marker_corners_body
 
 WATER_TINT = np.array([0.93, 0.90, 0.78])     # BGR transmission seen through ~0.1 m of water (red absorbed)
 

@@ -25,11 +25,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from fish_core.msg_conv import BODY_FRAME, TANK_FRAME, diagnostic_status, make_odometry, ns_to_stamp
-from fish_core.ros_node import ConfigError, declare, run
+from fish_bridge import protocol
 from fish_fdm_sim.plant import Plant, PlantParams
+from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, diagnostic_status, make_odometry, ns_to_stamp
+from fish_ros.ros_node import ConfigError, declare, run
 
-from . import protocol
 from .emulator import Faults, Firmware, PlantDriver, RobotEmulator
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

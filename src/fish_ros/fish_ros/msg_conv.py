@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .frames import body_twist_to_world_state
+from fish_core.frames import body_twist_to_world_state
 
 TANK_FRAME = 'tank'
 BODY_FRAME = 'fish'

@@ -14,9 +14,10 @@ import cv2
 import numpy as np
 import yaml
 
-from . import calibration as calib
-from .camera_model import Intrinsics
-from .markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY
+from fish_tracker import calibration as calib
+from fish_tracker.camera_model import Intrinsics
+from fish_tracker.markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY
+
 from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 
 PLANE_HEIGHT_M = 0.106   # the marker plane as measured with a ruler: 1 mm off the true 0.105 m

@@ -21,7 +21,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.metrics import tracking_summary
-from fish_core.msg_conv import (
+from fish_core.path import reached_end
+from fish_core.plot import plot_run
+from fish_ros.msg_conv import (
     MessageError,
     coil_command_to_on_times,
     odometry_to_state,
@@ -29,8 +31,6 @@ from fish_core.msg_conv import (
     quaternion_to_yaw,
     stamp_to_ns,
 )
-from fish_core.path import reached_end
-from fish_core.plot import plot_run
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -12,7 +12,7 @@ calibrate_camera) and scene.yaml (every setting of the rendering).
 
 With --topic it publishes sensor_msgs/Image (bgr8, frame_id camera, reliable) on image_raw and
 the true pose on fish/ground_truth (nav_msgs/Odometry), paced on the wall clock at --rate times
-real time (fish_tracker.live_camera): it renders the frame of the newest capture time that has
+real time (fish_emulation.live_camera): it renders the frame of the newest capture time that has
 come, skipping (and counting, with a warning) capture times it had no time for, so a frame's stamp
 is the time it shows (the node clock at the start + t) and never falls behind the clock.
 --wait-subscribers holds the first frame until the tracker (and --wait-truth-subscribers a
@@ -141,7 +141,7 @@ def frame_due(elapsed_s, fps, last_index):
 
 def publish_live(args):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from fish_core.ros_node import run
+    from fish_ros.ros_node import run
 
     from .live_camera import LiveCameraNode
 

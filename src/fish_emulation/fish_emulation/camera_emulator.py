@@ -1,6 +1,6 @@
 """camera_emulator: the synthetic overhead camera looking at an emulated robot, live on image_raw.
 
-Renders one frame (fish_tracker.synthetic.SyntheticCamera: perspective, lens distortion, motion
+Renders one frame (fish_emulation.synthetic.SyntheticCamera: perspective, lens distortion, motion
 blur, noise, lighting) for every true state the emulated robot publishes on fish/ground_truth
 (robot_emulator with truth_rate: 30, i.e. a 30 Hz camera), stamped with that state's time, the
 capture time. tracker_node then measures the robot from the images exactly as in the lab.
@@ -24,11 +24,11 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from fish_core.frames import world_state_to_body_twist
-from fish_core.msg_conv import diagnostic_status, odometry_to_state
-from fish_core.ros_node import ConfigError, declare, run
+from fish_ros.msg_conv import diagnostic_status, odometry_to_state
+from fish_ros.ros_node import ConfigError, declare, run
+from fish_tracker.image_conv import array_to_image, single_threaded_opencv
+from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
-from .image_conv import array_to_image, single_threaded_opencv
-from .image_qos import PUBLISHER_DEPTH, image_qos
 from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

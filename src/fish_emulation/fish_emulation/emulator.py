@@ -30,8 +30,8 @@ import traceback
 import tty
 from dataclasses import dataclass
 
-from . import protocol
-from .protocol import Ack, AckStatus, Command, Stop
+from fish_bridge import protocol
+from fish_bridge.protocol import Ack, AckStatus, Command, Stop
 
 FIRMWARE_MAX_ON_TIME_MS = 1500
 

@@ -1,0 +1,443 @@
+#!/usr/bin/env python3
+"""Regenerate docs/results.md: the paper's G-MPC and ILC results reproduced with this project.
+
+    python ros2_ws/results.py [--sections gmpc,ilc] [--jobs 2] [--out out/results] [--doc docs/results.md]
+
+- gmpc: every case is one run_sim.py episode (separate node processes, its own ROS domain), G-MPC as
+  in Algorithm 1 (cold start, N = 1000), on the learned-FDM simulation and on the reference plant,
+  from the paper's three starts, with Table 2's look-ahead L = 50 mm and with L = 20 mm (~25 min).
+- ilc: the paper's ILC case through the ROS graph (ilc_node, BC and DAgger), and G-MPC, BC and
+  DAgger in closed loop without ROS from the 27 grid starts and 20 starts off the grid (~2 min).
+- real: the lab graph (run_real.py) against the emulated robot and camera, G-MPC (fast, L = 20 mm)
+  and the ILC from the paper's three starts, next to the same controllers on the plant simulation
+  (run_sim.py --model plant); real time, one episode at a time (~6 min).
+- live: the latency and soak figures of the lab graph, from bench/latency.py and bench/lab_soak.py's last
+  JSON in bench/results/ (the benches are not rerun here; run them first, bench/README.md).
+A section not asked for keeps its last results (out/results/results.json).
+"""
+
+import argparse
+import concurrent.futures
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from fish_ilc.assets import shipped as ilc_file
+
+from . import launch as fish_launch
+
+RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
+RUN_REAL = 'fish_bringup.real'
+
+PAPER_GMPC_MM = {'above': 13.16, 'on': 0.62, 'below': 11.13}
+STARTS = ('above', 'on', 'below')
+MODELS = ('fdm', 'plant')
+LOOKAHEADS = {'L50': 0.05, 'L20': 0.02}
+PAPER_ILC_MM = 4.60
+PAPER_ILC_START = (0.10, 0.40, 0.0)   # fish_ilc.demonstrations.PAPER_CASE (docs/method.md)
+
+
+def graph_cases(sections):
+    """(name, section, run_sim.py arguments) of every ROS-graph episode of the chosen sections."""
+    if 'gmpc' in sections:
+        for look, lookahead in LOOKAHEADS.items():
+            for model in MODELS:
+                for start in STARTS:
+                    yield (f'gmpc_{look}_{model}_{start}', 'gmpc',
+                           ['--controller', 'gmpc', '--model', model, '--start', start,
+                            '--set', 'gmpc_node.mode=faithful', '--set', f'gmpc_node.lookahead={lookahead}'])
+    if 'ilc' in sections:
+        for method, model_file in (('bc', 'ilc_bc.pt'), ('dagger', 'ilc_dagger.pt')):
+            for model in MODELS:
+                yield (f'ilc_{method}_{model}_paper', 'ilc',
+                       ['--controller', 'ilc', '--model', model, '--start', ','.join(map(str, PAPER_ILC_START)),
+                        '--set', f'ilc_node.model_file={ilc_file(model_file)}'])
+
+
+def real_cases(calibration):
+    """(name, script, arguments): the emulated lab graph and the plant simulation, same controllers."""
+    controllers = {'gmpc': ['--controller', 'gmpc', '--set', 'gmpc_node.lookahead=0.02'],
+                   'ilc': ['--controller', 'ilc']}
+    for ctrl, arguments in controllers.items():
+        for start in STARTS:
+            sim_extra = ['--set', 'gmpc_node.mode=fast'] if ctrl == 'gmpc' else []
+            yield f'real_{ctrl}_plantsim_{start}', RUN_SIM, [*arguments, *sim_extra, '--model', 'plant',
+                                                              '--start', start]
+            yield f'real_{ctrl}_emulated_{start}', RUN_REAL, [*arguments, '--emulate', '--start', start,
+                                                               '--calibration', calibration]
+
+
+def run_case(name, arguments, out_root, domain_id, extra, script=None):
+    out = os.path.join(out_root, name)
+    cmd = [sys.executable, '-m', script or RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet',
+           *extra]
+    t0 = time.monotonic()
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    summary_file = os.path.join(out, 'summary.json')
+    if not os.path.exists(summary_file):
+        raise RuntimeError(f'{name} wrote no summary (exit {r.returncode}):\n{r.stderr[-3000:]}')
+    with open(summary_file) as f:
+        summary = json.load(f)
+    summary['case_wall_s'] = time.monotonic() - t0
+    return name, summary
+
+
+def fmt(v, digits=2):
+    return '-' if v is None or v != v else f'{v:.{digits}f}'
+
+
+def median(values):
+    v = sorted(values)
+    return v[len(v) // 2] if v else float('nan')
+
+
+def gmpc_section(results, fig_rel):
+    lines = ['## G-MPC (Sec. 4.2, Fig. 6)', '',
+             'RMSE is the cross-track distance of the robot after each control step to the target path '
+             '(docs/method.md). G-MPC as in Algorithm 1: cold start at (550, 550) ms, N = 1000 AdamW '
+             'iterations, H = 10, W = diag(5, 5, 1), on-times 200-900 ms. "reached" means the robot came '
+             'within 25 mm of the path end inside the 150-step budget.', '']
+    for look, label in (('L50', 'Table 2 look-ahead, L = 50 mm'), ('L20', 'look-ahead L = 20 mm')):
+        lines += [f'### {label}', '',
+                  '| start | paper RMSE (mm) | FDM sim RMSE (mm) | FDM sim max (mm) | FDM sim steps / reached '
+                  '| plant RMSE (mm) | plant max (mm) | plant steps / reached | median solve (ms) |',
+                  '|---|---|---|---|---|---|---|---|---|']
+        for start in STARTS:
+            f = results.get(f'gmpc_{look}_fdm_{start}', {})
+            p = results.get(f'gmpc_{look}_plant_{start}', {})
+            lines.append(f"| {start} | {PAPER_GMPC_MM[start]} | {fmt(f.get('rmse_mm'))} | {fmt(f.get('max_error_mm'))} "
+                         f"| {f.get('steps', '-')} / {'yes' if f.get('reached_end') else 'no'} "
+                         f"| {fmt(p.get('rmse_mm'))} | {fmt(p.get('max_error_mm'))} "
+                         f"| {p.get('steps', '-')} / {'yes' if p.get('reached_end') else 'no'} "
+                         f"| {fmt(median(f.get('solve_ms', []) + p.get('solve_ms', [])), 0)} |")
+        lines.append('')
+        for model in MODELS:
+            imgs = ' '.join(f'![{look} {model} {s}]({fig_rel}/gmpc_{look}_{model}_{s}.png)' for s in STARTS)
+            lines += [f'{model} ({", ".join(STARTS)}):', '', imgs, '']
+    lines += ['### Reading the table', '',
+              'This robot moves at most about 26 mm in one step (900/900 ms), so a point L = 50 mm ahead is '
+              'never reached within a step. Each term of the cost then rewards travel along the path, and on '
+              'this robot a turn costs travel (the shorter stroke of an asymmetric action pushes less and the '
+              'step is shorter), so with L = 50 mm the optimiser trades cross-track error in the turn for '
+              'distance and the robot cuts inside the curve. With L = 20 mm, within a step\'s reach, speed '
+              'stops paying and the cross-track error goes. The paper does not give its robot\'s per-step '
+              'travel; its 0.62 mm on-path result suggests its robot reached L within a step.', '']
+    return lines
+
+
+def ilc_in_process(fig_dir):
+    """G-MPC, BC and DAgger from the paper's case, the grid and off-grid starts; plots and a CSV."""
+    from fish_core.plot import plot_compare, plot_rmse_scatter
+    from fish_ilc import assets
+    from fish_ilc.demonstrations import load as load_demos
+    from fish_ilc.evaluate import run_all, start_sets
+    from fish_ilc.policy import load as load_ilc
+
+    runs, settings, path_m = run_all()
+    out = {'expert': {'mode': settings.mode, 'lookahead_m': settings.lookahead_m}, 'summary': {}}
+    starts = start_sets()
+    rows = ['model,controller,set,x_m,y_m,yaw_rad,rmse_mm,max_error_mm,steps,reached_end']
+    for model, by_ctrl in runs.items():
+        for ctrl, by_set in by_ctrl.items():
+            for set_name, items in by_set.items():
+                out['summary'].setdefault(model, {}).setdefault(ctrl, {})[set_name] = [s for s, _ in items]
+                for start, (summ, _) in zip(starts[set_name], items):
+                    rows.append(f'{model},{ctrl},{set_name},{start[0]:.4f},{start[1]:.4f},{start[2]:.4f},'
+                                f'{summ["rmse_mm"]:.3f},{summ["max_error_mm"]:.3f},{summ["steps"]},'
+                                f'{summ["reached_end"]}')
+        plot_compare(os.path.join(fig_dir, f'ilc_paper_case_{model}.png'), path_m,
+                     {c.upper() if c != 'gmpc' else 'G-MPC': by_ctrl[c]['paper'][0][1] for c in by_ctrl},
+                     f'paper ILC case {PAPER_ILC_START} on {model}')
+        ref = [s['rmse_mm'] for s, _ in by_ctrl['gmpc']['grid'] + by_ctrl['gmpc']['off_grid']]
+        others = {f'{c.upper()}': [s['rmse_mm'] for s, _ in by_ctrl[c]['grid'] + by_ctrl[c]['off_grid']]
+                  for c in ('bc', 'dagger')}
+        plot_rmse_scatter(os.path.join(fig_dir, f'ilc_vs_gmpc_{model}.png'), ref, others, 'G-MPC',
+                          f'47 starts (27 grid + 20 off-grid), {model}')
+    with open(os.path.join(fig_dir, 'ilc_per_start.csv'), 'w') as f:
+        f.write('\n'.join(rows) + '\n')
+    demos, _, _ = load_demos(assets.shipped(assets.DEMONSTRATIONS))
+    _, dagger = load_ilc(assets.shipped(assets.ILC_DAGGER))
+    out['demonstrations'] = int(len(demos['state']))
+    out['dagger'] = {'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations'),
+                     'chosen_round': dagger.meta.get('chosen_round'),
+                     'grid_worst_ratio': [r.get('grid_worst_ratio') for r in dagger.meta.get('rounds', [])]}
+    return out
+
+
+def ilc_section(graph, ilc, fig_rel):
+    s = ilc['summary']
+
+    def agg(model, ctrl, set_name):
+        v = np.array([x['rmse_mm'] for x in s[model][ctrl][set_name]])
+        reached = sum(x['reached_end'] for x in s[model][ctrl][set_name])
+        return v, reached
+
+    lines = ['## ILC (Sec. 4.3)', '',
+             f"Demonstrations: G-MPC ({ilc['expert']['mode']} mode, L = {ilc['expert']['lookahead_m'] * 1000:.0f} mm) "
+             f"in closed loop on the FDM sim from the paper's 27 grid starts: {ilc['demonstrations']} "
+             f"(s_k, p_ref,k+1, a*_k) tuples. BC: Table 3 (2 layers, 8 units, AdamW lr 0.1, batch 32, 1000 "
+             f"epochs). DAgger: {ilc['dagger']['rounds']} rounds, each rolling the current ILC out from the grid "
+             f"and 27 seeded random starts and labelling every visited state with G-MPC, retraining on all of "
+             f"it; the policy kept is the round whose worst RMSE ratio to G-MPC over the grid is lowest (round "
+             f"{ilc['dagger']['chosen_round']}, trained on {ilc['dagger']['demonstrations']} tuples; worst ratios by "
+             f"round: {', '.join(fmt(v) for v in ilc['dagger']['grid_worst_ratio'])}). The look-ahead is 20 mm "
+             'because the ILC imitates G-MPC: with Table 2\'s 50 mm G-MPC itself is ~10 mm off on the path '
+             '(G-MPC section).', '',
+             '### The paper\'s case', '',
+             'The paper gives its ILC example (Fig. 7, 4.60 mm) without the start; we take the on-path start '
+             f'{PAPER_ILC_START} (the only one of the paper\'s starts where a 4.6 mm RMSE is possible: the '
+             'others begin 50 mm off the path). "graph" is ilc_node in the ROS graph (run_sim.py), "loop" the '
+             'same controller without ROS; on the deterministic FDM sim they agree.', '',
+             '| controller | FDM sim RMSE, graph (mm) | FDM sim, loop (mm) | plant, graph (mm) | plant, loop (mm) '
+             '| paper (mm) |', '|---|---|---|---|---|---|']
+    for ctrl, label in (('gmpc', 'G-MPC (demonstrator)'), ('bc', 'ILC, BC'), ('dagger', 'ILC, DAgger')):
+        g_f = graph.get(f'ilc_{ctrl}_fdm_paper', {}).get('rmse_mm')
+        g_p = graph.get(f'ilc_{ctrl}_plant_paper', {}).get('rmse_mm')
+        paper = PAPER_ILC_MM if ctrl != 'gmpc' else '-'
+        lines.append(f"| {label} | {fmt(g_f)} | {fmt(agg('fdm', ctrl, 'paper')[0][0])} | {fmt(g_p)} "
+                     f"| {fmt(agg('plant', ctrl, 'paper')[0][0])} | {paper} |")
+    lines += ['', f'![paper case, FDM sim]({fig_rel}/ilc_paper_case_fdm.png) '
+              f'![paper case, plant]({fig_rel}/ilc_paper_case_plant.png)', '',
+              '### 27 grid starts and 20 starts off the grid', '',
+              'Off the grid: 20 seeded starts (seed 1000) in x 40-200 mm, y 320-480 mm, yaw ±20° (the grid spans '
+              'x 50-150, y 350-450, yaw ±10°); DAgger\'s own rollouts used other seeds. RMSE in mm.', '',
+              '| model | starts | controller | min | median | max | reached end | worst ratio to G-MPC |',
+              '|---|---|---|---|---|---|---|---|']
+    for model in MODELS:
+        for set_name, label in (('grid', 'grid (27)'), ('off_grid', 'off grid (20)')):
+            ref, _ = agg(model, 'gmpc', set_name)
+            for ctrl, clabel in (('gmpc', 'G-MPC'), ('bc', 'BC'), ('dagger', 'DAgger')):
+                v, reached = agg(model, ctrl, set_name)
+                ratio = '-' if ctrl == 'gmpc' else f'{np.max(v / ref):.2f}'
+                lines.append(f'| {model} | {label} | {clabel} | {fmt(v.min())} | {fmt(np.median(v))} '
+                             f'| {fmt(v.max())} | {reached}/{len(v)} | {ratio} |')
+    lines += ['', 'DAgger against BC, start by start:', '']
+    for model in MODELS:
+        for set_name in ('grid', 'off_grid'):
+            bc, _ = agg(model, 'bc', set_name)
+            dg, _ = agg(model, 'dagger', set_name)
+            worse = dg > bc
+            lines.append(f'- {model}, {set_name.replace("_", " ")}: DAgger lower on {int(np.sum(dg < bc))}/{len(bc)} '
+                         f'starts, higher on {int(np.sum(worse))} (by at most {fmt(np.max(dg - bc))} mm); mean '
+                         f'{fmt(dg.mean())} against {fmt(bc.mean())} mm.')
+    fdm_bc, _ = agg('fdm', 'bc', 'grid')
+    fdm_dg, _ = agg('fdm', 'dagger', 'grid')
+    ref, _ = agg('fdm', 'gmpc', 'grid')
+    off_bc, _ = agg('fdm', 'bc', 'off_grid')
+    off_dg, _ = agg('fdm', 'dagger', 'off_grid')
+    off_ref, _ = agg('fdm', 'gmpc', 'off_grid')
+    paper_ok = all(agg('fdm', c, 'paper')[0][0] <= PAPER_ILC_MM for c in ('bc', 'dagger'))
+    lines += ['', 'Against the targets (FDM sim):', '',
+              f"- ≤ {PAPER_ILC_MM} mm on the paper's case: {'met' if paper_ok else 'missed'} by BC and DAgger.",
+              f'- within 1.5× of G-MPC and reaching the end on every grid start: DAgger '
+              f'{"met" if np.max(fdm_dg / ref) <= 1.5 else "missed"} (worst {np.max(fdm_dg / ref):.2f}×), BC '
+              f'{"met" if np.max(fdm_bc / ref) <= 1.5 else "missed"} (worst {np.max(fdm_bc / ref):.2f}×, on the '
+              'on-path starts, where G-MPC is under 1.5 mm).',
+              f'- DAgger no worse than BC on any grid start: {"met" if np.all(fdm_dg <= fdm_bc) else "missed"} '
+              f'(higher on {int(np.sum(fdm_dg > fdm_bc))} of 27, by at most {fmt(np.max(fdm_dg - fdm_bc))} mm; the '
+              'starts 50 mm above or below the path, where the approach dominates the RMSE). The demonstrator '
+              f'itself, G-MPC, is higher than BC on {int(np.sum(ref > fdm_bc))} of 27 grid starts (by at most '
+              f'{fmt(np.max(ref - fdm_bc))} mm): a perfect imitation of G-MPC would miss this target too.',
+              f'- DAgger better off the grid (G-MPC\'s own mean there is {fmt(off_ref.mean())} mm, about the best an '
+              f'imitator can do): mean {fmt(off_dg.mean())} against {fmt(off_bc.mean())} mm, median '
+              f'{fmt(np.median(off_dg))} against {fmt(np.median(off_bc))} mm, lower on {int(np.sum(off_dg < off_bc))} '
+              'of 20 starts: not clearly better.']
+    lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
+              f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '',
+              f'Every start: [{fig_rel}/ilc_per_start.csv]({fig_rel}/ilc_per_start.csv).', '']
+    return lines
+
+
+def real_section(graph, fig_rel):
+    lines = ['## The lab graph against the emulated robot', '',
+             'tracker_node → controller → bridge_node as in the lab, against robot_emulator (the robot\'s '
+             'firmware on a pty, swimming the reference plant in real time) and camera_emulator (the synthetic '
+             'overhead camera rendering the plant at 30 Hz; lens and tank calibrated as in a lab, from rendered '
+             'checkerboards and the corner markers). G-MPC in fast mode with L = 20 mm; the shipped DAgger ILC. '
+             '"plant sim" is the same controller on run_sim.py\'s plant simulation (lockstep, the plant\'s own '
+             'measurement noise instead of the camera). Target: the emulated graph reaches the end from every '
+             'start with an RMSE within 2× of the plant sim.', '',
+             '| controller | start | plant sim RMSE (mm) | emulated RMSE (mm) | ratio | emulated steps / reached '
+             '| emulated wall (s) |', '|---|---|---|---|---|---|---|']
+    for ctrl in ('gmpc', 'ilc'):
+        for start in STARTS:
+            sim = graph.get(f'real_{ctrl}_plantsim_{start}', {})
+            emu = graph.get(f'real_{ctrl}_emulated_{start}', {})
+            ratio = (emu.get('rmse_mm', float('nan')) / sim['rmse_mm']) if sim.get('rmse_mm') else float('nan')
+            lines.append(f"| {'G-MPC' if ctrl == 'gmpc' else 'ILC'} | {start} | {fmt(sim.get('rmse_mm'))} "
+                         f"| {fmt(emu.get('rmse_mm'))} | {fmt(ratio)} | {emu.get('steps', '-')} / "
+                         f"{'yes' if emu.get('reached_end') else 'no'} | {fmt(emu.get('wall_s'), 0)} |")
+    lines.append('')
+    for ctrl in ('gmpc', 'ilc'):
+        imgs = ' '.join(f'![{ctrl} emulated {s}]({fig_rel}/real_{ctrl}_emulated_{s}.png)' for s in STARTS)
+        lines += [f'{"G-MPC" if ctrl == "gmpc" else "ILC"}, emulated lab graph ({", ".join(STARTS)}):', '', imgs, '']
+    stops = [max(graph[k]['stop_seconds'].values()) for k in graph
+             if k.startswith('real_') and 'stop_seconds' in graph[k]]
+    if stops:
+        lines += [f'Every node of every emulated run stopped on SIGINT in at most {max(stops):.2f} s.', '']
+    return lines
+
+
+def live_section(bench_dir):
+    """The lab graph live: bench/latency.py and bench/lab_soak.py's last JSON (not rerun here)."""
+    def load(name):
+        path = os.path.join(bench_dir, f'{name}.json')
+        if not os.path.exists(path):
+            return None
+        with open(path) as f:
+            return json.load(f)
+
+    latency, quiet, loaded = load('latency'), load('lab_soak'), load('lab_soak_loaded')
+    if not (latency or quiet or loaded):
+        return []
+    lines = ['## Live: latency and soak of the lab graph', '',
+             'The emulated lab graph in real time, from the README\'s lab command (`run_real.py --emulate`, its '
+             'own camera calibration included). Figures from the last runs of `bench/latency.py --json '
+             'bench/results/latency.json` and `bench/lab_soak.py --json bench/results/lab_soak.json [--runs 5 '
+             '--load --json bench/results/lab_soak_loaded.json]`; "loaded" is one busy-loop process per core.', '']
+    if latency:
+        lines += ['| condition | controller | stamp → wire median (ms) | p99 (ms) | steps |', '|---|---|---|---|---|']
+        for cond, r in latency.items():
+            for ctrl, c in r.get('controllers', {'gmpc': r}).items():
+                w = c['stamp_to_wire_ms']
+                lines.append(f"| {cond} | {'G-MPC' if ctrl == 'gmpc' else 'ILC'} | {fmt(w['median'], 1)} "
+                             f"| {fmt(w['p99'], 1)} | {w['n']} |")
+        lines += ['', 'Per stage, median / p99 in ms (G-MPC; bench/README.md says what each stage holds):', '',
+                  '| stage | ' + ' | '.join(latency) + ' |', '|---|' + '---|' * len(latency)]
+        names = list(next(iter(latency.values()))['stages'])
+        for name in names:
+            cells = [f"{fmt(r['stages'][name]['median'], 1)} / {fmt(r['stages'][name]['p99'], 1)}"
+                     for r in latency.values()]
+            lines.append(f"| {name.removesuffix('_ms')} | " + ' | '.join(cells) + ' |')
+        q = latency.get('quiet', {}).get('stamp_to_wire_ms')
+        if q:
+            met = q['median'] <= 20 and q['p99'] <= 50
+            lines += ['', f"Target, quiet: stamp → wire median ≤ 20 ms and p99 ≤ 50 ms: "
+                          f"{'met' if met else 'missed'} (G-MPC {fmt(q['median'], 1)} / {fmt(q['p99'], 1)} ms)."]
+        lines.append('')
+    for name, soak, target in (('quiet', quiet, 10), ('loaded', loaded, 5)):
+        if not soak:
+            continue
+        n = soak['of']
+        lines += [f"Soak, {name}: reached the end {soak['reached_end']}/{n} (target {target}/{target}), RMSE within "
+                  f"2× of the plant simulation from the same start {soak['within_2x']}/{n} (worst ratio "
+                  f"{fmt(soak['worst_rmse_ratio'])}), every node stopped on SIGINT with exit 0 within 2 s in "
+                  f"{soak['clean_stops']}/{n} runs (slowest stop {fmt(soak['slowest_stop_s'])} s).", '',
+                  '| run | controller | start | reached | steps | RMSE (mm) | plant sim (mm) | ratio '
+                  '| slowest stop (s) |',
+                  '|---|---|---|---|---|---|---|---|---|']
+        for k, r in enumerate(soak['runs'], 1):
+            lines.append(f"| {k} | {'G-MPC' if r['controller'] == 'gmpc' else 'ILC'} | {r['start']} | "
+                         f"{'yes' if r['reached_end'] else 'no (' + str(r['end_reason']) + ')'} | {r['steps']} | "
+                         f"{fmt(r['rmse_mm'])} | {fmt(r['plant_rmse_mm'])} | {fmt(r['rmse_ratio'])} | "
+                         f"{fmt(r['max_stop_s'])} |")
+        lines.append('')
+    return lines
+
+
+def previous_sections(doc):
+    """{heading prefix: lines} of the '## ' sections of an existing results doc."""
+    if not os.path.exists(doc):
+        return {}
+    out, current = {}, None
+    for line in open(doc).read().splitlines():
+        if line.startswith('## '):
+            current = next((p for p in ('## G-MPC', '## ILC', '## The lab graph', '## Live') if line.startswith(p)),
+                           None)
+            if current:
+                out[current] = []
+        if current:
+            out[current].append(line)
+    for block in out.values():
+        block.append('')
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--sections', default='gmpc,ilc,real,live', help='comma-separated: gmpc, ilc, real, live')
+    ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
+    ap.add_argument('--out', default=os.path.join('out', 'results'))
+    ap.add_argument('--doc', default=os.path.join('docs', 'results.md'))
+    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text')
+    ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
+    ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
+    args = ap.parse_args(argv)
+    sections = [x.strip() for x in args.sections.split(',') if x.strip()]
+    unknown = set(sections) - {'gmpc', 'ilc', 'real', 'live'}
+    if unknown:
+        ap.error(f'unknown sections {sorted(unknown)}')
+    env = fish_launch.ros_env()
+    fish_launch.use_env_here(env)
+    os.makedirs(args.out, exist_ok=True)
+    fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
+    os.makedirs(fig_dir, exist_ok=True)
+    results_file = os.path.join(args.out, 'results.json')
+    results = {'graph': {}, 'ilc': None}
+    if os.path.exists(results_file):
+        with open(results_file) as f:
+            old = json.load(f)             # sections not rerun keep their last results
+        results.update(old if 'graph' in old else {'graph': old})
+    todo = [c for c in graph_cases(sections) if args.only in c[0]]
+    extra = [x for s in args.set for x in ('--set', s)]
+    t0 = time.monotonic()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(run_case, name, arguments, args.out, args.domain_base + i, extra)
+                   for i, (name, _, arguments) in enumerate(todo)]
+        for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
+            name, summary = fut.result()
+            results['graph'][name] = summary
+            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+    if 'real' in sections:
+        from fish_emulation.lens import emulated_calibration
+        calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
+        todo_real = [c for c in real_cases(calibration) if args.only in c[0]]
+        for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
+            name, summary = run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script)
+            results['graph'][name] = summary
+            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+        todo += todo_real
+    if 'ilc' in sections:
+        results['ilc'] = ilc_in_process(fig_dir)
+    with open(results_file, 'w') as f:
+        json.dump(results, f, indent=2)
+    for name in results['graph']:
+        png = os.path.join(args.out, name, 'trajectory.png')
+        if os.path.exists(png):
+            shutil.copy(png, os.path.join(fig_dir, f'{name}.png'))
+    lines = ['# Results', '',
+             f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
+             f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine'
+             + ('' if set(sections) >= {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
+             + '). Per-run summaries are in out/results/.', '']
+    # a section neither rerun nor in out/results/results.json keeps its text from the current doc
+    kept = previous_sections(args.doc)
+    if 'gmpc' in sections or any(name in results['graph'] for name, *_ in graph_cases(['gmpc'])):
+        lines += gmpc_section(results['graph'], 'results')
+    else:
+        lines += kept.get('## G-MPC', [])
+    if results['ilc']:
+        lines += ilc_section(results['graph'], results['ilc'], 'results')
+    else:
+        lines += kept.get('## ILC', [])
+    if any(k.startswith('real_') for k in results['graph']):
+        lines += real_section(results['graph'], 'results')
+    else:
+        lines += kept.get('## The lab graph', [])
+    lines += live_section(os.path.join('bench', 'results')) if 'live' in sections else kept.get('## Live', [])
+    with open(args.doc, 'w') as f:
+        f.write('\n'.join(lines))
+    print(f'wrote {args.doc}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

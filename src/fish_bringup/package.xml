@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>fish_bringup</name>
+  <version>0.1.0</version>
+  <description>The graphs (sim, lab, emulated lab, data collection) as data, the runner that starts and stops them, the start scripts and the shipped params files.</description>
+  <maintainer email="fish-robot@example.org">fish robot control maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>fish_core</exec_depend>
+  <exec_depend>fish_ros</exec_depend>
+  <exec_depend>fish_fdm_sim</exec_depend>
+  <exec_depend>fish_gmpc</exec_depend>
+  <exec_depend>fish_ilc</exec_depend>
+  <exec_depend>fish_tracker</exec_depend>
+  <exec_depend>fish_bridge</exec_depend>
+  <exec_depend>fish_record</exec_depend>
+  <exec_depend>fish_emulation</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

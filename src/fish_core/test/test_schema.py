@@ -1,0 +1,44 @@
+"""fish_core.schema: defaults, type and range checks, and the messages a user reads."""
+
+import pytest
+
+from fish_core.schema import Param, Schema, format_value
+
+S = Schema('demo', [
+    Param('horizon', 10, 'H', unit='steps', lo=1, hi=100, read_only=True),
+    Param('lookahead', 0.05, 'L', unit='m', lo=1e-3, hi=1.0),
+    Param('mode', 'fast', 'solver', choices=('fast', 'faithful')),
+    Param('warm_start', True, 'warm start'),
+    Param('weights', [5.0, 5.0, 1.0], 'diag(W)', lo=0.0, hi=1e6),
+])
+
+
+def test_defaults_fill_in_what_is_not_given():
+    assert S.check({'horizon': 12}) == {'horizon': 12, 'lookahead': 0.05, 'mode': 'fast', 'warm_start': True,
+                                        'weights': [5.0, 5.0, 1.0]}
+    assert S.check({'lookahead': 1}, partial=True) == {'lookahead': 1.0}
+
+
+@pytest.mark.parametrize('values, words', [
+    ({'horizon': 0}, 'horizon must be in [1, 100] steps'),
+    ({'horizon': 2.5}, 'must be an integer'),
+    ({'lookahead': float('nan')}, 'must be finite'),
+    ({'lookahead': 'far'}, 'must be a number'),
+    ({'mode': 'quick'}, 'one of fast, faithful'),
+    ({'warm_start': 1}, 'true or false'),
+    ({'weights': [1.0, 2.0]}, 'must have 3 elements'),
+    ({'weights': [1.0, -2.0, 1.0]}, 'weights must be in [0, 1e+06]'),
+    ({'horizn': 3}, 'unknown parameter(s) horizn'),
+])
+def test_bad_values_are_refused_with_a_reason(values, words):
+    with pytest.raises(ValueError, match=None) as e:
+        S.check(values)
+    assert words in str(e.value)
+
+
+def test_kinds_ranges_and_doc_values():
+    assert [p.kind for p in S] == ['int', 'float', 'str', 'bool', 'float[]']
+    assert S['horizon'].range_text() == '[1, 100]' and S['mode'].range_text() == 'fast | faithful'
+    assert format_value(S['weights'].default) == '[5, 5, 1]' and format_value('') == "''"
+    with pytest.raises(ValueError, match='repeat'):
+        Schema('twice', [Param('a', 1, ''), Param('a', 2, '')])

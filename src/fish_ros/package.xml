@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>fish_ros</name>
+  <version>0.1.0</version>
+  <description>The ROS layer the nodes share: the node runner (parameters, clean start and stop, [fatal] exit 2), message conversions, the controller shell.</description>
+  <maintainer email="fish-robot@example.org">fish robot control maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>fish_core</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
