@@ -12,16 +12,14 @@ PACKAGES = sorted(os.path.basename(os.path.dirname(p))
                   for p in glob.glob(os.path.join(ROOT, 'src', '*', 'package.xml')))
 
 
-def console_scripts(setup_py):
-    """(name, module) of each console_scripts entry declared in a setup.py."""
-    tree = ast.parse(open(setup_py).read())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
-                    for e in v.elts:
-                        name, target = (s.strip() for s in e.value.split('='))
-                        yield name, target.split(':')[0]
+def console_scripts(package):
+    """(name, module) of each console_scripts entry declared in a package's setup.cfg."""
+    import configparser
+    cfg = configparser.ConfigParser(interpolation=None)
+    cfg.read(os.path.join(ROOT, 'src', package, 'setup.cfg'))
+    for line in cfg.get('options.entry_points', 'console_scripts', fallback='').strip().splitlines():
+        name, target = (s.strip() for s in line.split('='))
+        yield name, target.split(':')[0]
 
 
 def test_every_package_is_built_and_indexed(colcon_install):
@@ -36,7 +34,7 @@ def test_every_package_is_built_and_indexed(colcon_install):
 def test_every_console_script_lands_in_lib_pkg(colcon_install, ros_env):
     found = 0
     for pkg in PACKAGES:
-        for exe, module in console_scripts(os.path.join(ROOT, 'src', pkg, 'setup.py')):
+        for exe, module in console_scripts(pkg):
             path = os.path.join(colcon_install, pkg, 'lib', pkg, exe)
             assert os.access(path, os.X_OK), f'{path} missing or not executable'
             r = subprocess.run([sys.executable, '-c', f'import {module}'], env=ros_env, capture_output=True,
