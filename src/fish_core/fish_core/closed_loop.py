@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .episode import score
 from .frames import body_twist_to_world_state
-from .metrics import tracking_summary
 from .path import reached_end
 
 
@@ -27,9 +27,11 @@ class Episode:
         return np.array([s[:2] for s in self.states[1:]]).reshape(-1, 2)
 
     def summary(self, path_m):
-        out = tracking_summary(path_m, self.positions_after_steps())
-        out.update(steps=len(self.actions), reached_end=self.reached_end)
-        return out
+        """fish_core.episode's measure of the states after the steps (here each one is its step end);
+        reached_end as run_episode decided it (its goal_tolerance; the start may already be at the end)."""
+        _, rmse_mm, max_error_mm, _ = score(path_m, self.positions_after_steps())
+        return {'rmse_mm': rmse_mm, 'max_error_mm': max_error_mm, 'steps': len(self.actions),
+                'reached_end': self.reached_end}
 
 
 def run_episode(controller, robot, path_m, start_pose, max_steps=150, goal_tolerance=0.025):

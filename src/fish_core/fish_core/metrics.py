@@ -1,4 +1,4 @@
-"""Path-following metrics.
+"""Path-following metrics (the episode measure that applies them to a run: fish_core.episode).
 
 RMSE (the paper's Sec. 4.1 metric): the root mean square, over the robot's positions after each
 control step, of the cross-track distance to the target path, i.e. the distance to the nearest
@@ -24,7 +24,12 @@ def tracking_errors_mm(path_m, positions_m):
 
 def tracking_summary(path_m, positions_m):
     """{'rmse_mm', 'max_error_mm'} over the given positions (NaN when there are none)."""
-    e = tracking_errors_mm(path_m, positions_m)
+    return error_summary(tracking_errors_mm(path_m, positions_m))
+
+
+def error_summary(errors_mm):
+    """{'rmse_mm', 'max_error_mm'} of per-step errors (NaN when there are none)."""
+    e = np.asarray(errors_mm, dtype=float)
     if len(e) == 0:
         return {'rmse_mm': float('nan'), 'max_error_mm': float('nan')}
     return {'rmse_mm': float(np.sqrt(np.mean(e ** 2))), 'max_error_mm': float(np.max(e))}

@@ -6,7 +6,8 @@
 The commands are taken as the robot ran them: fish/coil_sent (bridge_node in the lab, fdm_sim_node
 in simulation: stamped when sent, with the ack result), else fish/coil_cmd at the time the recorder
 received it. Each command is cut against the odometry (any rate, e.g. a 30 Hz tracker) by the
-planning rule: s_k is the last odometry stamped at or before the send time, s_{k+1} the first one
+planning rule (fish_core.episode.bracket, the same boundaries report_run and the start scripts
+measure with): s_k is the last odometry stamped at or before the send time, s_{k+1} the first one
 stamped at or after send time + b + d (+ settle_time). A step is dropped, and listed in the report
 with the reason, when:
 
@@ -36,10 +37,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fish_core import dataset
+from fish_core.episode import SETTLE_TIME, STEP_END_TOLERANCE, Command, bracket, seconds_to_ns
 from fish_core.frames import relative_state, world_to_robot, wrap_angle
 from fish_core.tank import near_wall
 from fish_core.units import s_to_ms, state_si_to_paper
-from fish_ros.msg_conv import MessageError, coil_command_to_on_times, odometry_to_state
+from fish_ros.msg_conv import MessageError, coil_command_to_on_times, coil_sent_to_commands, odometry_to_state
 
 from .bag import BagError, BagReader
 
@@ -48,17 +50,9 @@ REASONS = ('not_acked', 'no_start_state', 'stale_start_state', 'no_end_state', '
 
 
 @dataclass
-class Command:
-    sent_ns: int
-    left_s: float
-    right_s: float
-    acked: bool = True
-
-
-@dataclass
 class CutSettings:
-    settle_time: float = 0.0       # s added to b + d before the step end (radio + firmware delay)
-    tolerance: float = 0.005       # s: odometry this much before the step end still counts
+    settle_time: float = SETTLE_TIME         # s added to b + d before the step end (radio + firmware delay)
+    tolerance: float = STEP_END_TOLERANCE    # s: odometry this much before the step end still counts
     max_start_age: float = 0.1     # s
     max_end_lag: float = 0.1       # s
     wall_margin: float = 0.03      # m (the plant's body radius is 25 mm)
@@ -66,17 +60,6 @@ class CutSettings:
     max_speed: float = 0.3         # m/s, mean over the step and measured
     max_turn: float = math.pi / 2  # rad per step
     placement_jump: float = 0.01   # m between a step's end and the next start: a new episode
-
-
-def bracket(command, odom_ns, settle_time=0.0, tolerance=0.005):
-    """(i, j, end_ns): index of the last odometry at or before the send time (-1: none), of the first
-    at or after the step end (len(odom_ns): none), and the step end. Equal stamps: the last one at the
-    start (a placement re-publishes at the same time), the first one at the end."""
-    tol = int(tolerance * 1e9)
-    end_ns = command.sent_ns + int(round((command.left_s + command.right_s + settle_time) * 1e9))
-    i = int(np.searchsorted(odom_ns, command.sent_ns + tol, side='right')) - 1
-    j = int(np.searchsorted(odom_ns, end_ns - tol, side='left'))
-    return i, j, end_ns
 
 
 def cut(commands, odom_ns, odom_states, settings=CutSettings()):
@@ -87,7 +70,7 @@ def cut(commands, odom_ns, odom_states, settings=CutSettings()):
     if np.any(np.diff(odom_ns) < 0):
         raise ValueError('odometry stamps must be sorted')
     s = settings
-    tol = int(s.tolerance * 1e9)
+    tol = seconds_to_ns(s.tolerance)
     rows = {k: [] for k in dataset.ARRAYS}
     dropped = []
     episode, last_end_index, placements = -1, None, 0
@@ -142,19 +125,6 @@ def cut(commands, odom_ns, odom_states, settings=CutSettings()):
 
 
 # --- reading a bag --------------------------------------------------------------------------------
-def _sent_commands(values_list):
-    out = []
-    for v in values_list:
-        if v.get('kind') != 'command':
-            continue   # stops (watchdog, e-stop, shutdown) are not steps
-        try:
-            out.append(Command(int(v['sent_ns']), float(v['left_on_time_s']), float(v['right_on_time_s']),
-                               v.get('result') == 'acked'))
-        except (KeyError, ValueError):
-            continue   # a command that never went out (rejected before sending) has no send time
-    return out
-
-
 def read_bag(path, odom_topic='fish/odom', command_source='auto'):
     """(commands, odom_ns, odom_states, info) from one bag. command_source: auto | sent | cmd."""
     odom_topic = '/' + odom_topic.lstrip('/')
@@ -168,7 +138,7 @@ def read_bag(path, odom_topic='fish/odom', command_source='auto'):
         command_topic = '/fish/coil_sent' if command_source == 'sent' else '/fish/coil_cmd'
         if command_topic not in topics:
             raise BagError(f'{path}: no {command_topic} in the bag (it has {sorted(topics)})')
-        odom, sent_values, commands, bad = [], [], [], 0
+        odom, commands, bad = [], [], 0
         for m, msg in bag.decoded([odom_topic, command_topic]):
             if m.topic == odom_topic:
                 try:
@@ -176,14 +146,15 @@ def read_bag(path, odom_topic='fish/odom', command_source='auto'):
                 except MessageError:
                     bad += 1
             elif command_source == 'sent':
-                sent_values += [{kv.key: kv.value for kv in st.values} for st in msg.status]
+                try:   # a command that never went out (rejected before sending) has no send time
+                    commands += [c for c in coil_sent_to_commands(msg) if c.sent]
+                except MessageError:
+                    bad += 1
             else:
                 try:
                     commands.append(Command(m.timestamp_ns, *coil_command_to_on_times(msg)))
                 except MessageError:
                     bad += 1
-        if command_source == 'sent':
-            commands = _sent_commands(sent_values)
     order = sorted(range(len(odom)), key=lambda n: odom[n][0])  # stable: ties keep arrival order
     odom_ns = np.array([odom[n][0] for n in order], dtype=np.int64)
     states = np.array([odom[n][1] for n in order], dtype=float).reshape(-1, 6)

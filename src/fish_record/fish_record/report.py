@@ -4,9 +4,9 @@
 
 From the bag: the target path (fish/path), the commands as the robot ran them (fish/coil_sent,
 else fish/coil_cmd), the odometry, and the reference points (fish/reference). The robot's position
-after step k is the first odometry at or after the step's end (the planning rule, as run_sim.py's
-monitor measures it), so the RMSE is the same as that run's summary.json. Writes report.json and
-trajectory.png into --out (default: <bag>_report beside the bag).
+after step k is the first odometry at or after the step's end: fish_core.episode.measure, the
+measure run_sim.py's monitor applies to the same topics live, so the RMSE is the same as that run's
+summary.json. Writes report.json and trajectory.png into --out (default: <bag>_report beside the bag).
 """
 
 import argparse
@@ -16,16 +16,16 @@ import sys
 
 import numpy as np
 
-from fish_core.metrics import tracking_summary
-from fish_core.path import reached_end
+from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, measure
 from fish_core.plot import plot_run
 from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
 from .bag import BagError, BagReader
-from .bag_dataset import bracket, read_bag
+from .bag_dataset import read_bag
 
 
-def run_report(bag_path, settle_time=0.0, goal_tolerance=0.025, odom_topic='fish/odom'):
+def run_report(bag_path, settle_time=SETTLE_TIME, goal_tolerance=GOAL_TOLERANCE, odom_topic='fish/odom',
+               tolerance=STEP_END_TOLERANCE):
     """(report dict, path (M, 3), trajectory (K+1, 6) incl. the start, references (R, 3)), all SI."""
     commands, odom_ns, states, info = read_bag(bag_path, odom_topic)
     path, references = None, []
@@ -45,25 +45,13 @@ def run_report(bag_path, settle_time=0.0, goal_tolerance=0.025, odom_topic='fish
         raise BagError(f'{bag_path}: no valid fish/path in the bag: nothing to measure against')
     if not commands:
         raise BagError(f'{bag_path}: no command in the bag ({info["command_topic"]})')
-    start, after, ends = None, [], []
-    for c in commands:
-        i, j, _ = bracket(c, odom_ns, settle_time)
-        if start is None and i >= 0:
-            start = states[i]
-        if j >= len(odom_ns):
-            break   # the last step had not ended when the recording stopped
-        after.append(states[j])
-        ends.append(int(odom_ns[j]))
-    if start is None:
+    # a last step that had not ended when the recording stopped is not counted
+    result = measure(commands, odom_ns, states, path, goal_tolerance, settle_time, tolerance)
+    if result.start_state is None:
         raise BagError(f'{bag_path}: no odometry before the first command')
-    positions = np.array(after).reshape(-1, 6)
-    metrics = tracking_summary(path, positions)
-    report = dict(info, steps=len(after), commands=len(commands),
-                  reached_end=bool(len(after)) and reached_end(path, positions[-1, :2], goal_tolerance),
-                  rmse_mm=metrics['rmse_mm'], max_error_mm=metrics['max_error_mm'],
-                  duration_s=(ends[-1] - commands[0].sent_ns) * 1e-9 if ends else 0.0,
+    report = dict(info, **result.summary(), commands=len(commands), duration_s=result.duration_s,
                   goal_tolerance_m=goal_tolerance, settle_time_s=settle_time)
-    trajectory = np.vstack([start[None], positions])
+    trajectory = np.vstack([result.start_state[None], result.positions])
     refs = np.array([r[1:] for r in sorted(references)]).reshape(-1, 3)
     return report, path, trajectory, refs
 
@@ -72,15 +60,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('bag', help='rosbag2 directory of a recorded run')
     ap.add_argument('--out', default=None, help='output directory (default: <bag>_report)')
-    ap.add_argument('--settle-time', type=float, default=0.0, help='s added to b + d for the step end (lab: as '
-                    'the controller\'s settle_time)')
-    ap.add_argument('--goal-tolerance', type=float, default=0.025, help='path end reached within this (m)')
+    ap.add_argument('--settle-time', type=float, default=SETTLE_TIME, help='s added to b + d for the step end '
+                    '(lab: as the controller\'s settle_time)')
+    ap.add_argument('--goal-tolerance', type=float, default=GOAL_TOLERANCE, help='path end reached within this (m)')
+    ap.add_argument('--tolerance', type=float, default=STEP_END_TOLERANCE,
+                    help='s an odometry may precede the step end (the controller\'s step_end_tolerance)')
     ap.add_argument('--odom-topic', default='fish/odom')
     ap.add_argument('--title', default=None)
     args = ap.parse_args(argv)
     try:
         report, path, trajectory, refs = run_report(args.bag, args.settle_time, args.goal_tolerance,
-                                                    args.odom_topic)
+                                                    args.odom_topic, args.tolerance)
     except BagError as e:
         print(f'report_run: {e}', file=sys.stderr)
         return 2

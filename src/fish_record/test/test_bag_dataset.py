@@ -24,7 +24,7 @@ def straight_track(t_end=6.0, x=0.3, y0=0.2):
 
 
 def cmd(t, b=0.2, d=0.3, acked=True):
-    return Command(int(round(t * 1e9)), b, d, acked)
+    return Command(int(round(t * 1e9)), b, d, 'acked' if acked else 'failed')
 
 
 def test_one_step_in_the_robot_coordinate():
@@ -97,7 +97,7 @@ def session_bag(path, commands, with_sent):
         w.write('/fish/coil_cmd', t, command_cdr(item.left_s, item.right_s))
         if with_sent:
             w.write('/fish/coil_sent', t + 500_000, sent_cdr(item.sent_ns, {
-                'kind': 'command', 'result': 'acked' if item.acked else 'failed', 'sent_ns': item.sent_ns,
+                'kind': 'command', 'result': item.result, 'sent_ns': item.sent_ns,
                 'left_on_time_s': item.left_s, 'right_on_time_s': item.right_s}))
     if with_sent:   # a stop is not a step
         w.write('/fish/coil_sent', ns[-1] + 10**6, sent_cdr(ns[-1], {'kind': 'stop', 'result': 'acked',

@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from fish_core.episode import Command
 from fish_core.frames import body_twist_to_world_state
 
 TANK_FRAME = 'tank'
@@ -134,6 +135,26 @@ def coil_command_to_on_times(msg):
     if not all(math.isfinite(v) for v in data):
         raise MessageError(f'coil command has NaN or infinite values: {data}')
     return float(data[0]), float(data[1])
+
+
+def coil_sent_to_commands(msg):
+    """fish/coil_sent (DiagnosticArray) -> [fish_core.episode.Command], one per status of kind `command`
+    (stops are not steps), in order: values `sent_ns` (int ns; empty: never sent, sent_ns None),
+    `left_on_time_s`, `right_on_time_s` (s; empty: NaN) and `result`. Also takes the messages rosbags
+    deserializes from a bag (the same fields). MessageError when a value is not a number."""
+    out = []
+    for status in msg.status:
+        values = {kv.key: kv.value for kv in status.values}
+        if values.get('kind') != 'command':
+            continue
+        try:
+            sent = values.get('sent_ns', '')
+            out.append(Command(int(sent) if sent != '' else None,
+                               *(float(values.get(k) or 'nan') for k in ('left_on_time_s', 'right_on_time_s')),
+                               values.get('result', '')))
+        except ValueError as e:
+            raise MessageError(f'fish/coil_sent {status.name!r}: {e}') from None
+    return out
 
 
 def diagnostic_status(name, hardware_id, level, message, values):
