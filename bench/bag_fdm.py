@@ -1,16 +1,16 @@
 #!/usr/bin/env python3
 """An FDM learned from recorded bags next to one learned from the directly generated data set.
 
-    python bench/bag_fdm.py [--json FILE] [--seeds 0,1,2,3,4] [--steps 300]
+    python bench/bag_fdm.py [--json FILE] [--quick] [--seeds 0,1,2,3,4] [--steps 300]
 
 For each seed, side by side: (direct) collect_dataset's 300 tuples from the plant, trained with
 Table 1; (bag) run_collect.py: excitation_node drives fdm_sim_node (plant) for 300 steps,
 recorder_node records, bag_to_dataset cuts the bag, the same trainer. Both use the seed for the
 data and the training. Reported: each one's validation MSE (standardised, on its own held-out 20%),
 the ratio bag / direct, and each model on the other's held-out tuples. Uses the colcon install.
+--quick: seeds 0 and 1 only (each still 300 steps, both methods side by side).
 """
 
-import argparse
 import json
 import os
 import statistics
@@ -18,8 +18,11 @@ import subprocess
 import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
+import _bench
+
+from fish_bringup import launch as fish_launch
+
+DOMAIN_ID = 98
 
 
 def one_seed(seed, steps, tmp, domain_id):
@@ -30,7 +33,7 @@ def one_seed(seed, steps, tmp, domain_id):
     direct_data, _ = collect(steps, seed=seed, progress=False)
     direct_model, direct_report = train(direct_data, seed=seed, progress=False)
     out = os.path.join(tmp, f'seed{seed}')
-    r = subprocess.run([sys.executable, os.path.join(ROOT, 'ros2_ws', 'run_collect.py'), '--steps', str(steps),
+    r = subprocess.run([sys.executable, os.path.join(_bench.ROOT, 'ros2_ws', 'run_collect.py'), '--steps', str(steps),
                         '--seed', str(seed), '--out', out, '--domain-id', str(domain_id), '--quiet'],
                        capture_output=True, text=True, timeout=1800)
     if r.returncode != 0:
@@ -48,20 +51,25 @@ def one_seed(seed, steps, tmp, domain_id):
     return row
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE')
-    ap.add_argument('--seeds', default='0,1,2,3,4')
+def parser():
+    ap = _bench.parser(__doc__, 'seeds 0,1 instead of 0-4 (300 steps each, direct and bag side by side)')
+    ap.add_argument('--seeds', default=None, help='comma-separated (default 0,1,2,3,4; --quick 0,1)')
     ap.add_argument('--steps', type=int, default=300)
-    args = ap.parse_args(argv)
-    env = fish_launch.ros_env(domain_id=98)
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    session = _bench.Session('bag_fdm', args, argv)
+    seeds = [int(s) for s in (args.seeds or ('0,1' if args.quick else '0,1,2,3,4')).split(',')]
+    env = fish_launch.ros_env(domain_id=DOMAIN_ID)
     fish_launch.use_env_here(env)
     import torch
     torch.set_num_threads(1)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in (int(s) for s in args.seeds.split(',')):
-            rows.append(one_seed(seed, args.steps, tmp, 98))
+        for seed in seeds:
+            rows.append(one_seed(seed, args.steps, tmp, DOMAIN_ID))
             r = rows[-1]
             print(f'seed {seed}: val MSE direct {r["direct_val_mse"]:.4f} ({r["direct_tuples"]} tuples), '
                   f'bag {r["bag_val_mse"]:.4f} ({r["bag_tuples"]} of {r["bag_commands"]} steps): '
@@ -75,10 +83,7 @@ def main(argv=None):
            'within_20_percent': [r <= 1.2 for r in ratios]}
     print(f'bag / direct validation MSE: median {out["val_mse_ratio_median"]:.2f}, max {out["val_mse_ratio_max"]:.2f}; '
           f'within 20% on {sum(out["within_20_percent"])} of {len(rows)} seeds')
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(out, f, indent=2)
-        print(f'wrote {args.json}')
+    session.write(args.json, out)
     return 0
 
 

@@ -2,6 +2,7 @@
 """Benchmark of the serial radio bridge: the fault matrix, the watchdog and the round-trip latency.
 
     .venv/bin/python bench/bridge.py --json bench/results/bridge.json
+    .venv/bin/python bench/bridge.py --quick     # every phase, fewer commands and trials (QUICK)
 
 bridge_node runs as its own process from the colcon install (make build), exactly as in the lab;
 the robot emulator (fish_emulation.emulator, ROS-free) and a controller stand-in (an rclpy node
@@ -27,40 +28,28 @@ publishing fish/coil_cmd and reading fish/coil_sent) run in this process. Three 
 DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set).
 """
 
-import argparse
-import json
-import math
 import os
-import platform
-import statistics
 import tempfile
 import threading
 import time
 
+import _bench
 import yaml
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
+from fish_bringup import launch as fish_launch
 
 ACK_TIMEOUT_S = 0.05
 MAX_RETRIES = 3
 WATCHDOG_S = 0.5
 BAUDRATE = 115200
 OUTCOME_TIMEOUT_S = 2.0
-
-
-def percentile(values, q):
-    """Nearest-rank percentile (q in 0-100) of a non-empty list."""
-    s = sorted(values)
-    return s[min(len(s) - 1, max(0, math.ceil(q / 100.0 * len(s)) - 1))]
+FULL = {'commands': 1000, 'latency_commands': 300, 'watchdog_trials': 20, 'idle_gap_trials': 5}
+QUICK = {'commands': 300, 'latency_commands': 100, 'watchdog_trials': 8, 'idle_gap_trials': 2}
 
 
 def summary(values_s):
-    ms = [v * 1e3 for v in values_s]
-    if not ms:
-        return {'n': 0}
-    return {'n': len(ms), 'median': round(statistics.median(ms), 3), 'p99': round(percentile(ms, 99), 3),
-            'min': round(min(ms), 3), 'max': round(max(ms), 3)}
+    """n, median, p99, min, max in ms of durations in s."""
+    return _bench.stats([v * 1e3 for v in values_s])
 
 
 class Controller:
@@ -260,18 +249,44 @@ def idle_gaps(ctl, emu, gaps_s, trials, Faults):
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE', help='write the results here')
-    ap.add_argument('--commands', type=int, default=1000, help='commands in the fault matrix')
-    ap.add_argument('--latency-commands', type=int, default=300)
-    ap.add_argument('--watchdog-trials', type=int, default=20)
+def report(r):
+    """The figures bench/README.md tabulates, one line each."""
+    m, w = r['fault_matrix'], r['watchdog']
+    print(f"fault matrix: {m['commands']} commands, {m['acked']} acked, {m['failed_reported']} reported failed, "
+          f"{m['lost_silently']} lost silently; acked but not run {m['acked_but_not_run']}, run twice "
+          f"{m['run_twice']}, run but never sent {m['run_but_never_sent']}, failed but run {m['failed_but_run']}; "
+          f"attempts {m['attempts']}")
+    for name, st in r['latency'].items():
+        print(f"latency {name}: median {st['median']}, p99 {st['p99']}, max {st['max']} (n={st['n']})")
+    for name in ('from_last_publish_ms', 'from_bridge_receipt_ms'):
+        print(f"watchdog stop {name}: median {w[name]['median']}, max {w[name]['max']}; within {w['bound_ms']} ms: "
+              f"{w['within_bound_' + name.removesuffix('_ms')]}/{w['trials']}")
+    for gap, g in r['idle_gap'].items():
+        print(f"idle gap {gap}: {g['results']}, attempts {g['attempts']}, round trip median "
+              f"{g['round_trip_ms']['median']} ms, work median {g['work_ms']['median']} ms")
+    print(f"bridge_node alive throughout: {r['bridge_alive_throughout']}, exit code {r['bridge_exit_code']}")
+
+
+def parser():
+    ap = _bench.parser(__doc__, 'every phase with fewer commands and trials: ' +
+                       ', '.join(f'{k} {v}' for k, v in QUICK.items()))
+    ap.add_argument('--commands', type=int, default=None, help=f'commands in the fault matrix ({FULL["commands"]})')
+    ap.add_argument('--latency-commands', type=int, default=None, help=f'({FULL["latency_commands"]})')
+    ap.add_argument('--watchdog-trials', type=int, default=None, help=f'({FULL["watchdog_trials"]})')
     ap.add_argument('--idle-gaps', default='0,6,60', help='idle gaps before a command, s, comma-separated')
-    ap.add_argument('--idle-gap-trials', type=int, default=5)
+    ap.add_argument('--idle-gap-trials', type=int, default=None, help=f'({FULL["idle_gap_trials"]})')
     ap.add_argument('--seed', type=int, default=0, help='fault injection seed')
     ap.add_argument('--install', default=None, help='colcon install (default: sourced or ros2_ws/install)')
     ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: 150 + pid %% 80)')
-    args = ap.parse_args()
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    session = _bench.Session('bridge', args, argv)
+    for name, value in (QUICK if args.quick else FULL).items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
 
     domain = args.domain_id if args.domain_id is not None else 150 + os.getpid() % 80
     env = fish_launch.ros_env(args.install, domain)
@@ -288,8 +303,6 @@ def main():
     with open(params_file, 'w') as f:
         yaml.safe_dump({'bridge_node': {'ros__parameters': params}}, f)
     frame_time_s = protocol.frame_time_s(protocol.Stop(0), BAUDRATE)
-    t_start = time.monotonic()
-    load_start = os.getloadavg()[0]
     emu = RobotEmulator(link).start()
     ctl = Controller()
     graph = fish_launch.Graph(env, os.path.join(tmp, 'logs'), params_file)
@@ -338,16 +351,9 @@ def main():
         'parameters': {**{k: v for k, v in params.items() if k != 'port'}, 'port': 'pty (emulator)'},
         'faults': {'drop': 0.10, 'corrupt': 0.05, 'ack_delay': 0.10, 'ack_delay_s': [0.02, 0.10],
                    'seed': args.seed, 'applied': 'each frame, each direction (delay: ACKs only)'},
-        'machine': {'python': platform.python_version(), 'cpus': os.cpu_count(), 'platform': platform.platform(),
-                    'load_average_1min_start_end': [round(load_start, 2), round(os.getloadavg()[0], 2)]},
-        'wall_s': round(time.monotonic() - t_start, 1),
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, 'w') as f:
-            f.write(text + '\n')
+    report(result)
+    session.write(args.json, result)
     return 0 if result['lost_silently'] == 0 and alive else 1
 
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Soak of the lab graph: the README's lab command, again and again, quiet or under load.
 
-    python bench/lab_soak.py [--json FILE] [--runs 10] [--load]
+    python bench/lab_soak.py [--json FILE] [--quick] [--runs 10] [--load]
 
 Run k is `run_real.py --emulate --controller C --start S` (G-MPC with --set gmpc_node.lookahead=0.02,
 as README shows; the ILC with the look-ahead it was trained with), its own camera calibration
@@ -12,30 +12,33 @@ With --load one busy-loop process per core runs during the lab runs (started and
 Per run: reached_end, end_reason, steps, RMSE and its ratio to the plant simulation from the same
 start, wall time, and every node's exit code and seconds from SIGINT to exit. Targets (issue 12):
 reaches the end 10/10 quiet and 5/5 loaded, RMSE within 2x of the plant simulation, every node
-stopping on SIGINT within 2 s with exit 0.
+stopping on SIGINT within 2 s with exit 0. --quick: 2 runs (G-MPC and ILC from above, each next to
+its plant simulation), the same checks.
 """
 
-import argparse
 import contextlib
 import itertools
 import os
-import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _bench  # noqa: E402
+import _bench
 
 COMBOS = list(itertools.product(('above', 'on', 'below'), ('gmpc', 'ilc')))
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE')
-    ap.add_argument('--runs', type=int, default=10, help='lab runs (default 10)')
+def parser():
+    ap = _bench.parser(__doc__, '2 lab runs instead of 10: G-MPC and ILC from above, each next to its plant sim')
+    ap.add_argument('--runs', type=int, default=None, help='lab runs (default 10, --quick 2)')
     ap.add_argument('--load', action='store_true', help='one busy loop per core during the lab runs')
     ap.add_argument('--domain-id', type=int, default=88)
-    args = ap.parse_args(argv)
-    plan = [COMBOS[k % len(COMBOS)] for k in range(args.runs)]
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    session = _bench.Session('lab_soak', args, argv)
+    runs_wanted = args.runs or (2 if args.quick else 10)
+    plan = [COMBOS[k % len(COMBOS)] for k in range(runs_wanted)]
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         plant = {}
@@ -76,8 +79,9 @@ def main(argv=None):
     print(f'{"loaded" if args.load else "quiet"}: reached the end {result["reached_end"]}/{len(runs)}, RMSE within 2x '
           f'of the plant sim {result["within_2x"]}/{len(runs)} (worst ratio {result["worst_rmse_ratio"]}), clean '
           f'stops (exit 0, <= 2 s) {result["clean_stops"]}/{len(runs)}, slowest stop {result["slowest_stop_s"]} s')
-    _bench.write_json(args.json, result)
+    session.write(args.json, result)
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Latency of the emulated lab graph, per stage and end to end, quiet and with one busy loop per core.
 
-    python bench/latency.py [--json FILE] [--episodes 3] [--no-load] [--controllers gmpc,ilc]
+    python bench/latency.py [--json FILE] [--quick] [--episodes 3] [--no-load] [--controllers gmpc,ilc]
 
 Runs the README's lab command (run_real.py --emulate; G-MPC with L = 20 mm, and the ILC) from the paper's starts
 while a probe node on the same ROS domain records when each message arrives (wall clock, the
@@ -23,20 +23,19 @@ image copy). Per camera frame (stamp S = capture time) and per control step:
 The frame stages are timed at this probe (a subscriber like the others; under load it may read
 late), the step stages with the nodes' own stamps. Reports median and p99 of each, in ms.
 Targets (issue 12), quiet: stamp_to_wire median <= 20 ms, p99 <= 50 ms. Nothing here is a test:
-the figures depend on the machine and its load.
+the figures depend on the machine and its load. --quick: one episode per controller and condition,
+cut at QUICK_STEPS control steps (--max-steps), both controllers, quiet and loaded, side by side.
 """
 
-import argparse
 import os
-import sys
 import tempfile
 import threading
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _bench  # noqa: E402
+import _bench
 
 STARTS = ('above', 'on', 'below')
+QUICK_STEPS = 12
 
 
 class Probe:
@@ -133,7 +132,7 @@ def stages(probe):
     return out
 
 
-def measure(controller, episodes, tmp, domain_id, label):
+def measure(controller, episodes, tmp, domain_id, label, extra=()):
     merged = {}
     runs = []
     for k in range(episodes):
@@ -141,7 +140,8 @@ def measure(controller, episodes, tmp, domain_id, label):
         probe = Probe(domain_id)
         try:
             out = os.path.join(tmp, f'{label}{k}')
-            code, summary, err = _bench.run(_bench.lab_command(controller, start, out, domain_id), timeout=900)
+            code, summary, err = _bench.run(_bench.lab_command(controller, start, out, domain_id, extra),
+                                             timeout=900)
         finally:
             probe.close()
         reached = bool(summary and summary.get('reached_end'))
@@ -157,25 +157,33 @@ def measure(controller, episodes, tmp, domain_id, label):
     return result
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE')
-    ap.add_argument('--episodes', type=int, default=3, help='lab episodes per condition (the paper\'s starts in turn)')
+def parser():
+    ap = _bench.parser(__doc__, f'one episode of {QUICK_STEPS} steps per controller and condition instead of 3 whole '
+                                'episodes (the same four columns)')
+    ap.add_argument('--episodes', type=int, default=None,
+                    help='lab episodes per condition (the paper\'s starts in turn; default 3, --quick 1)')
     ap.add_argument('--no-load', dest='load', action='store_false', help='skip the loaded condition')
     ap.add_argument('--controllers', default='gmpc,ilc', help='comma-separated: gmpc (the README command), ilc')
     ap.add_argument('--domain-id', type=int, default=87)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    session = _bench.Session('latency', args, argv)
     controllers = [c for c in args.controllers.split(',') if c]
+    episodes = args.episodes or (1 if args.quick else 3)
+    extra = ('--max-steps', str(QUICK_STEPS)) if args.quick else ()
     result = {}
     with tempfile.TemporaryDirectory() as tmp:
         for controller in controllers:
             print(f'{controller}, quiet:')
-            result.setdefault('quiet', {})[controller] = measure(controller, args.episodes, tmp, args.domain_id, 'q')
+            result.setdefault('quiet', {})[controller] = measure(controller, episodes, tmp, args.domain_id, 'q', extra)
         if args.load:
             with _bench.busy_load() as n:
                 for controller in controllers:
                     print(f'{controller}, loaded ({n} busy loops):')
-                    r = measure(controller, args.episodes, tmp, args.domain_id, 'l')
+                    r = measure(controller, episodes, tmp, args.domain_id, 'l', extra)
                     result.setdefault('loaded', {})[controller] = dict(r, busy_loops=n)
     # the README command's figures at the top level, as {"quiet": {"stamp_to_wire_ms": ..., "stages": ...}}
     for cond in list(result):
@@ -187,8 +195,9 @@ def main(argv=None):
             print(f'{cond}, {controller}: stamp -> wire median {w["median"]} ms, p99 {w["p99"]} ms (n={w["n"]})')
             for name, st in c['stages'].items():
                 print(f'    {name:22s} median {st["median"]:8.2f}  p99 {st["p99"]:8.2f}  (n={st["n"]})')
-    _bench.write_json(args.json, result)
+    session.write(args.json, result)
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

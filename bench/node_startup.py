@@ -1,14 +1,12 @@
 #!/usr/bin/env python3
 """gmpc_node start-up time, with an empty Numba cache (the first-ever start) and with it warm.
 
-    python bench/node_startup.py [--json FILE] [--runs 3]
+    python bench/node_startup.py [--json FILE] [--quick] [--runs 3]
 
 Start-up is the wall time from starting the process to the node logging that it is configured
 (FDM loaded, kernels compiled or loaded, topics created). Uses the colcon install (make build).
 """
 
-import argparse
-import json
 import os
 import re
 import statistics
@@ -16,8 +14,9 @@ import sys
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-from fish_bringup import launch as fish_launch  # noqa: E402  (after the bench path set-up)
+import _bench
+
+from fish_bringup import launch as fish_launch
 
 READY = re.compile(r'G-MPC fast: H=')
 
@@ -38,25 +37,28 @@ def start_once(env, log_dir, name, timeout=120.0):
     raise RuntimeError('gmpc_node did not get ready in time')
 
 
+def parser():
+    ap = _bench.parser(__doc__, 'one warm start instead of three (the first-ever start and a warm one, side by side)')
+    ap.add_argument('--runs', type=int, default=None, help='warm starts to take the median of (default 3, --quick 1)')
+    return ap
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE')
-    ap.add_argument('--runs', type=int, default=3, help='warm starts to take the median of')
-    args = ap.parse_args(argv)
+    args = parser().parse_args(argv)
+    session = _bench.Session('node_startup', args, argv)
+    runs = args.runs or (1 if args.quick else 3)
     with tempfile.TemporaryDirectory() as tmp:
         env = fish_launch.ros_env(domain_id=99)
         env['NUMBA_CACHE_DIR'] = os.path.join(tmp, 'numba-cache')
         cold, compiled = start_once(env, tmp, 'cold')
-        warm = [start_once(env, tmp, f'warm{i}') for i in range(args.runs)]
-    out = {'cold_start_s': cold, 'cold_compiled': compiled,
-           'warm_start_s_median': statistics.median(w for w, _ in warm),
-           'warm_start_s': [w for w, _ in warm], 'warm_compiled': any(c for _, c in warm)}
+        warm = [start_once(env, tmp, f'warm{i}') for i in range(runs)]
+    out = {'cold_start_s': round(cold, 3), 'cold_compiled': compiled,
+           'warm_start_s_median': round(statistics.median(w for w, _ in warm), 3),
+           'warm_start_s': [round(w, 3) for w, _ in warm], 'warm_compiled': any(c for _, c in warm),
+           'cold_over_warm': round(cold / statistics.median(w for w, _ in warm), 2)}
     print(f'gmpc_node start-up: first ever (empty cache, compiles: {compiled}) {cold:.2f} s; '
-          f'warm cache median {out["warm_start_s_median"]:.2f} s over {args.runs} starts')
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(out, f, indent=2)
-        print(f'wrote {args.json}')
+          f'warm cache median {out["warm_start_s_median"]:.2f} s over {runs} starts')
+    session.write(args.json, out)
     return 0
 
 

@@ -2,6 +2,7 @@
 """Tracker benchmark on the synthetic overhead camera (issue 5): accuracy, frame rate, re-acquisition.
 
     .venv/bin/python bench/tracker.py --json bench/results/tracker.json
+    .venv/bin/python bench/tracker.py --quick      # one seed of 30 s: the same rows and timings, fewer frames
 
 What it does (bench/README.md, "## tracker"):
 
@@ -25,30 +26,25 @@ What it does (bench/README.md, "## tracker"):
    camera_emulator's effects (no random occlusions): median, p95, max (ms), frames per second.
 """
 
-import argparse
-import json
 import math
 import os
-import platform
 import statistics
 import sys
 import time
 
-for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_var, '1')
+os.environ.setdefault('OMP_NUM_THREADS', '1')       # one core: set before NumPy and OpenCV load
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+os.environ.setdefault('MKL_NUM_THREADS', '1')
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ('fish_core', 'fish_fdm_sim', 'fish_tracker'):
-    sys.path.insert(0, os.path.join(ROOT, 'src', _pkg))
+import _bench
+import cv2
+import numpy as np
+from tqdm import tqdm
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from fish_emulation.lens import calibrate_lens  # noqa: E402
-from fish_emulation.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples  # noqa: E402
-from fish_tracker import calibration  # noqa: E402
-from fish_tracker.tracking import Tracker, TrackerConfig, angle_error  # noqa: E402
+from fish_emulation.lens import calibrate_lens
+from fish_emulation.synthetic import EffectsConfig, SceneConfig, SyntheticCamera, plant_samples
+from fish_tracker import calibration
+from fish_tracker.tracking import Tracker, TrackerConfig, angle_error
 
 TARGETS = {'position_rmse_mm': 1.0, 'heading_rmse_deg': 1.0, 'fps': 60.0, 'reacquire_frames': 3}
 FPS = 30.0
@@ -166,22 +162,27 @@ def time_renderer(effects, seed, frames=300):
     return render_stats(times)
 
 
+def parser():
+    p = _bench.parser(__doc__, 'one seed of 30 s instead of two of 60 s (the same rows: synthetic, MJPEG, ideal '
+                               'knowledge; the same timings)')
+    p.add_argument('--seconds', type=float, default=None, help='length of each synthetic run (s; 60, --quick 30)')
+    p.add_argument('--seeds', default=None, help='comma-separated seeds of the runs (1,2; --quick 1)')
+    return p
+
+
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    p.add_argument('--json', help='write the results here')
-    p.add_argument('--seconds', type=float, default=60.0, help='length of each synthetic run (s)')
-    p.add_argument('--seeds', default='1,2', help='comma-separated seeds of the runs')
-    a = p.parse_args(argv)
-    seeds = [int(s) for s in a.seeds.split(',')]
+    a = parser().parse_args(argv)
+    session = _bench.Session('tracker', a, argv)
+    seeds = [int(s) for s in (a.seeds or ('1' if a.quick else '1,2')).split(',')]
+    seconds = a.seconds or (30.0 if a.quick else 60.0)
     cv2.setNumThreads(1)
     cpu = min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpu})
-    t_start = time.time()
     print('calibrating the lens from rendered checkerboard views ...', file=sys.stderr)
     lens, lens_info = calibrate_lens(seeds[0])
     runs = {'synthetic': [], 'mjpeg_q90': [], 'ideal_knowledge': []}
     timing_frames, timing_stamps, timing_cal, cal_info, render_times = None, None, None, [], []
-    n = int(math.floor(a.seconds * FPS + 1e-9)) + 1
+    n = int(math.floor(seconds * FPS + 1e-9)) + 1
     for seed in seeds:
         cam = SyntheticCamera(SceneConfig(), EffectsConfig(), seed=seed)
         empty, _ = cam.render(0.0, None)
@@ -192,7 +193,7 @@ def main(argv=None):
                          'markers_found': cal.notes.get('markers_found'),
                          'plane_error_rmse_mm': _plane_error(cam, cal) * 1000,
                          'ideal_plane_error_rmse_mm': _plane_error(cam, ideal) * 1000})
-        hand = [e for e in cam.events_between(0.0, a.seconds) if e.kind == 'hand']
+        hand = [e for e in cam.events_between(0.0, seconds) if e.kind == 'hand']
         first = max(0, int(hand[0].t0 * FPS) - 150) if hand else 0
         window = (first, first + 300)
         main_run, jpeg_run, ideal_run = Run('synthetic', cal), Run('mjpeg_q90', cal), Run('ideal', ideal)
@@ -265,30 +266,23 @@ def main(argv=None):
         'render': render,
         'lens_calibration': lens_info,
         'tank_calibration': cal_info,
-        'setup': {'seeds': seeds, 'seconds_per_seed': a.seconds, 'fps_camera': FPS,
+        'setup': {'seeds': seeds, 'seconds_per_seed': seconds, 'fps_camera': FPS,
                   'plane_height_error_m': PLANE_HEIGHT_ERROR_M, 'jpeg_quality': JPEG_QUALITY,
                   'image_size': [640, 480], 'marker_size_m': SceneConfig().marker_size_m,
                   'visible_below': VISIBLE, 'hidden_above': HIDDEN},
-        'machine': {'python': platform.python_version(), 'opencv': cv2.__version__, 'numpy': np.__version__,
-                    'cpu': platform.processor() or platform.machine(), 'pinned_cpu': cpu,
+        'runtime': {'opencv': cv2.__version__, 'numpy': np.__version__, 'pinned_cpu': cpu,
                     'cv2_threads': cv2.getNumThreads()},
-        'wall_s': time.time() - t_start,
-        'command': 'bench/tracker.py ' + ' '.join(argv if argv is not None else sys.argv[1:]),
     }
-    text = json.dumps(result, indent=2, default=_json_default)
-    if a.json:
-        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
-        with open(a.json, 'w') as f:
-            f.write(text + '\n')
     s = main_s
     print(f"position RMSE {s['position_rmse_mm']:.3f} mm (target <= 1), heading RMSE {s['heading_rmse_deg']:.3f} deg "
           f"(<= 1), velocity RMSE {s['velocity_rmse_mm_s']:.2f} mm/s, {timing['fps_median_of_passes']:.0f} fps on one "
           f"core (>= 60), re-acquired within {s['reacquire_frames_max']} frames (<= 3) over {s['occlusions']} "
-          f"occlusions; {s['published']}/{s['frames']} frames published; {result['wall_s']:.0f} s")
+          f"occlusions; {s['published']}/{s['frames']} frames published; {session.elapsed():.0f} s")
     for name, r in render.items():
         if isinstance(r, dict):
             print(f"render ({name}): {r['render_ms_median']:.2f} ms median, {r['render_ms_p95']:.2f} ms p95 per frame, "
                   f"{r['fps']:.0f} fps on one core", file=sys.stderr)
+    session.write(a.json, result)
     return 0
 
 
@@ -297,14 +291,6 @@ def _plane_error(cam, cal):
     g = np.stack(np.meshgrid(np.linspace(0.03, 0.57, 12), np.linspace(0.03, 0.57, 12)), -1).reshape(-1, 2)
     px = cam.camera.project(np.column_stack([g, np.full(len(g), cam.scene.robot_top_m)]))
     return float(np.sqrt(np.mean(np.sum((cal.pixels_to_tank(px) - g) ** 2, axis=1))))
-
-
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.bool_):
-        return bool(v)
-    raise TypeError(type(v))
 
 
 if __name__ == '__main__':
