@@ -291,7 +291,8 @@ def live_section(bench_dir):
         if not os.path.exists(path):
             return None
         with open(path) as f:
-            return json.load(f)
+            data = json.load(f)
+        return data['figures'] if 'bench' in data and 'figures' in data else data   # bench/_bench.py's header
 
     latency, quiet, loaded = load('latency'), load('lab_soak'), load('lab_soak_loaded')
     if not (latency or quiet or loaded):
