@@ -26,12 +26,14 @@ class Param:
     hi: float | None = None
     read_only: bool = False    # set at start only (a params file or -p), not at run time
     choices: tuple = ()        # allowed values of a string parameter
+    items: str = ''            # lists: the element type when the default is empty ('str', 'float', ...)
+    any_length: bool = False   # lists: any number of elements (else as many as the default has)
 
     @property
     def kind(self):
         """'bool', 'int', 'float', 'str', or a list of one of them ('float[]' ...)."""
         if isinstance(self.default, (list, tuple)):
-            items = {type(v).__name__ for v in self.default} or {'float'}
+            items = {type(v).__name__ for v in self.default} or {self.items or 'float'}
             return ('float' if items == {'int', 'float'} else items.pop()) + '[]'
         return type(self.default).__name__
 
@@ -41,7 +43,7 @@ class Param:
         if kind.endswith('[]'):
             if not isinstance(value, (list, tuple)):
                 raise ValueError(f'{self.name} must be a list of {kind[:-2]}, got {value!r}')
-            if self.default and len(value) != len(self.default):
+            if self.default and not self.any_length and len(value) != len(self.default):
                 raise ValueError(f'{self.name} must have {len(self.default)} elements, got {len(value)}')
             return [self._scalar(v, kind[:-2]) for v in value]
         return self._scalar(value, kind)
@@ -68,7 +70,7 @@ class Param:
             if not math.isfinite(value):
                 raise ValueError(f'{self.name} must be finite, got {value!r}')
         if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
-            raise ValueError(f'{self.name} must be in [{self.lo:g}, {self.hi:g}]{" " + self.unit if self.unit else ""}'
+            raise ValueError(f'{self.name} must be in {self.range_text()}{" " + self.unit if self.unit else ""}'
                              f', got {value!r}')
         return value
 
@@ -78,6 +80,10 @@ class Param:
             return ' | '.join(self.choices)
         if self.lo is None and self.hi is None:
             return '-'
+        if self.hi is None:
+            return f'>= {_fmt(self.lo)}'
+        if self.lo is None:
+            return f'<= {_fmt(self.hi)}'
         return f'[{_fmt(self.lo)}, {_fmt(self.hi)}]'
 
 

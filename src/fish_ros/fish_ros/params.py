@@ -9,7 +9,12 @@ read-only flag, so `ros2 param describe` shows what docs/interfaces.md says. A b
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.parameter import Parameter
 
 from .ros_node import ConfigError
 
@@ -30,7 +35,14 @@ def descriptor(param):
     return d
 
 
+_EMPTY_ARRAYS = {'str[]': Parameter.Type.STRING_ARRAY, 'float[]': Parameter.Type.DOUBLE_ARRAY,
+                 'int[]': Parameter.Type.INTEGER_ARRAY, 'bool[]': Parameter.Type.BOOL_ARRAY}
+
+
 def _ros_default(param):
+    if isinstance(param.default, (list, tuple)) and not param.default:
+        # rclpy would type an empty list as a byte array: declare the type (unset unless given)
+        return _EMPTY_ARRAYS[param.kind]
     if param.kind == 'float[]':
         return [float(v) for v in param.default]
     return list(param.default) if isinstance(param.default, (list, tuple)) else param.default
@@ -44,7 +56,11 @@ def declare_schema(node, schema):
             node.declare_parameter(param.name, _ros_default(param), descriptor(param))
         except (InvalidParameterValueException, InvalidParameterTypeException) as e:
             raise ConfigError(f'parameter {param.name}: {e}') from None
-        values[param.name] = node.get_parameter(param.name).value
+        try:
+            value = node.get_parameter(param.name).value
+        except ParameterUninitializedException:
+            value = []                          # an empty-list default, not given
+        values[param.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else value
     try:
         return schema.check(values)
     except ValueError as e:

@@ -5,7 +5,10 @@ With msg_conv, the only fish_core module that imports ROS; the math modules neve
 
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from .msg_conv import diagnostic_status, ns_to_stamp
 
 
 class ConfigError(ValueError):
@@ -30,6 +33,16 @@ def declare(node, name, default, description, lo=None, hi=None, read_only=False)
     return node.get_parameter(name).value
 
 
+def diagnostic_array(stamp_ns, name, hardware_id, level, message, values):
+    """A DiagnosticArray of one status; level 'OK', 'WARN' or 'ERROR' (the cores' words) or a DiagnosticStatus
+    level, values a dict (rendered with str)."""
+    arr = DiagnosticArray()
+    arr.header.stamp = ns_to_stamp(stamp_ns)
+    arr.status = [diagnostic_status(name, hardware_id, getattr(DiagnosticStatus, level) if isinstance(level, str)
+                                    else level, message, values)]
+    return arr
+
+
 def run(node_factory, args=None, multithreaded=False):
     """rclpy.init, build the node, spin until SIGINT/SIGTERM, then close, destroy and shut down.
 
@@ -39,7 +52,8 @@ def run(node_factory, args=None, multithreaded=False):
     itself notices the stop and leaves, and only then is the executor shut down: rclpy's
     Executor.shutdown() from another thread destroys the executor's guard condition while a
     callback may still be about to trigger it (InvalidHandle, "destruction was requested").
-    Returns the process exit status.
+    Returns the process exit status: 2 for a ConfigError, else the node's `exit_status` if it has one
+    (e.g. 1 for a source that failed), else 0.
     """
     import signal
     import threading
@@ -95,6 +109,7 @@ def run(node_factory, args=None, multithreaded=False):
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            status = status or getattr(node, 'exit_status', 0)
             node.destroy_node()
         rclpy.try_shutdown()
     return status

@@ -20,19 +20,36 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from fish_core.schema import Param, Schema
+
 from .markers import dictionary, marker_bits
+
+DETECTOR = Schema('tracker detector', [
+    Param('marker_id', 0, 'ArUco id of the marker on the robot', lo=0, hi=999, read_only=True),
+    Param('dictionary', 'DICT_4X4_50', 'ArUco dictionary of the robot marker', read_only=True),
+    Param('min_correlation', 0.8, 'ECC correlation a detection needs with the marker pattern', lo=0.0, hi=1.0,
+          read_only=True),
+    Param('template_blur', 0.7, 'blur of the marker template (lens + pixel)', unit='px', lo=0.0, hi=5.0,
+          read_only=True),
+])
 
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    dictionary: str = 'DICT_4X4_50'
-    marker_id: int = 0
+    dictionary: str = DETECTOR['dictionary'].default
+    marker_id: int = DETECTOR['marker_id'].default
     refine: bool = True                 # ECC refinement (False: the decoder's corners)
-    min_correlation: float = 0.8        # ECC correlation needed to accept a detection
-    blur_px: float = 0.7                # blur of the template (lens + pixel), image pixels
+    min_correlation: float = DETECTOR['min_correlation'].default    # ECC correlation needed to accept a detection
+    blur_px: float = DETECTOR['template_blur'].default              # blur of the template (lens + pixel), pixels
     template_cells_px: int = 8          # template resolution, pixels per cell
     template_margin_cells: float = 0.25  # white margin of the template around the black border
     ecc_iterations: int = 40
+
+
+def detector_config(values):
+    """The DetectorConfig of checked DETECTOR values."""
+    return DetectorConfig(dictionary=values['dictionary'], marker_id=values['marker_id'],
+                          min_correlation=values['min_correlation'], blur_px=values['template_blur'])
 
 
 @dataclass

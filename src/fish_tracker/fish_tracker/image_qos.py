@@ -10,7 +10,8 @@ driver that publishes best effort needs the subscriber to be best effort too
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-RELIABILITIES = ('reliable', 'best_effort')
+from .sources import RELIABILITIES
+
 SUBSCRIBER_DEPTH = 1
 PUBLISHER_DEPTH = 5
 

@@ -15,20 +15,38 @@ from dataclasses import dataclass
 import numpy as np
 
 from fish_core.frames import wrap_angle
+from fish_core.schema import Param, Schema
+
+# defaults chosen on the synthetic camera, seed 7 (the benchmark reports other seeds), for a low velocity
+# error with a reported covariance that is not optimistic: the per-frame noise there is ~0.02-0.03 mm and
+# ~0.1 deg; position_noise sits above it, the gate leaves room for noisier cameras
+FILTER = Schema('tracker filter', [
+    Param('position_noise', 5e-5, "filter: measurement noise of one frame's marker position", unit='m',
+          lo=1e-6, hi=0.05, read_only=True),
+    Param('heading_noise', 0.003, "filter: measurement noise of one frame's heading", unit='rad',
+          lo=1e-5, hi=0.5, read_only=True),
+    Param('acceleration_noise', 1e-4, 'filter process noise: white acceleration of x and y', unit='m^2/s^3',
+          lo=1e-6, hi=100.0, read_only=True),
+    Param('yaw_acceleration_noise', 0.2, 'filter process noise: white angular acceleration', unit='rad^2/s^3',
+          lo=1e-6, hi=1000.0, read_only=True),
+])
 
 
 @dataclass(frozen=True)
 class FilterConfig:
-    # defaults chosen on the synthetic camera, seed 7 (the benchmark reports other seeds), for a low
-    # velocity error with a reported covariance that is not optimistic: the per-frame noise there is
-    # ~0.02-0.03 mm and ~0.1 deg; position_std_m sits above it, the gate leaves room for noisier cameras
-    position_std_m: float = 0.00005       # measurement noise of one frame's marker position
-    yaw_std_rad: float = 0.003            # measurement noise of one frame's heading
-    accel_psd: float = 1e-4               # q of x and y, m^2/s^3 (white-noise acceleration)
-    yaw_accel_psd: float = 0.2            # q of yaw, rad^2/s^3
+    position_std_m: float = FILTER['position_noise'].default        # measurement noise of one frame's position
+    yaw_std_rad: float = FILTER['heading_noise'].default            # ... and heading
+    accel_psd: float = FILTER['acceleration_noise'].default         # q of x and y, m^2/s^3 (white-noise acceleration)
+    yaw_accel_psd: float = FILTER['yaw_acceleration_noise'].default  # q of yaw, rad^2/s^3
     initial_speed_std_m_s: float = 0.05   # velocity uncertainty when a track starts
     initial_yaw_rate_std_rad_s: float = 1.0
     gate_chi2: float = 30.0               # Mahalanobis gate on (x, y, yaw) (chi^2, 3 dof: 99.9 % is 16.3)
+
+
+def filter_config(values):
+    """The FilterConfig of checked FILTER values (FILTER.check)."""
+    return FilterConfig(position_std_m=values['position_noise'], yaw_std_rad=values['heading_noise'],
+                        accel_psd=values['acceleration_noise'], yaw_accel_psd=values['yaw_acceleration_noise'])
 
 
 class PoseFilter:

@@ -6,6 +6,7 @@ unreadable camera fails at once with a SourceError that says what is wrong.
 
     source = open_source('camera:0')            # or '0', '/dev/video0', 'run.avi', 'frames/'
     frame = source.read()                       # Frame or None at the end of a file or folder
+    for image, stamp_ns in stamped_frames(source, stop, clock_ns, playback_rate=1.0): ...
 """
 
 import contextlib
@@ -17,11 +18,34 @@ from dataclasses import dataclass
 
 import cv2
 
+from fish_core.schema import Param, Schema
+
 # FFmpeg's own decoder messages ("slice count 0 is invalid", ...) would reach stderr past OpenCV's
 # logging; our SourceError and warnings say what happened (set the variable to see them again)
 os.environ.setdefault('OPENCV_FFMPEG_LOGLEVEL', '-8')
 
 IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.pgm', '.ppm')
+RELIABILITIES = ('reliable', 'best_effort')     # QoS of an image topic (fish_tracker.image_qos)
+
+SOURCE = Schema('frame source', [
+    Param('source', 'topic', "where frames come from: 'topic' (sensor_msgs/Image on image_raw), 'camera:N', 'N' or "
+          "'/dev/videoN', a video file, or a folder of images", read_only=True),
+    Param('fps', 30.0, 'frame rate of a folder of images; requested from a camera; for a video whose file has none',
+          unit='Hz', lo=1.0, hi=240.0, read_only=True),
+    Param('playback_rate', 1.0, 'files and folders: recording seconds per wall second; 0 = as fast as frames are '
+          'processed', lo=0.0, hi=100.0, read_only=True),
+    Param('stamp_origin', -1.0, 'files and folders: a frame is stamped origin + its time in the recording; '
+          'negative: origin = the node clock at the first frame', unit='s', lo=-1.0, hi=1.0e10, read_only=True),
+    Param('min_subscribers', 0, 'files and folders: start reading once this many subscribers listen on fish/odom',
+          lo=0, hi=100, read_only=True),
+    Param('exit_at_end', True, 'files and folders: shut the node down (status 0) at the end', read_only=True),
+    Param('camera_latency', 0.0, 'cameras: exposure-to-grab delay subtracted from the grab time', unit='s',
+          lo=0.0, hi=1.0, read_only=True),
+    Param('image_reliability', 'reliable', "source topic: QoS of the image_raw subscription (KEEP_LAST 1: the "
+          "newest frame): 'reliable' (no transport drops; the project's camera publishers) or 'best_effort' (for a "
+          "driver that publishes best effort; large images may be dropped by the transport, counted on "
+          "/diagnostics)", choices=RELIABILITIES, read_only=True),
+])
 
 
 class SourceError(RuntimeError):
@@ -62,6 +86,33 @@ def open_source(spec, fps=30.0, width=0, height=0):
     if os.path.isfile(spec):
         return VideoSource(spec, fps)
     raise SourceError(f'source {spec!r}: no such file or folder (and not a camera: use camera:N or /dev/videoN)')
+
+
+def stamped_frames(source, stop, clock_ns, playback_rate=1.0, stamp_origin=-1.0, latency_s=0.0):
+    """(image, capture stamp in ns) for each frame of `source` until its end or until `stop` (an Event) is set.
+
+    A camera's frame is stamped with its grab time minus latency_s. A file's or folder's frame k is stamped
+    origin + its time in the recording, origin = stamp_origin (s) or, when negative, clock_ns() at the
+    first frame; it is paced on the monotonic clock at playback_rate recording seconds per wall second
+    (0: not paced). SourceError from the source passes through.
+    """
+    latency_ns = int(latency_s * 1e9)
+    wall0, origin_ns = None, None
+    while not stop.is_set():
+        frame = source.read()
+        if frame is None:
+            return
+        if source.live:
+            yield frame.image, frame.capture_ns - latency_ns
+            continue
+        if wall0 is None:
+            wall0 = time.monotonic()
+            origin_ns = clock_ns() if stamp_origin < 0 else int(round(stamp_origin * 1e9))
+        if playback_rate > 0:
+            delay = wall0 + frame.media_time_s / playback_rate - time.monotonic()
+            if delay > 0 and stop.wait(delay):
+                return
+        yield frame.image, origin_ns + int(round(frame.media_time_s * 1e9))
 
 
 class VideoSource:

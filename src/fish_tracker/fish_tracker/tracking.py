@@ -19,22 +19,45 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .detector import DetectorConfig, MarkerDetector, marker_pose_in_tank
-from .pose_filter import FilterConfig, PoseFilter
+from fish_core.schema import Param, Schema
+
+from .detector import DETECTOR, DetectorConfig, MarkerDetector, detector_config, marker_pose_in_tank
+from .pose_filter import FILTER, FilterConfig, PoseFilter, filter_config
 
 TRACKING, COASTING, LOST = 'tracking', 'coasting', 'lost'
+
+
+class FrameSizeError(ValueError):
+    """A frame whose size is not the calibration's."""
+
+
+TRACK = Schema('tracker', [
+    Param('calibration_file', '', 'calibration YAML written by calibrate_camera (required)', unit='path',
+          read_only=True),
+    Param('marker_size', 0.020, "side of the robot marker's black square", unit='m', lo=0.002, hi=0.2,
+          read_only=True),
+    Param('lost_timeout', 0.3, 'without a detection for this long the track is lost (WARN on /diagnostics) and '
+          'restarts at the next detection', unit='s', lo=0.05, hi=10.0, read_only=True),
+])
+TRACKER = TRACK + DETECTOR + FILTER       # everything Tracker is configured with
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
-    marker_size_m: float = 0.020
+    marker_size_m: float = TRACK['marker_size'].default
     size_tolerance: float = 0.15          # a marker whose side on the plane is off by more is refused
-    lost_after_s: float = 0.3             # without a measurement for this long the track is lost
+    lost_after_s: float = TRACK['lost_timeout'].default   # without a measurement for this long the track is lost
     search_sigmas: float = 4.0            # search window: prediction +- this many sigmas ...
     search_margin_px: float = 8.0         # ... plus the marker's half diagonal and this margin
     restart_after_rejections: int = 3     # gate refusals in a row that restart the track
+
+
+def tracker_config(values):
+    """The TrackerConfig of checked TRACKER values (TRACKER.check)."""
+    return TrackerConfig(detector=detector_config(values), filter=filter_config(values),
+                         marker_size_m=values['marker_size'], lost_after_s=values['lost_timeout'])
 
 
 @dataclass
@@ -67,7 +90,12 @@ class Tracker:
         self.ever_tracked = False
 
     def process(self, image, stamp_ns):
-        """Track one frame captured at stamp_ns (int ns). Raises ValueError for a stamp not after the last."""
+        """Track one frame captured at stamp_ns (int ns). Raises FrameSizeError for a frame not of the
+        calibration's size, ValueError for a stamp not after the last."""
+        cal = self.calibration
+        if image.shape[1] != cal.image_width or image.shape[0] != cal.image_height:
+            raise FrameSizeError(f'frame is {image.shape[1]}x{image.shape[0]}, the calibration is for '
+                                 f'{cal.image_width}x{cal.image_height}: frame dropped')
         stamp_ns = int(stamp_ns)
         if self.last_stamp_ns is not None and stamp_ns <= self.last_stamp_ns:
             raise ValueError(f'frame stamp {stamp_ns} ns is not after the previous frame ({self.last_stamp_ns} ns)')
