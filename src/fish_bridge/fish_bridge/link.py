@@ -20,6 +20,8 @@ import collections
 import math
 from dataclasses import dataclass, replace
 
+from fish_core.schema import Param, Schema
+
 from . import protocol
 from .protocol import Ack, AckStatus, Command, Stop
 
@@ -27,6 +29,59 @@ ACKED = 'acked'
 FAILED = 'failed'
 DRY_RUN = 'dry_run'
 STOP_REASONS = ('watchdog', 'e-stop', 'shutdown', 'request')
+
+
+BRIDGE = Schema('bridge', [
+    Param('port', '/dev/ttyUSB0', 'the radio dongle as a pyserial URL: a device or pty path, loop://, '
+          'socket://HOST:PORT, ...; opened exclusively, reopened when lost', unit='pyserial URL', read_only=True),
+    Param('baudrate', 115200, 'UART speed (ptys and sockets ignore it); sets the frame time reported in diagnostics',
+          unit='bit/s', lo=1200, hi=4_000_000, read_only=True),
+    Param('dry_run', False, 'open no port: validate, log and report each command as dry_run on fish/coil_sent',
+          read_only=True),
+    Param('ack_timeout', 0.05, 'wait this long for the ACK of an attempt', unit='s', lo=0.001, hi=5.0,
+          read_only=True),
+    Param('max_retries', 3, 'attempts after the first, same seq, before a command is reported failed', lo=0, hi=20,
+          read_only=True),
+    Param('watchdog_period', 2.0, 'the robot gets STOP within this long of the last command while it may be '
+          'running; a little over the longest step, 0.9 + 0.9 s', unit='s', lo=0.05, hi=60.0, read_only=True),
+    Param('watchdog_lead', 0.025, "send the watchdog stop this much before watchdog_period runs out, so that it "
+          "reaches the robot within watchdog_period of the controller's last command despite DDS delivery and "
+          "thread wake-up delays", unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('reconnect_period', 0.5, 'try to reopen a lost port this often', unit='s', lo=0.01, hi=60.0,
+          read_only=True),
+    Param('on_time_min', 0.0, 'shortest on-time forwarded; commands outside the range are rejected (ERROR '
+          'diagnostic, never sent)', unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('on_time_max', 1.5, "longest on-time forwarded; the firmware refuses more than 1.5 s", unit='s',
+          lo=0.0, hi=60.0, read_only=True),
+    Param('clamp_to_range', False, 'clamp out-of-range on-times into [on_time_min, on_time_max] (with a warning) '
+          'instead of rejecting them; NaN, infinite and wrong-length commands are always rejected', read_only=True),
+    Param('diagnostics_period', 1.0, 'publish the link status (bridge_node: link) on /diagnostics this often',
+          unit='s', lo=0.1, hi=60.0, read_only=True),
+])
+
+
+def check_bridge(values):
+    """Checked BRIDGE values, with the rules between them; ValueError says what is wrong."""
+    v = BRIDGE.check(values)
+    if v['watchdog_lead'] >= v['watchdog_period']:
+        raise ValueError(f'watchdog_lead {v["watchdog_lead"]} s must be shorter than watchdog_period '
+                         f'{v["watchdog_period"]} s')
+    if v['on_time_min'] > v['on_time_max']:
+        raise ValueError(f'on_time_min {v["on_time_min"]} s > on_time_max {v["on_time_max"]} s')
+    if not v['dry_run'] and not v['port']:
+        raise ValueError('port is empty: give the dongle (e.g. /dev/ttyUSB0) or set dry_run: true')
+    return v
+
+
+def link_core(values):
+    """The LinkCore of checked BRIDGE values (the watchdog fires watchdog_lead early)."""
+    return LinkCore(ack_timeout_s=values['ack_timeout'], max_retries=values['max_retries'],
+                    watchdog_s=values['watchdog_period'] - values['watchdog_lead'], dry_run=values['dry_run'])
+
+
+def stop_budget_s(values):
+    """How long a stop may take to end in an outcome: every attempt's ACK timeout, and a margin."""
+    return (1 + values['max_retries']) * values['ack_timeout'] + 0.2
 
 
 class CommandError(ValueError):
@@ -57,6 +112,14 @@ def check_on_times(left_s, right_s, on_time_min, on_time_max, clamp=False):
         notes.append(f'{side} {v} s clamped to {c} s')
         out.append(c)
     return out[0], out[1], '; '.join(notes)
+
+
+def prepare_command(left_s, right_s, values):
+    """A command in s -> (left_ms, right_ms, note) as the protocol sends it, checked against the BRIDGE
+    values' range (clamped with a note when clamp_to_range); CommandError or ValueError when it must not go."""
+    left_s, right_s, note = check_on_times(left_s, right_s, values['on_time_min'], values['on_time_max'],
+                                           values['clamp_to_range'])
+    return protocol.on_time_ms(left_s), protocol.on_time_ms(right_s), note
 
 
 @dataclass
@@ -114,7 +177,8 @@ class LateAck:
 
 
 class LinkCore:
-    def __init__(self, ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0, dry_run=False, first_seq=0):
+    def __init__(self, ack_timeout_s=BRIDGE['ack_timeout'].default, max_retries=BRIDGE['max_retries'].default,
+                 watchdog_s=BRIDGE['watchdog_period'].default, dry_run=False, first_seq=0):
         if ack_timeout_s <= 0 or max_retries < 0 or watchdog_s <= 0:
             raise ValueError('ack_timeout_s and watchdog_s must be > 0 and max_retries >= 0')
         self.ack_timeout_s = float(ack_timeout_s)
@@ -299,3 +363,59 @@ class LinkCore:
             self.recent[req.seq] = (out, req.order)
             while len(self.recent) > 256:
                 self.recent.popitem(last=False)
+
+
+# --- what bridge_node reports ---------------------------------------------------------------------
+LINK_COUNTS = ('connected', 'commands', 'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks',
+               'stale_acks', 'rx_errors', 'not_written', 'connects', 'disconnects', 'estop_latched')
+
+
+def sent_values(o, ros_ns):
+    """The fish/coil_sent values of Outcome o; ros_ns(t) turns a monotonic time into a ROS stamp (ns or '')."""
+    return {
+        'seq': o.seq, 'kind': o.kind, 'result': o.result, 'detail': o.detail,
+        'left_on_time_s': '' if o.left_ms is None else f'{protocol.on_time_s(o.left_ms):.3f}',
+        'right_on_time_s': '' if o.right_ms is None else f'{protocol.on_time_s(o.right_ms):.3f}',
+        'stop_reason': o.reason,
+        'robot_status': '' if o.robot_status is None else AckStatus(o.robot_status).name.lower(),
+        'attempts': o.attempts,
+        'rtt_ms': '' if o.rtt_s is None else f'{o.rtt_s * 1e3:.3f}',
+        'submitted_ns': ros_ns(o.submitted_at), 'first_sent_ns': ros_ns(o.first_sent_at),
+        'sent_ns': ros_ns(o.sent_at), 'acked_ns': ros_ns(o.acked_at),
+    }
+
+
+def link_status(stats, dry_run, port_error):
+    """(level, message) of the link: 'OK' | 'WARN' | 'ERROR'; stats as SerialLink.stats()."""
+    if dry_run:
+        return 'OK', 'dry run: no port'
+    if not stats['connected']:
+        return 'ERROR', f'disconnected: {port_error}'
+    if stats['estop_latched']:
+        return 'WARN', 'connected, e-stop latched'
+    return 'OK', 'connected'
+
+
+def outcome_report(o):
+    """How bridge_node logs Outcome o: (log level 'error' | 'info' | 'debug', text, failed). A failed outcome
+    also gets an ERROR status, except a watchdog stop superseded by a command (the controller came back)."""
+    what = f'{o.kind} seq {o.seq}' + (f' [{o.left_ms}, {o.right_ms}] ms' if o.kind == 'command' else f' ({o.reason})')
+    benign = o.kind == 'stop' and o.detail.startswith('superseded')
+    if o.result == FAILED and not benign:
+        return 'error', f'{what} failed: {o.detail}', True
+    if o.kind == 'stop' or o.result == DRY_RUN:
+        return 'info', f'{what} {o.result} ({o.detail})', False
+    return 'debug', f'{what} acked after {o.attempts} attempt(s)', False
+
+
+def estop_reply(seq, out):
+    """(success, message) of the e-stop service for stop seq and its Outcome (None: none yet)."""
+    if out is None:
+        return False, f'stop seq {seq} sent, no outcome yet; commands refused until fish/estop_release'
+    return out.result in (ACKED, DRY_RUN), (f'stop seq {seq} {out.result} ({out.detail}); commands refused until '
+                                            'fish/estop_release')
+
+
+def ros_stamps(mono_now, ros_now_ns):
+    """t (monotonic s, or None) -> the ROS time then (ns, or '')."""
+    return lambda t: '' if t is None else ros_now_ns - int(round((mono_now - t) * 1e9))

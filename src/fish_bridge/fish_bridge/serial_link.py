@@ -16,12 +16,13 @@ import time
 
 import serial
 
-from .link import LinkRefused
+from .link import BRIDGE, LinkRefused
 from .protocol import Receiver
 
 
 class SerialLink:
-    def __init__(self, url, core, baudrate=115200, reconnect_period_s=0.5, on_outcome=None, on_late_ack=None,
+    def __init__(self, url, core, baudrate=BRIDGE['baudrate'].default,
+                 reconnect_period_s=BRIDGE['reconnect_period'].default, on_outcome=None, on_late_ack=None,
                  on_port=None, clock=time.monotonic, read_timeout_s=0.05, write_timeout_s=0.1):
         self.url = url
         self.core = core

@@ -25,40 +25,23 @@ from std_srvs.srv import Trigger
 
 from fish_core.frames import world_state_to_body_twist
 from fish_ros.msg_conv import diagnostic_status, odometry_to_state
-from fish_ros.ros_node import ConfigError, declare, run
+from fish_ros.params import declare_schema
+from fish_ros.ros_node import run
 from fish_tracker.image_conv import array_to_image, single_threaded_opencv
 from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
-from .synthetic import EffectsConfig, SceneConfig, SyntheticCamera
+from .synthetic import CAMERA, SceneConfig, SyntheticCamera, camera_effects
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+PARAMETERS = CAMERA
 
 
 class CameraEmulatorNode(Node):
     def __init__(self):
         super().__init__('camera_emulator')
-        seed = declare(self, 'seed', 0, 'seed of the sensor noise, lighting and random occlusions', 0, 2**31 - 1,
-                       read_only=True)
-        rate = declare(self, 'occlusion_rate', 0.0, 'random hand or shadow passes per second (0: only on '
-                       'request, through ~/occlude)', 0.0, 10.0, read_only=True)
-        clean = declare(self, 'clean', False, 'an ideal camera: no blur, noise, lighting changes or occlusions',
-                        read_only=True)
-        self.occlusion_duration = declare(self, 'occlusion_duration', 1.5, 'how long ~/occlude hides the '
-                                          'robot (s)', 0.0, 60.0, read_only=True)
-        reliability = declare(self, 'image_reliability', 'reliable', "QoS of image_raw: 'reliable' (as "
-                              "tracker_node subscribes by default) or 'best_effort'", read_only=True)
-        frame_id = declare(self, 'frame_id', 'camera', 'header.frame_id of the images', read_only=True)
-        try:
-            qos = image_qos(reliability, PUBLISHER_DEPTH)
-        except ValueError as e:
-            raise ConfigError(f'image_reliability: {e}') from e
-        effects = EffectsConfig()
-        if clean:
-            effects = effects.clean()
-        else:
-            effects = EffectsConfig(occlusion_rate_hz=rate)
-        self.camera = SyntheticCamera(SceneConfig(), effects, seed=seed)
-        self.frame_id = frame_id
+        self.p = p = declare_schema(self, PARAMETERS)
+        self.camera = SyntheticCamera(SceneConfig(), camera_effects(p), seed=p['seed'])
+        self.frame_id, self.occlusion_duration = p['frame_id'], p['occlusion_duration']
         self.lock = threading.Condition()
         self.latest = None          # (stamp ns, pose, twist) waiting to be rendered
         self.origin_ns = None       # capture time of the first frame: t = 0 of the camera's lighting/events
@@ -67,15 +50,16 @@ class CameraEmulatorNode(Node):
         self.skipped_reported = 0   # counts['skipped'] at the last diagnostics
         self.render_ms = 0.0
         self.running = True
-        self.image_pub = self.create_publisher(Image, 'image_raw', qos)
+        self.image_pub = self.create_publisher(Image, 'image_raw', image_qos(p['image_reliability'], PUBLISHER_DEPTH))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_subscription(Odometry, 'fish/ground_truth', self.on_truth, RELIABLE)
         self.create_service(Trigger, '~/occlude', self.on_occlude)
         self.create_timer(1.0, self.publish_diagnostics)
         self.thread = threading.Thread(target=self.render_loop, name='render', daemon=True)
         self.thread.start()
-        self.get_logger().info(f'emulated camera {self.camera.scene.width}x{self.camera.scene.height}, seed {seed}, '
-                               f'{"clean" if clean else f"occlusions {rate}/s"}; rendering fish/ground_truth')
+        effects = 'clean' if p['clean'] else f'occlusions {p["occlusion_rate"]}/s'
+        self.get_logger().info(f'emulated camera {self.camera.scene.width}x{self.camera.scene.height}, seed '
+                               f'{p["seed"]}, {effects}; rendering fish/ground_truth')
 
     def on_truth(self, msg):
         stamp_ns, state = odometry_to_state(msg)

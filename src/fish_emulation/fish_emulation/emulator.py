@@ -32,8 +32,63 @@ from dataclasses import dataclass
 
 from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, Command, Stop
+from fish_core.schema import Param, Schema
 
 FIRMWARE_MAX_ON_TIME_MS = 1500
+
+# robot_emulator's parameters: the firmware and its link, then the plant it swims (PlantDriver)
+EMULATOR = Schema('robot emulator', [
+    Param('link_path', '/tmp/fish_robot', 'path of the pty symlink bridge_node opens as its port (created here, '
+          'removed on exit); give bridge_node this as port', unit='path', read_only=True),
+    Param('max_on_time', FIRMWARE_MAX_ON_TIME_MS / 1000.0, 'firmware limit: longer on-times get ACK OUT_OF_RANGE',
+          unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('drop_rate', 0.0, 'probability that a frame is lost, each frame, each direction', lo=0.0, hi=1.0,
+          read_only=True),
+    Param('corrupt_rate', 0.0, 'probability that a frame gets one bit flipped, each frame, each direction',
+          lo=0.0, hi=1.0, read_only=True),
+    Param('delay_rate', 0.0, 'probability that an ACK is delayed by delay_min ... delay_max', lo=0.0, hi=1.0,
+          read_only=True),
+    Param('delay_min', 0.0, 'shortest ACK delay (uniform)', unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('delay_max', 0.0, 'longest ACK delay', unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('fault_seed', 0, 'seed of the fault injection', lo=0, hi=2**31 - 1, read_only=True),
+])
+DRIVER = Schema('emulated plant', [
+    Param('plant', True, 'run accepted commands on the reference plant in wall-clock time and publish its state',
+          read_only=True),
+    Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
+    Param('initial_pose', [0.10, 0.45, 0.0], 'start pose x, y, yaw in the tank frame', unit='m, m, rad',
+          read_only=True),
+    Param('initial_twist', [0.0, 0.0, 0.0], 'start body twist v_x, v_y, omega', unit='m/s, m/s, rad/s',
+          read_only=True),
+    Param('idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry this often: with its stamp '
+          'after a step, with the current time before the first (the robot is at rest)', unit='s', lo=0.05, hi=60.0,
+          read_only=True),
+    Param('min_subscribers', 1, 'publish the first state only once this many subscribers listen on fish/odom',
+          lo=0, hi=100, read_only=True),
+    Param('publish_odom', True, "publish the plant's measured state on fish/odom at each step's end; false when a "
+          "camera and tracker_node measure it instead", read_only=True),
+    Param('truth_rate', 0.0, 'publish the true state on fish/ground_truth at this rate, on a fixed grid of capture '
+          "times (e.g. 30 for camera_emulator); 0: at each step's end only", unit='Hz', lo=0.0, hi=1000.0,
+          read_only=True),
+])
+
+
+def faults(values):
+    """The Faults of checked EMULATOR values; ValueError when delay_min > delay_max."""
+    if values['delay_min'] > values['delay_max']:
+        raise ValueError(f'delay_min {values["delay_min"]} s > delay_max {values["delay_max"]} s')
+    return Faults(drop=values['drop_rate'], corrupt=values['corrupt_rate'], delay=values['delay_rate'],
+                  delay_min_s=values['delay_min'], delay_max_s=values['delay_max'], seed=values['fault_seed'])
+
+
+def plant_driver(values):
+    """The PlantDriver of checked DRIVER values (the reference plant), or None with plant: false."""
+    if not values['plant']:
+        return None
+    from fish_fdm_sim.plant import Plant, PlantParams
+    rate = values['truth_rate']
+    return PlantDriver(Plant(PlantParams(), seed=values['seed']), values['initial_pose'], values['initial_twist'],
+                       sample_period_s=1.0 / rate if rate > 0 else None)
 
 
 # --- firmware --------------------------------------------------------------------------------
@@ -158,6 +213,16 @@ class RobotEmulator:
     is logged or a piece of the firmware's work is done; work_pending() counts the accepted frames
     whose work has not finished yet.
     """
+
+    def diagnostics(self):
+        """(level 'OK' | 'WARN' | 'ERROR', message, values by name) of the emulator's state."""
+        with self.lock:
+            counts = {(what if kind in ('ack', '?') else f'{kind}_{what}'): n
+                      for (what, kind), n in self.counts.items()}
+        values = {'link_path': self.link_path, 'plugged': self.plugged, **counts}
+        if self.error is not None:
+            return 'ERROR', f'emulator thread failed: {self.error!r}', values
+        return ('OK', 'plugged', values) if self.plugged else ('WARN', 'unplugged', values)
 
     def __init__(self, link_path=None, faults=None, firmware=None, tcp_port=None, clock=time.monotonic):
         if (link_path is None) == (tcp_port is None):
@@ -517,6 +582,13 @@ class PlantDriver:
         self.offset = None                # wall time of plant time 0 (set by the first call)
         self.simulated_until = None       # wall time the plant has been simulated to
         self.samples = []                 # (wall t, true pose, true twist), computed ahead of time
+
+    @property
+    def noise_std(self):
+        """(pose std, twist std) of the plant's measurement noise, as fish/odom's covariance reports it."""
+        p = self.plant.params
+        return ((p.position_noise_m, p.position_noise_m, p.yaw_noise_rad),
+                (p.velocity_noise_m_s, p.velocity_noise_m_s, p.yaw_rate_noise_rad_s))
 
     def command(self, left_s, right_s, now):
         with self.lock:

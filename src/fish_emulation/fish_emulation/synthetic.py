@@ -34,6 +34,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from fish_core.schema import Param, Schema
 from fish_tracker.camera_model import Camera, Intrinsics, look_at_rotation
 from fish_tracker.markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY, marker_bits, robot_marker_corners_body
 
@@ -112,6 +113,26 @@ class EffectsConfig:
 
     def without_occlusions(self):
         return replace(self, occlusion_rate_hz=0.0)
+
+
+# camera_emulator's parameters: the synthetic camera looking at an emulated robot
+CAMERA = Schema('emulated camera', [
+    Param('seed', 0, 'seed of the sensor noise, lighting changes and random occlusions', lo=0, hi=2**31 - 1,
+          read_only=True),
+    Param('occlusion_rate', 0.0, 'random hand or shadow passes; 0 = only on request (~/occlude)', unit='1/s',
+          lo=0.0, hi=10.0, read_only=True),
+    Param('clean', False, 'an ideal camera: no blur, noise, lighting changes or occlusions', read_only=True),
+    Param('occlusion_duration', 1.5, 'how long ~/occlude hides the robot', unit='s', lo=0.0, hi=60.0,
+          read_only=True),
+    Param('image_reliability', 'reliable', "QoS of image_raw (KEEP_LAST, depth 5): 'reliable' is what tracker_node "
+          "subscribes with by default", choices=('reliable', 'best_effort'), read_only=True),
+    Param('frame_id', 'camera', 'header.frame_id of the images', read_only=True),
+])
+
+
+def camera_effects(values):
+    """The EffectsConfig of checked CAMERA values."""
+    return EffectsConfig().clean() if values['clean'] else EffectsConfig(occlusion_rate_hz=values['occlusion_rate'])
 
 
 @dataclass
