@@ -1,13 +1,12 @@
 """Watching one path-following episode from outside the graph: an rclpy node that listens to the
-topics every controller graph has (fish/path, fish/odom, fish/coil_cmd, fish/reference,
-/diagnostics), decides when the episode is over, and writes summary.json, trajectory.csv and the
-Fig.-6-style plot. Used by run_sim.py and run_real.py; imports the fish_* packages, so call
-fish_launch.use_env_here() first.
+topics every controller graph has (fish/path, fish/odom, fish/coil_cmd, fish/coil_sent,
+fish/reference, /diagnostics), decides when the episode is over, and writes summary.json,
+trajectory.csv and the Fig.-6-style plot. Used by run_sim.py and run_real.py; imports the fish_*
+packages, so call fish_launch.use_env_here() first.
 """
 
 import csv
 import json
-import math
 import os
 import sys
 import time
@@ -20,12 +19,11 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from fish_core.metrics import tracking_summary
-from fish_core.path import reached_end
+from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, measure
 from fish_core.plot import plot_run
 from fish_ros.msg_conv import (
     MessageError,
-    coil_command_to_on_times,
+    coil_sent_to_commands,
     odometry_to_state,
     path_to_points,
     quaternion_to_yaw,
@@ -37,28 +35,31 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 
 class EpisodeMonitor:
-    """Records the episode. The position after control step k is the first odometry stamped at or
-    after (stamp of the state step k was planned from) + b_k + d_k: the planning rule, seen from outside.
-    The step end is the one the controller reports on /diagnostics (`step_end_ns`: send time + b + d
-    + settle_time), else the stamp of its fish/reference for the step (the planning state) + b + d;
-    never the order messages arrive in: topics are not ordered with each other."""
+    """Records the episode and measures it with fish_core.episode.measure: the step boundaries are
+    the commands as the robot ran them, on fish/coil_sent (send time `sent_ns`, on-times b, d; from
+    fdm_sim_node or bridge_node), and the position after a step is the first odometry stamped at or
+    after sent_ns + settle_time + b + d - step_end_tolerance: the planning rule, seen from outside.
+    Never the order messages arrive in: topics are not ordered with each other. fish/coil_cmd only
+    says that a command is on its way (its fish/coil_sent has not arrived yet)."""
 
-    def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=0.005, settle_time=0.0):
+    def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=STEP_END_TOLERANCE,
+                 settle_time=SETTLE_TIME):
         self.node = node
         self.goal_tolerance = goal_tolerance
         self.max_steps = max_steps
-        self.tol_ns = int(step_end_tolerance * 1e9)
-        self.settle_ns = int(settle_time * 1e9)
+        self.step_end_tolerance = step_end_tolerance
+        self.settle_time = settle_time
         self.path = None
         self.odom = {}             # stamp_ns -> world state (SI)
-        self.commands = []         # (b, d) in s
+        self.requested = 0         # commands on fish/coil_cmd
+        self.sent = []             # fish_core.episode.Command per command on fish/coil_sent (sent_ns None: never)
         self.references = []       # (stamp ns, x, y, yaw)
         self.solve_ms = []
-        self.step_ends = {}        # step number -> the step end the controller waits for (its diagnostics)
         self.last_progress = time.monotonic()
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
+        node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, RELIABLE)
         self.controller_topics = [
             node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
             node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
@@ -68,8 +69,9 @@ class EpisodeMonitor:
     def for_controller(cls, node, controller_params, max_steps):
         """A monitor that applies the controller's own planning rule: its goal_tolerance,
         step_end_tolerance and settle_time (ros__parameters, the nodes' defaults where unset)."""
-        return cls(node, controller_params.get('goal_tolerance', 0.025), max_steps,
-                   controller_params.get('step_end_tolerance', 0.005), controller_params.get('settle_time', 0.0))
+        return cls(node, controller_params.get('goal_tolerance', GOAL_TOLERANCE), max_steps,
+                   controller_params.get('step_end_tolerance', STEP_END_TOLERANCE),
+                   controller_params.get('settle_time', SETTLE_TIME))
 
     def hears_controller(self):
         """The controller's publishers are matched with this monitor's subscriptions."""
@@ -91,12 +93,18 @@ class EpisodeMonitor:
         self.check_end()
 
     def on_command(self, msg):
-        try:
-            b, d = coil_command_to_on_times(msg)
-        except MessageError:
-            return
-        self.commands.append((b, d))
+        self.requested += 1            # (a malformed one is rejected by the robot's side: its coil_sent says so)
         self.last_progress = time.monotonic()
+        self.check_end()
+
+    def on_sent(self, msg):
+        try:
+            self.sent += coil_sent_to_commands(msg)
+        except MessageError as e:
+            self.node.get_logger().warning(str(e))
+            return
+        self.last_progress = time.monotonic()
+        self.check_end()
 
     def on_reference(self, msg):
         p = msg.pose
@@ -108,42 +116,32 @@ class EpisodeMonitor:
             values = {kv.key: kv.value for kv in status.values}
             if 'solve_ms' in values:
                 self.solve_ms.append(float(values['solve_ms']))
-            if 'step' in values and 'step_end_ns' in values:
-                self.step_ends[int(values['step'])] = int(values['step_end_ns'])
 
-    def step_positions(self):
-        """(planning-stamp-ordered) list of (stamp, state) after each control step that has ended."""
+    def commands(self):
+        """The commands that went out to the robot, in send order."""
+        return sorted((c for c in self.sent if c.sent), key=lambda c: c.sent_ns)
+
+    def result(self):
+        """fish_core.episode.EpisodeResult of what has been seen so far (no path yet: NaN errors)."""
         stamps = sorted(self.odom)
-        out = []
-        for k, ((b, d), (planned, *_)) in enumerate(zip(self.commands, self.references)):
-            # the controller's own step end (send time + b + d + settle), else the same from the stamps
-            end = self.step_ends.get(k + 1, planned + int(round((b + d) * 1e9)) + self.settle_ns) - self.tol_ns
-            later = [s for s in stamps if s >= end]
-            if not later:
-                break
-            out.append((later[0], self.odom[later[0]]))
-        return out
+        path = self.path if self.path is not None else np.zeros((0, 3))
+        return measure(self.commands(), stamps, np.array([self.odom[s] for s in stamps]).reshape(-1, 6), path,
+                       self.goal_tolerance, self.settle_time, self.step_end_tolerance)
+
+    def handled(self):
+        """Commands the graph has taken: on fish/coil_cmd, or already reported on fish/coil_sent."""
+        return max(self.requested, len(self.sent))
 
     def check_end(self):
-        if self.end_reason or self.path is None or not self.commands:
-            return
-        after = self.step_positions()
-        if len(after) < len(self.commands):
-            return  # a step is still running (or its reference has not arrived yet)
-        if reached_end(self.path, after[-1][1][:2], self.goal_tolerance):
+        if self.end_reason or self.path is None or not self.requested or len(self.sent) < self.requested:
+            return      # no command yet, or one whose fish/coil_sent has not arrived
+        result = self.result()
+        if result.steps < len(result.commands):
+            return      # a step is still running
+        if result.reached_end:
             self.end_reason = 'reached_end'
-        elif len(self.commands) >= self.max_steps:
+        elif self.handled() >= self.max_steps:
             self.end_reason = 'step_budget'
-
-    def start_stamp(self):
-        """Stamp of the state the first step was planned from (else of the first odometry seen)."""
-        if self.references and self.references[0][0] in self.odom:
-            return self.references[0][0]
-        return min(self.odom) if self.odom else None
-
-    def start_state(self):
-        stamp = self.start_stamp()
-        return None if stamp is None else self.odom[stamp]
 
 
 def exited(monitor, graph):
@@ -206,27 +204,24 @@ def drain_diagnostics(node, monitor, timeout_s=2.0):
     """Topics are not ordered with each other: the last step's diagnostics may come after the
     odometry that ended the episode. Wait (briefly) until every command has its solve time."""
     deadline = time.monotonic() + timeout_s
-    while len(monitor.solve_ms) < len(monitor.commands) and time.monotonic() < deadline:
+    while len(monitor.solve_ms) < monitor.handled() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.02)
 
 
 def write_outputs(out_dir, monitor, info, wall_s, title):
     """summary.json, trajectory.csv and trajectory.png; returns the summary dict."""
     os.makedirs(out_dir, exist_ok=True)
-    start = monitor.start_state()
-    after = monitor.step_positions()
-    positions = np.array([s for _, s in after]) if after else np.zeros((0, 6))
     path = monitor.path if monitor.path is not None else np.zeros((0, 3))
-    metrics = tracking_summary(path, positions) if len(path) else {'rmse_mm': math.nan, 'max_error_mm': math.nan}
-    start_stamp = monitor.start_stamp() or 0
-    sim_s = (after[-1][0] - start_stamp) * 1e-9 if after else 0.0
-    reached = bool(after) and len(path) > 0 and reached_end(path, positions[-1, :2], monitor.goal_tolerance)
+    result = monitor.result()
+    # the state the first step started from (no command: the first odometry seen)
+    start_stamp = result.start_ns if result.start_ns is not None else min(monitor.odom, default=None)
+    start = None if start_stamp is None else monitor.odom[start_stamp]
+    sim_s = (int(result.end_stamps_ns[-1]) - start_stamp) * 1e-9 if result.steps else 0.0
     summary = dict(info)
-    summary.update({'steps': len(after), 'reached_end': reached, 'end_reason': monitor.end_reason,
-                    'rmse_mm': metrics['rmse_mm'], 'max_error_mm': metrics['max_error_mm'],
+    summary.update({'steps': result.steps, 'reached_end': result.reached_end, 'end_reason': monitor.end_reason,
+                    'rmse_mm': result.rmse_mm, 'max_error_mm': result.max_error_mm,
                     'wall_s': round(wall_s, 3), 'sim_s': round(sim_s, 3),
-                    'solve_ms': [round(v, 2) for v in monitor.solve_ms],
-                    'goal_tolerance_m': monitor.goal_tolerance})
+                    'solve_ms': [round(v, 2) for v in monitor.solve_ms], 'goal_tolerance_m': monitor.goal_tolerance})
     with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2, allow_nan=True)
     with open(os.path.join(out_dir, 'trajectory.csv'), 'w', newline='') as f:
@@ -235,12 +230,11 @@ def write_outputs(out_dir, monitor, info, wall_s, title):
                     'ref_x_m', 'ref_y_m'])
         if start is not None:
             w.writerow([0, start_stamp * 1e-9, *start[:3], '', '', '', ''])
-        for k, (stamp, s) in enumerate(after):
-            b, d = monitor.commands[k]
+        for k, (stamp, s, c) in enumerate(zip(result.end_stamps_ns, result.positions, result.commands)):
             ref = monitor.references[k][1:3] if k < len(monitor.references) else ('', '')
-            w.writerow([k + 1, stamp * 1e-9, *s[:3], b, d, *ref])
+            w.writerow([k + 1, int(stamp) * 1e-9, *s[:3], c.left_s, c.right_s, *ref])
     if start is not None and len(path):
-        traj = np.vstack([start[None, :2], positions[:, :2]]) if len(positions) else start[None, :2]
+        traj = np.vstack([start[None, :2], result.positions[:, :2]])
         refs = np.array([r[1:3] for r in monitor.references]) if monitor.references else np.zeros((0, 2))
         plot_run(os.path.join(out_dir, 'trajectory.png'), path, traj, refs, title)
     return summary

@@ -60,7 +60,8 @@ def merged_params(args):
     # on fish/odom and fish/coil_cmd: the controller or the simulation, this script's monitor, the recorder
     listeners = 2 + bool(args.record)
     put('fdm_sim_node', 'min_subscribers', listeners)
-    put('fdm_sim_node', 'min_sent_subscribers', int(bool(args.record)))
+    # on fish/coil_sent (the step boundaries): this script's monitor and the recorder
+    put('fdm_sim_node', 'min_sent_subscribers', 1 + bool(args.record))
     put(controller_node, 'min_command_subscribers', listeners)
     put('fdm_sim_node', 'initial_pose', [float(v) for v in args.start])
     if args.seed is not None:
