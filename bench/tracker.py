@@ -2,7 +2,7 @@
 """Tracker benchmark on the synthetic overhead camera (issue 5): accuracy, frame rate, re-acquisition.
 
     .venv/bin/python bench/tracker.py --json bench/results/tracker.json
-    .venv/bin/python bench/tracker.py --quick      # one seed of 30 s: the same rows and timings, fewer frames
+    .venv/bin/python bench/tracker.py --quick      # seed 1 alone (the full run's first half): the same rows and timings
 
 What it does (bench/README.md, "## tracker"):
 
@@ -163,9 +163,9 @@ def time_renderer(effects, seed, frames=300):
 
 
 def parser():
-    p = _bench.parser(__doc__, 'one seed of 30 s instead of two of 60 s (the same rows: synthetic, MJPEG, ideal '
-                               'knowledge; the same timings)')
-    p.add_argument('--seconds', type=float, default=None, help='length of each synthetic run (s; 60, --quick 30)')
+    p = _bench.parser(__doc__, 'seed 1 alone, the first of the full run\'s two 60 s runs (the same rows: '
+                               'synthetic, MJPEG, ideal knowledge; the same timings)')
+    p.add_argument('--seconds', type=float, default=60.0, help='length of each synthetic run (s)')
     p.add_argument('--seeds', default=None, help='comma-separated seeds of the runs (1,2; --quick 1)')
     return p
 
@@ -174,7 +174,6 @@ def main(argv=None):
     a = parser().parse_args(argv)
     session = _bench.Session('tracker', a, argv)
     seeds = [int(s) for s in (a.seeds or ('1' if a.quick else '1,2')).split(',')]
-    seconds = a.seconds or (30.0 if a.quick else 60.0)
     cv2.setNumThreads(1)
     cpu = min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpu})
@@ -182,7 +181,7 @@ def main(argv=None):
     lens, lens_info = calibrate_lens(seeds[0])
     runs = {'synthetic': [], 'mjpeg_q90': [], 'ideal_knowledge': []}
     timing_frames, timing_stamps, timing_cal, cal_info, render_times = None, None, None, [], []
-    n = int(math.floor(seconds * FPS + 1e-9)) + 1
+    n = int(math.floor(a.seconds * FPS + 1e-9)) + 1
     for seed in seeds:
         cam = SyntheticCamera(SceneConfig(), EffectsConfig(), seed=seed)
         empty, _ = cam.render(0.0, None)
@@ -193,7 +192,7 @@ def main(argv=None):
                          'markers_found': cal.notes.get('markers_found'),
                          'plane_error_rmse_mm': _plane_error(cam, cal) * 1000,
                          'ideal_plane_error_rmse_mm': _plane_error(cam, ideal) * 1000})
-        hand = [e for e in cam.events_between(0.0, seconds) if e.kind == 'hand']
+        hand = [e for e in cam.events_between(0.0, a.seconds) if e.kind == 'hand']
         first = max(0, int(hand[0].t0 * FPS) - 150) if hand else 0
         window = (first, first + 300)
         main_run, jpeg_run, ideal_run = Run('synthetic', cal), Run('mjpeg_q90', cal), Run('ideal', ideal)
@@ -266,7 +265,7 @@ def main(argv=None):
         'render': render,
         'lens_calibration': lens_info,
         'tank_calibration': cal_info,
-        'setup': {'seeds': seeds, 'seconds_per_seed': seconds, 'fps_camera': FPS,
+        'setup': {'seeds': seeds, 'seconds_per_seed': a.seconds, 'fps_camera': FPS,
                   'plane_height_error_m': PLANE_HEIGHT_ERROR_M, 'jpeg_quality': JPEG_QUALITY,
                   'image_size': [640, 480], 'marker_size_m': SceneConfig().marker_size_m,
                   'visible_below': VISIBLE, 'hidden_above': HIDDEN},
