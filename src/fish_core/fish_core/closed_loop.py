@@ -3,8 +3,9 @@
 For benchmarks and data generation that need many episodes fast. The node graph does the same
 through topics (ros2_ws/run_sim.py); on the deterministic FDM both give the same trajectory.
 The robot is any object with reset(pose, twist) -> (pose, twist) and step(b_s, d_s) -> a result
-with .pose and .twist (fish_fdm_sim.simulator.FdmRobot or PlantRobot). The controller is called
-as controller(state_world_si) -> (b_s, d_s, info dict).
+with .pose and .twist (fish_fdm_sim.simulator.FdmRobot or PlantRobot). The controller is the
+object the nodes run (fish_core.control: GmpcController, IlcController), called as
+controller.step(state_world_si, path_m) -> Step, exactly as the controller shell calls it.
 """
 
 from dataclasses import dataclass, field
@@ -14,13 +15,14 @@ import numpy as np
 from .episode import score
 from .frames import body_twist_to_world_state
 from .path import reached_end
+from .planning import SHELL
 
 
 @dataclass
 class Episode:
     states: list = field(default_factory=list)     # world states (SI) the controller saw, s_0 .. s_K
     actions: list = field(default_factory=list)    # (b, d) in s, one per step
-    infos: list = field(default_factory=list)      # what the controller returned per step
+    steps: list = field(default_factory=list)      # the controller's fish_core.control.Step per step
     reached_end: bool = False
 
     def positions_after_steps(self):
@@ -34,7 +36,14 @@ class Episode:
                 'reached_end': self.reached_end}
 
 
-def run_episode(controller, robot, path_m, start_pose, max_steps=150, goal_tolerance=0.025):
+MAX_STEPS = 150      # an episode that has not reached the path end after this many steps ends
+
+
+def run_episode(controller, robot, path_m, start_pose, max_steps=MAX_STEPS,
+                goal_tolerance=SHELL['goal_tolerance'].default):
+    """Reset the controller, place the robot at start_pose (at rest) and step until the path end is
+    within goal_tolerance, max_steps were sent, or the controller sends nothing (step() None)."""
+    controller.reset()
     pose, twist = robot.reset(tuple(start_pose), (0.0, 0.0, 0.0))
     episode = Episode()
     state = body_twist_to_world_state(pose, twist)
@@ -43,11 +52,13 @@ def run_episode(controller, robot, path_m, start_pose, max_steps=150, goal_toler
         if reached_end(path_m, state[:2], goal_tolerance):
             episode.reached_end = True
             break
-        left, right, info = controller(state)
-        step = robot.step(left, right)
-        state = body_twist_to_world_state(step.pose, step.twist)
-        episode.actions.append((left, right))
-        episode.infos.append(info)
+        step = controller.step(state, path_m)
+        if step is None:
+            break
+        moved = robot.step(*step.action)
+        state = body_twist_to_world_state(moved.pose, moved.twist)
+        episode.actions.append(step.action)
+        episode.steps.append(step)
         episode.states.append(state)
     else:
         episode.reached_end = reached_end(path_m, state[:2], goal_tolerance)

@@ -1,6 +1,7 @@
 """The planning rule every controller node follows (docs/interfaces.md, "The control step").
 
-No ROS here; fish_ros.controller_node applies it to the messages.
+No ROS here; fish_ros.controller_node applies it to the messages. SHELL is the schema of the
+controller shell's parameters (every controller node declares it).
 
 When to plan. A controller plans from the first odometry whose stamp is at or after the end of
 its previous command: send time + settle + b + d (settle: the radio and firmware delay before the
@@ -26,7 +27,33 @@ the odometry is stamped at the clock's now and settle is 0: nothing is predicted
 
 import math
 
+from .schema import Param, Schema
+
 READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'
+
+
+# The controller shell's own parameters (fish_ros.controller_node), declared by every controller node.
+SHELL = Schema('controller_shell', [
+    Param('goal_tolerance', 0.025, 'stop commanding once within this distance of the path end; 0 never stops',
+          unit='m', lo=0.0, hi=1.0, read_only=True),
+    Param('step_end_tolerance', 0.005, 'odometry this much before the expected step end still counts as the '
+          'step end', unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('settle_time', 0.0, 'plan from the first odometry at or after send time + b + d + this: the radio and '
+          'firmware delay before the coils start (0 in simulation)', unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('max_state_age', 0.5, 'odometry older than this on arrival is not planned from (dropped and counted); '
+          '0: no bound', unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('future_tolerance', 0.05, 'odometry stamped more than this after the clock is held until the clock '
+          'reaches it', unit='s', lo=0.0, hi=10.0, read_only=True),
+    Param('future_hold', 1.0, 'odometry the clock has not reached after this long is rejected', unit='wall s',
+          lo=0.0, hi=60.0, read_only=True),
+    Param('predict_state', True, "plan from the state predicted (constant body twist) to the command's effect "
+          'time, send time + settle_time', read_only=True),
+    Param('stale_timeout', 2.0, 'no usable odometry for this long (outside a running step) is reported: WARN '
+          'log, ERROR diagnostics', unit='wall s', lo=0.1, hi=600.0, read_only=True),
+    Param('min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
+          'simulation or the bridge, plus any recorder or monitor that must not miss a step)', lo=1, hi=100,
+          read_only=True),
+])
 
 
 class StepGate:

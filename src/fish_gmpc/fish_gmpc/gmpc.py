@@ -19,18 +19,22 @@ from fish_core.path import get_ref, validate_path
 
 @dataclass(frozen=True)
 class GmpcConfig:
-    horizon: int = 10                      # H
-    iterations: int = 1000                 # N
-    learning_rate: float = 0.005
-    weight_decay: float = 0.01             # AdamW's default
-    lookahead_mm: float = 50.0             # L_lookahead
-    heading_weight: float = 100.0          # w_h in E(i), mm^2/rad^2
-    cost_weights: tuple = (5.0, 5.0, 1.0)  # diag(W) on x (mm), y (mm), yaw (rad)
-    on_time_min_ms: float = 200.0
-    on_time_max_ms: float = 900.0
-    initial_on_time_ms: tuple = (550.0, 550.0)  # the cold-start sequence, every step
-    tolerance: float = 0.0                 # stop when the cost falls by less than this share over
-    patience: int = 10                     # `patience` iterations; 0 runs all N (Algorithm 1)
+    """The solver's configuration in the paper's units. Built from the SI parameters by
+    fish_gmpc.controller.gmpc_config(), the one place their defaults (fish_gmpc.controller.GMPC) and
+    the unit conversion live."""
+    horizon: int                 # H
+    iterations: int              # N
+    learning_rate: float
+    weight_decay: float
+    lookahead_mm: float          # L_lookahead
+    heading_weight: float        # w_h in E(i), mm^2/rad^2
+    cost_weights: tuple          # diag(W) on x (mm), y (mm), yaw (rad)
+    on_time_min_ms: float
+    on_time_max_ms: float
+    initial_on_time_ms: tuple    # the cold-start sequence, every step
+    tolerance: float             # stop when the cost falls by less than this share over
+    patience: int                # `patience` iterations; 0 runs all N (Algorithm 1)
+    cold_restart: bool           # fast mode: also solve from the cold start, keep the lower cost
 
     def __post_init__(self):
         if self.horizon < 1 or self.iterations < 0:
@@ -59,9 +63,9 @@ class GmpcResult:
 class GmpcSolver:
     """solve(s^W_k, path, initial sequence) -> GmpcResult, the paper's eager-autograd solver."""
 
-    def __init__(self, fdm, config=None):
+    def __init__(self, fdm, config):
         self.fdm = fdm
-        self.config = config or GmpcConfig()
+        self.config = config
         c = self.config
         self._dtype = next(fdm.parameters()).dtype  # float32 as trained; float64 for gradient checks
         self._w = torch.tensor(c.cost_weights, dtype=self._dtype)

@@ -27,7 +27,7 @@ from numba import njit
 from fish_core.fdm import ACTION_OFFSET_MS, ACTION_SCALE_MS, normalize_action
 from fish_core.path import validate_path
 
-from .gmpc import GmpcConfig, GmpcResult, GmpcSolver
+from .gmpc import GmpcResult, GmpcSolver
 
 BLOCK = 16
 TWO_PI = 2.0 * math.pi
@@ -308,9 +308,8 @@ class FastGmpcSolver(GmpcSolver):
 
     mode = 'fast'
 
-    def __init__(self, fdm, config=None, cold_restart=True):
-        super().__init__(fdm, config or GmpcConfig(tolerance=1e-4))
-        self.cold_restart = cold_restart
+    def __init__(self, fdm, config):
+        super().__init__(fdm, config)
         net = fdm.net
         f64 = lambda t: np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)  # noqa: E731
         self._net = (f64(net[0].weight), f64(net[0].bias), f64(net[2].weight), f64(net[2].bias),
@@ -350,7 +349,7 @@ class FastGmpcSolver(GmpcSolver):
             if init.shape != (c.horizon, 2) or not np.all(np.isfinite(init)):
                 raise ValueError(f'initial actions must be finite, shape ({c.horizon}, 2), got {init.shape}')
             starts.append(init)
-        if initial_actions_ms is None or self.cold_restart:
+        if initial_actions_ms is None or c.cold_restart:
             starts.append(self.initial_actions())
         blocks = self._blocks(path)
         best = None

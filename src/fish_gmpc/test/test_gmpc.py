@@ -4,7 +4,8 @@ import pytest
 from fish_core import assets, fdm
 from fish_core.path import bezier_path
 from fish_core.units import pose_si_to_paper
-from fish_gmpc.gmpc import GmpcConfig, GmpcSolver
+from fish_gmpc.controller import gmpc_config
+from fish_gmpc.gmpc import GmpcSolver
 
 PATH_MM = pose_si_to_paper(bezier_path())
 
@@ -15,7 +16,7 @@ def model():
 
 
 def test_one_solve_lowers_the_cost_and_respects_bounds(model):
-    solver = GmpcSolver(model, GmpcConfig(iterations=60, on_time_min_ms=250.0, on_time_max_ms=850.0))
+    solver = GmpcSolver(model, gmpc_config({'iterations': 60, 'on_time_min': 0.25, 'on_time_max': 0.85}))
     state = np.array([100.0, 450.0, 0.0, 0.0, 0.0, 0.0])
     r = solver.solve(state, PATH_MM)
     assert r.iterations == 60
@@ -29,7 +30,7 @@ def test_one_solve_lowers_the_cost_and_respects_bounds(model):
 
 
 def test_zero_iterations_returns_the_initial_sequence(model):
-    solver = GmpcSolver(model, GmpcConfig(iterations=0))
+    solver = GmpcSolver(model, gmpc_config({'iterations': 0}))
     r = solver.solve(np.array([100.0, 400.0, 0, 0, 0, 0]), PATH_MM)
     np.testing.assert_allclose(r.actions_ms, 550.0)
     assert r.cost == pytest.approx(r.initial_cost)
@@ -43,10 +44,12 @@ def test_warm_start_shift():
 
 
 def test_bad_inputs_raise(model):
-    solver = GmpcSolver(model, GmpcConfig(iterations=1))
+    solver = GmpcSolver(model, gmpc_config({'iterations': 1}))
     with pytest.raises(ValueError, match='state'):
         solver.solve(np.array([np.nan, 0, 0, 0, 0, 0]), PATH_MM)
     with pytest.raises(ValueError, match='path'):
         solver.solve(np.zeros(6), PATH_MM[:1])
-    with pytest.raises(ValueError):
-        GmpcConfig(on_time_min_ms=900.0, on_time_max_ms=200.0)
+    with pytest.raises(ValueError, match='on-time range'):
+        gmpc_config({'on_time_min': 0.9, 'on_time_max': 0.2})
+    with pytest.raises(ValueError, match='mode'):
+        gmpc_config({'mode': 'quick'})

@@ -1,6 +1,7 @@
 """fast and faithful G-MPC solve the same problem: exact GetRef, autograd-checked gradient, close costs."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ import torch
 from fish_core import assets, fdm
 from fish_core.path import bezier_path, get_ref
 from fish_core.units import pose_si_to_paper
-from fish_gmpc.gmpc import GmpcConfig, GmpcSolver
+from fish_gmpc.controller import gmpc_config
+from fish_gmpc.gmpc import GmpcSolver
 from fish_gmpc.gmpc_fast import FastGmpcSolver, _nearest, _reference
 from fish_gmpc.solvers import make_solver
 
@@ -29,7 +31,7 @@ def random_states(n, seed):
 
 @pytest.mark.parametrize('wh', [0.0, 100.0, 1e5])
 def test_block_getref_equals_the_full_scan(model, wh):
-    solver = FastGmpcSolver(model, GmpcConfig(heading_weight=wh))
+    solver = FastGmpcSolver(model, dataclasses.replace(gmpc_config(), heading_weight=wh))
     blocks = solver._blocks(PATH_MM)
     rng = np.random.default_rng(1)
     for s in random_states(400, 2):
@@ -42,7 +44,7 @@ def test_block_getref_equals_the_full_scan(model, wh):
 
 def test_gradient_matches_autograd(model):
     model64 = copy.deepcopy(model).double()
-    config = GmpcConfig(iterations=1)
+    config = gmpc_config({'iterations': 1})
     fast = FastGmpcSolver(model, config)
     faithful = GmpcSolver(model64, config)
     rng = np.random.default_rng(3)
@@ -65,8 +67,8 @@ def test_fast_cost_close_to_faithful(model, state):
     """Fast from a cold start only (no warm start to help it) against Algorithm 1 with N = 1000:
     within 5 % on fixed states (bench/gmpc_speed.py measures the closed-loop median)."""
     state = np.array(state)
-    faithful = make_solver('faithful', model).solve(state, PATH_MM)
-    fast = make_solver('fast', model).solve(state, PATH_MM)
+    faithful = make_solver('faithful', model, gmpc_config()).solve(state, PATH_MM)
+    fast = make_solver('fast', model, gmpc_config()).solve(state, PATH_MM)
     assert faithful.iterations == 1000
     assert fast.cost <= 1.05 * faithful.cost
     assert fast.iterations <= 1000
@@ -74,18 +76,18 @@ def test_fast_cost_close_to_faithful(model, state):
 
 
 def test_warm_start_is_used_and_never_worse_than_cold(model):
-    solver = FastGmpcSolver(model, GmpcConfig(iterations=1000, tolerance=1e-4))
+    solver = FastGmpcSolver(model, gmpc_config({'iterations': 1000, 'tolerance': 1e-4}))
     s = np.array([100.0, 450.0, 0.0, 0.0, 0.0, 0.0])
     first = solver.solve(s, PATH_MM)
     nxt = first.plan[1].copy()
-    cold_only = FastGmpcSolver(model, solver.config, cold_restart=False).solve(nxt, PATH_MM)
+    cold_only = FastGmpcSolver(model, dataclasses.replace(solver.config, cold_restart=False)).solve(nxt, PATH_MM)
     both = solver.solve(nxt, PATH_MM, GmpcSolver.shift(first.actions_ms))
     assert both.extra['starts'] == 2
     assert both.cost <= cold_only.cost + 1e-9
 
 
 def test_faithful_mode_is_algorithm_1(model):
-    faithful = make_solver('faithful', model, iterations=3, tolerance=0.5)
+    faithful = make_solver('faithful', model, gmpc_config({'iterations': 3, 'tolerance': 0.5}))
     assert faithful.config.tolerance == 0.0
     s = np.array([100.0, 450.0, 0.0, 0.0, 0.0, 0.0])
     warm = np.full((10, 2), 800.0)
@@ -93,4 +95,4 @@ def test_faithful_mode_is_algorithm_1(model):
     np.testing.assert_allclose(faithful.solve(s, PATH_MM, warm).initial_cost,
                                faithful.solve(s, PATH_MM).initial_cost)
     with pytest.raises(ValueError, match='mode'):
-        make_solver('quick', model)
+        make_solver('quick', model, gmpc_config())

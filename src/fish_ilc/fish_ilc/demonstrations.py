@@ -22,18 +22,18 @@ import concurrent.futures
 import json
 import math
 import multiprocessing
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from tqdm import tqdm
 
 from fish_core import dataset, fdm
-from fish_core.closed_loop import run_episode
+from fish_core.closed_loop import MAX_STEPS, run_episode
 from fish_core.path import bezier_path
-from fish_core.units import m_to_mm, ms_to_s, pose_si_to_paper, state_si_to_paper
+from fish_core.planning import SHELL
+from fish_core.units import pose_si_to_paper, s_to_ms, state_si_to_paper
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot
-from fish_gmpc.gmpc import GmpcSolver
-from fish_gmpc.solvers import make_solver
+from fish_gmpc.controller import GMPC, GmpcController
 
 from .policy import features
 
@@ -45,6 +45,9 @@ GRID_YAW = (-math.pi / 18, 0.0, math.pi / 18)
 # starts off the grid: a wider box around it (m, m, rad)
 OFF_GRID_BOX = ((0.04, 0.20), (0.32, 0.48), (-math.pi / 9, math.pi / 9))
 PAPER_CASE = (0.10, 0.40, 0.0)   # the ILC example we compare with the paper's 4.60 mm (docs/method.md)
+# how the demonstrating G-MPC differs from gmpc_node's defaults (fish_gmpc.controller.GMPC): a look-ahead
+# within one step of this robot (docs/results.md)
+EXPERT_GMPC = {'lookahead': 0.02}
 
 
 def grid_starts():
@@ -58,60 +61,33 @@ def random_starts(n, seed, box=OFF_GRID_BOX):
 
 @dataclass(frozen=True)
 class ExpertSettings:
-    """The G-MPC that demonstrates (SI, as on gmpc_node's parameters)."""
+    """The G-MPC that demonstrates: its SI parameters (fish_gmpc.controller.GMPC, as on gmpc_node) and the
+    episodes it runs."""
     fdm_file: str
-    mode: str = 'fast'
-    lookahead_m: float = 0.02
-    heading_weight_m2: float = 1e-4
-    max_steps: int = 150
-    goal_tolerance_m: float = 0.025
+    gmpc: dict = field(default_factory=lambda: dict(EXPERT_GMPC))
+    max_steps: int = MAX_STEPS
+    goal_tolerance: float = SHELL['goal_tolerance'].default
+
+    def values(self):
+        """All G-MPC parameter values, checked (ValueError if bad)."""
+        return GMPC.check(self.gmpc)
 
     @property
-    def lookahead_mm(self):
-        return m_to_mm(self.lookahead_m)
+    def mode(self):
+        return self.values()['mode']
 
     @property
-    def heading_weight_mm2(self):
-        return m_to_mm(m_to_mm(self.heading_weight_m2))
+    def lookahead_m(self):
+        return self.values()['lookahead']
+
+    @property
+    def heading_weight_m2(self):
+        return self.values()['heading_weight']
 
 
-class GmpcExpert:
-    """G-MPC as a run_episode controller and as a labeller, warm-starting along a sequence."""
-
-    def __init__(self, model, path_mm, settings):
-        self.path_mm = path_mm
-        self.solver = make_solver(settings.mode, model, lookahead_mm=settings.lookahead_mm,
-                                  heading_weight=settings.heading_weight_mm2)
-        self.previous = None
-
-    def reset(self):
-        self.previous = None
-
-    def label(self, state_paper):
-        init = GmpcSolver.shift(self.previous) if self.previous is not None else None
-        r = self.solver.solve(state_paper, self.path_mm, init)
-        self.previous = r.actions_ms
-        return r.actions_ms[0].copy(), r.reference_index
-
-    def __call__(self, state_si):
-        s = state_si_to_paper(state_si)
-        action, i_ref = self.label(s)
-        b, d = ms_to_s(action)
-        return float(b), float(d), {'state': s, 'reference': self.path_mm[i_ref], 'action': action}
-
-
-class IlcController:
-    """A trained ILC as a run_episode controller (GetRef, then one forward pass)."""
-
-    def __init__(self, policy, path_mm, lookahead_mm, heading_weight_mm2):
-        self.policy, self.path_mm = policy, path_mm
-        self.lookahead_mm, self.heading_weight = lookahead_mm, heading_weight_mm2
-
-    def __call__(self, state_si):
-        s = state_si_to_paper(state_si)
-        action, i_ref = self.policy.act(s, self.path_mm, self.lookahead_mm, self.heading_weight)
-        b, d = ms_to_s(action)
-        return float(b), float(d), {'state': s, 'reference': self.path_mm[i_ref], 'action': action}
+def record(path_mm, state_si, step):
+    """(s^W_k, p_ref,k+1, a*_k) of one step in the paper's units, as the demonstration file stores them."""
+    return state_si_to_paper(state_si), path_mm[step.reference_index], s_to_ms(np.asarray(step.action))
 
 
 # --- worker processes --------------------------------------------------------------------
@@ -124,27 +100,22 @@ def _init_worker(settings):
     model = fdm.load(settings.fdm_file)
     path_m = bezier_path()
     _WORKER.update(settings=settings, model=model, path_m=path_m, path_mm=pose_si_to_paper(path_m),
-                   expert=GmpcExpert(model, pose_si_to_paper(path_m), settings))
+                   expert=GmpcController(model, settings.gmpc))
 
 
 def _demo_episode(start):
     """One G-MPC episode on the FDM sim from `start`: list of (state, reference, action) records."""
     w = _WORKER
-    w['expert'].reset()
     ep = run_episode(w['expert'], FdmRobot(w['model']), w['path_m'], start, w['settings'].max_steps,
-                     w['settings'].goal_tolerance_m)
-    return [(i['state'], i['reference'], i['action']) for i in ep.infos], ep.summary(w['path_m'])
+                     w['settings'].goal_tolerance)
+    return [record(w['path_mm'], s, step) for s, step in zip(ep.states, ep.steps)], ep.summary(w['path_m'])
 
 
-def _label_states(states_paper):
+def _label_states(states_si):
     """G-MPC labels for a sequence of visited states, warm-starting along it."""
     w = _WORKER
     w['expert'].reset()
-    out = []
-    for s in states_paper:
-        action, i_ref = w['expert'].label(s)
-        out.append((s, w['path_mm'][i_ref], action))
-    return out
+    return [record(w['path_mm'], s, w['expert'].step(s, w['path_m'])) for s in states_si]
 
 
 def parallel_map(fn, items, settings, workers, desc):
@@ -169,7 +140,7 @@ def collect_demonstrations(starts, settings, workers=2):
 
 
 def label_rollouts(state_sequences, settings, workers=2):
-    """DAgger's labelling: G-MPC's action at every state the ILC visited."""
+    """DAgger's labelling: G-MPC's action at every state the ILC visited (SI world states)."""
     results = parallel_map(_label_states, state_sequences, settings, workers, 'G-MPC labels')
     return [(ep, *r) for ep, records in enumerate(results) for r in records]
 
@@ -208,9 +179,10 @@ def load(filename):
         raise ValueError(f'cannot read ILC demonstrations {filename!r}: {e}') from e
 
 
-def evaluate(controller_factory, starts, model, path_m, model_name='fdm', seed=0, max_steps=150,
-             goal_tolerance=0.025):
-    """Closed-loop episodes of a controller from each start: list of (summary, episode)."""
+def evaluate(controller_factory, starts, model, path_m, model_name='fdm', seed=0, max_steps=MAX_STEPS,
+             goal_tolerance=SHELL['goal_tolerance'].default):
+    """Closed-loop episodes of a controller (fish_core.control protocol) from each start: list of
+    (summary, episode). controller_factory() gives a fresh controller per episode."""
     out = []
     for i, start in enumerate(starts):
         robot = FdmRobot(model) if model_name == 'fdm' else PlantRobot(seed=seed + i)

@@ -1,6 +1,7 @@
 """Closed-loop evaluation of G-MPC, BC and DAgger from sets of starts, without ROS (for make results).
 
-The controllers are the ones the nodes run (fish_ilc.policy, fish_gmpc.solvers) on the robots
+The controllers are the objects the nodes run (fish_gmpc.controller.GmpcController,
+fish_ilc.controller.IlcController) on the robots
 fdm_sim_node runs (fish_fdm_sim.simulator); ros2_ws/results.py also runs the paper's case through
 the ROS graph to show both give the same figures.
 """
@@ -10,9 +11,10 @@ import numpy as np
 from fish_core import assets as core_assets
 from fish_core import fdm
 from fish_core.path import bezier_path
-from fish_core.units import pose_si_to_paper
+from fish_gmpc.controller import GmpcController
 
 from . import assets, demonstrations
+from .controller import IlcController
 from .policy import load
 
 OFF_GRID_SEED = 1000   # evaluation starts off the grid; DAgger trains on other seeds
@@ -24,18 +26,18 @@ def start_sets():
             'off_grid': demonstrations.random_starts(OFF_GRID_COUNT, OFF_GRID_SEED)}
 
 
-def controllers(model, path_mm):
-    """name -> (factory of a run_episode controller); the G-MPC is the demonstrator of the shipped ILC."""
+def controllers(model):
+    """name -> factory of a controller; the G-MPC is the demonstrator of the shipped ILC, and the ILCs use
+    the GetRef settings they were trained with (as ilc_node does by default)."""
     _, bc = load(assets.shipped(assets.ILC_BC))
     _, dagger = load(assets.shipped(assets.ILC_DAGGER))
     e = bc.meta['expert']
-    settings = demonstrations.ExpertSettings(fdm_file=core_assets.shipped(core_assets.FDM), mode=e['mode'],
-                                             lookahead_m=e['lookahead_m'], heading_weight_m2=e['heading_weight_m2'])
-    look, wh = settings.lookahead_mm, settings.heading_weight_mm2
+    settings = demonstrations.ExpertSettings(fdm_file=core_assets.shipped(core_assets.FDM), gmpc={
+        'mode': e['mode'], 'lookahead': e['lookahead_m'], 'heading_weight': e['heading_weight_m2']})
     return {
-        'gmpc': lambda: demonstrations.GmpcExpert(model, path_mm, settings),
-        'bc': lambda: demonstrations.IlcController(bc, path_mm, look, wh),
-        'dagger': lambda: demonstrations.IlcController(dagger, path_mm, look, wh),
+        'gmpc': lambda: GmpcController(model, settings.gmpc),
+        'bc': lambda: IlcController(bc),
+        'dagger': lambda: IlcController(dagger),
     }, settings
 
 
@@ -43,7 +45,7 @@ def run_all(seed=0):
     """{model: {controller: {set: [(summary, trajectory (K, 2) m incl. start)]}}} and the expert settings."""
     model = fdm.load(core_assets.shipped(core_assets.FDM))
     path_m = bezier_path()
-    ctrls, settings = controllers(model, pose_si_to_paper(path_m))
+    ctrls, settings = controllers(model)
     out = {}
     for model_name in ('fdm', 'plant'):
         out[model_name] = {}

@@ -26,9 +26,10 @@ from tqdm import tqdm
 
 from fish_core import assets, dataset, fdm
 from fish_core.path import bezier_path
-from fish_core.units import pose_si_to_paper
+from fish_gmpc.controller import GMPC
 
 from . import demonstrations as demos
+from .controller import IlcController
 from .policy import IlcNet, IlcPolicy
 
 DAGGER_START_SEED = 2000   # rollout starts of DAgger round r use seed 2000 + r (evaluation uses others)
@@ -71,23 +72,25 @@ def train_bc(feats, actions_ms, on_time_range_ms=(200.0, 900.0), epochs=1000, ba
 
 
 def rollout_states(policy, starts, model, path_m, settings):
-    """States an ILC visits from each start on the FDM sim (where it issued a command)."""
-    path_mm = pose_si_to_paper(path_m)
-    factory = lambda: demos.IlcController(policy, path_mm, settings.lookahead_mm,  # noqa: E731
-                                          settings.heading_weight_mm2)
-    runs = demos.evaluate(factory, starts, model, path_m, 'fdm', max_steps=settings.max_steps,
-                          goal_tolerance=settings.goal_tolerance_m)
-    return [[i['state'] for i in ep.infos] for _, ep in runs], [s for s, _ in runs]
+    """States (SI) an ILC visits from each start on the FDM sim (where it issued a command), with the
+    G-MPC expert's GetRef settings."""
+    values = {'lookahead': settings.lookahead_m, 'heading_weight': settings.heading_weight_m2}
+    runs = demos.evaluate(lambda: IlcController(policy, values), starts, model, path_m, 'fdm',
+                          max_steps=settings.max_steps, goal_tolerance=settings.goal_tolerance)
+    return [ep.states[:len(ep.steps)] for _, ep in runs], [s for s, _ in runs]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out-dir', required=True)
     ap.add_argument('--fdm', default=assets.shipped(assets.FDM), help='FDM of the simulation (default: shipped)')
-    ap.add_argument('--mode', choices=('fast', 'faithful'), default='fast', help='G-MPC mode that demonstrates')
-    ap.add_argument('--lookahead', type=float, default=0.02, help='G-MPC look-ahead L (m); 0.02 is within one '
-                    'step of this robot, see docs/results.md')
-    ap.add_argument('--heading-weight', type=float, default=1e-4, help='w_h of GetRef (m^2/rad^2)')
+    expert = GMPC.check(demos.EXPERT_GMPC)
+    ap.add_argument('--mode', choices=GMPC['mode'].choices, default=expert['mode'],
+                    help='G-MPC mode that demonstrates')
+    ap.add_argument('--lookahead', type=float, default=expert['lookahead'], help='G-MPC look-ahead L (m); the '
+                    'default is within one step of this robot, see docs/results.md')
+    ap.add_argument('--heading-weight', type=float, default=expert['heading_weight'],
+                    help='w_h of GetRef (m^2/rad^2)')
     ap.add_argument('--workers', type=int, default=2, help='worker processes for G-MPC episodes')
     ap.add_argument('--rounds', type=int, default=6, help='DAgger rounds (0: BC only)')
     ap.add_argument('--epochs', type=int, default=1000)
@@ -98,8 +101,8 @@ def main(argv=None):
     except fdm.ModelError as e:
         ap.error(str(e))
     os.makedirs(args.out_dir, exist_ok=True)
-    settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), mode=args.mode,
-                                    lookahead_m=args.lookahead, heading_weight_m2=args.heading_weight)
+    settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
+        **demos.EXPERT_GMPC, 'mode': args.mode, 'lookahead': args.lookahead, 'heading_weight': args.heading_weight})
     path_m = bezier_path()
     t0 = time.monotonic()
     starts = demos.grid_starts()

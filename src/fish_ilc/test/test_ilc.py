@@ -10,6 +10,7 @@ from fish_core.frames import compose
 from fish_core.path import bezier_path, get_ref
 from fish_core.units import pose_si_to_paper
 from fish_ilc import assets, demonstrations
+from fish_ilc.controller import IlcController
 from fish_ilc.policy import IlcNet, IlcPolicy, ModelError, features, load
 from fish_ilc.train import train_bc
 
@@ -83,7 +84,7 @@ def test_demonstrations_record_state_reference_and_action(tmp_path):
     demonstrations.save(str(tmp_path / 'd.npz'), data, starts, settings)
     back, back_starts, meta = demonstrations.load(str(tmp_path / 'd.npz'))
     np.testing.assert_array_equal(back['action'], data['action'])
-    assert meta['expert']['lookahead_m'] == 0.02 and meta['count'] == 8
+    assert meta['expert']['gmpc'] == {'lookahead': 0.02} and meta['count'] == 8
     np.testing.assert_allclose(back_starts, starts)
 
 
@@ -98,8 +99,6 @@ def test_shipped_ilc_follows_the_paper_case(name):
     """The paper's ILC example (4.60 mm), on the learned-FDM simulation (docs/results.md)."""
     _, policy = load(assets.shipped(name))
     model = fdm.load(core_assets.shipped(core_assets.FDM))
-    expert = policy.meta['expert']
-    controller = lambda: demonstrations.IlcController(policy, PATH_MM, 1000 * expert['lookahead_m'],  # noqa: E731
-                                                      1e6 * expert['heading_weight_m2'])
-    (summary, _), = demonstrations.evaluate(controller, [demonstrations.PAPER_CASE], model, PATH_M)
+    (summary, _), = demonstrations.evaluate(lambda: IlcController(policy), [demonstrations.PAPER_CASE], model,
+                                            PATH_M)
     assert summary['reached_end'] and summary['rmse_mm'] <= 4.6

@@ -1,14 +1,19 @@
 """The shell every controller node shares (gmpc_node, ilc_node, excitation_node).
 
-It subscribes to fish/odom and fish/path, validates both, applies the planning rule
-(fish_core.planning: when to plan, which odometry is usable, the state predicted to the command's
-effect time), stops at the path end, hands each step to the controller's compute() on a worker
-thread (so the node's other callbacks are served while it runs), publishes the command and the
-reference point, and reports every step, every rejected input and, once a second, its status on
-/diagnostics. A solve longer than the step it plans is a WARN; no usable odometry for
-stale_timeout is a WARN in the log and an ERROR on /diagnostics until good odometry comes back.
-Subclasses implement compute(). A subclass that does not follow a path (excitation_node) sets
-follows_path = False: no path, no path end, no reference.
+A node declares its parameters (fish_core.planning.SHELL, the shell's own, plus its controller's
+schema) with ControllerNode.__init__, builds its controller object (the fish_core.control protocol)
+and hands it to start(). The shell subscribes to fish/odom and fish/path, validates both, applies
+the planning rule (fish_core.planning: when to plan, which odometry is usable, the state predicted
+to the command's effect time) and stops at the path end. Checks first, then one submit: each step
+runs controller.step(state, path) on a one-thread worker (the node's other callbacks are served
+meanwhile), and the Step is published: fish/coil_cmd, fish/reference (with a reference), fish/plan
+(with a plan, gmpc_node) and /diagnostics. Run-time parameter changes of the controller's schema
+are checked when set (fish_ros.params.checked_changes logs them, old and new, at INFO), queued on
+the same worker and applied by controller.configure() between steps, never during one.
+
+A solve longer than the step it plans is a WARN; no usable odometry for stale_timeout is a WARN in
+the log and an ERROR on /diagnostics until good odometry comes back. A node that follows no path
+(excitation_node) sets follows_path = False: no path, no path end, no reference.
 """
 
 import concurrent.futures
@@ -24,57 +29,43 @@ from std_msgs.msg import Float64MultiArray
 
 from fish_core.path import reached_end
 from fish_core.planning import AHEAD, EARLY, STALE, StepGate, predict_state
-from fish_core.units import pose_si_to_paper
 
 from .msg_conv import (
+    TANK_FRAME,
     MessageError,
     diagnostic_status,
     make_coil_command,
+    make_path,
     make_pose_stamped,
     odometry_to_state,
     path_to_points,
 )
-from .ros_node import declare
+from .params import checked_changes, declare_schema
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HOLD_POLL_S = 0.005        # how often odometry held for the clock is looked at again (wall s)
 
 
+def render(value):
+    """A controller's diagnostic value as /diagnostics shows it (floats to 6 significant digits)."""
+    return f'{value:.6g}' if isinstance(value, float) else value
+
+
 class ControllerNode(Node):
     follows_path = True
-    default_max_state_age = 0.5
+    publishes_plan = False
 
-    def __init__(self, name):
+    def __init__(self, name, parameters):
         super().__init__(name)
-        self.goal_tolerance = 0.0
-        if self.follows_path:
-            self.goal_tolerance = declare(self, 'goal_tolerance', 0.025, 'stop commanding once within this '
-                                          'distance of the path end (m); 0 never stops', 0.0, 1.0, read_only=True)
-        gate_tol = declare(self, 'step_end_tolerance', 0.005, 'odometry this much before the expected step '
-                           'end still counts as the step end (s)', 0.0, 1.0, read_only=True)
-        settle = declare(self, 'settle_time', 0.0, 'plan from the first odometry at or after send time + b + d + '
-                         'this (s): the radio and firmware delay before the coils start (0 in simulation)',
-                         0.0, 1.0, read_only=True)
-        max_age = declare(self, 'max_state_age', self.default_max_state_age, 'odometry older than this on '
-                          'arrival is not planned from (s; dropped and counted); 0: no bound', 0.0, 60.0,
-                          read_only=True)
-        future = declare(self, 'future_tolerance', 0.05, 'odometry stamped more than this after the clock is '
-                         'held until the clock reaches it (s)', 0.0, 10.0, read_only=True)
-        self.future_hold = declare(self, 'future_hold', 1.0, 'odometry the clock has not reached after this long '
-                                   '(wall s) is rejected', 0.0, 60.0, read_only=True)
-        self.predict = declare(self, 'predict_state', True, 'plan from the state predicted (constant body twist) '
-                               'to the command\'s effect time, send time + settle_time', read_only=True)
-        self.stale_timeout = declare(self, 'stale_timeout', 2.0, 'no usable odometry for this long (wall s, '
-                                     'outside a running step) is reported: WARN log, ERROR diagnostics',
-                                     0.1, 600.0, read_only=True)
-        self.gate = StepGate(gate_tol, settle, max_age, future)
-        self.min_command_subscribers = declare(
-            self, 'min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
-            'simulation or the bridge, plus any recorder or monitor that must not miss a step)', 1, 100,
-            read_only=True)
+        self.params = p = declare_schema(self, parameters)      # ConfigError: [fatal], exit 2
+        self.goal_tolerance = p.get('goal_tolerance', 0.0)
+        self.future_hold, self.predict = p['future_hold'], p['predict_state']
+        self.stale_timeout, self.min_command_subscribers = p['stale_timeout'], p['min_command_subscribers']
+        self.gate = StepGate(p['step_end_tolerance'], p['settle_time'], p['max_state_age'], p['future_tolerance'])
+        self.controller = None
+        self.accepted = {}                      # run-time changes accepted so far (queued or applied)
         self.path_si = None
-        self.path_mm = None
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self.running = None                     # the Future of the step being computed
         self.held = None                        # (stamp ns, state, wall time received): odometry ahead of the clock
@@ -86,31 +77,45 @@ class ControllerNode(Node):
         self.stale = False                      # reported as having no usable odometry
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
         self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
+        self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE) if self.publishes_plan else None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.hold_timer = self.create_timer(HOLD_POLL_S, self.on_hold_timer, clock=steady)
         self.hold_timer.cancel()
         self.create_timer(1.0, self.on_status_timer, clock=steady)
 
-    def start_listening(self):
-        """Subscribe to path and odometry; call once the subclass is configured."""
+    def start(self, controller):
+        """Run `controller`: its parameters change at run time through configure(); then subscribe."""
+        self.controller = controller
+        self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes))
         if self.follows_path:
             self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
 
-    # --- to implement -------------------------------------------------------------------
-    def compute(self, stamp_ns, state_si, path_si, path_mm):
-        """One control step from state_si (predicted to the command's effect time; stamp_ns is the stamp
-        of the odometry it came from): return (left_s, right_s, reference_index, diagnostic values
-        dict), or None to send nothing for this state. reference_index is None without a path."""
-        raise NotImplementedError
+    # --- hooks ------------------------------------------------------------------------------
+    def on_step(self, stamp_ns, step):
+        """After a Step was published (worker thread)."""
 
-    def path_changed(self):
-        """Called after a new valid path arrived (e.g. to drop a warm start)."""
+    def on_no_command(self, stamp_ns):
+        """After the controller sent nothing for a state (worker thread)."""
 
-    # --- shell --------------------------------------------------------------------------
+    # --- shell ------------------------------------------------------------------------------
     def active(self):
-        return not self.done and (self.path_mm is not None or not self.follows_path)
+        return not self.done and (self.path_si is not None or not self.follows_path)
+
+    def queue_changes(self, changes):
+        """Check run-time changes now (ValueError refuses them), apply them on the worker between steps."""
+        self.controller.check({**self.accepted, **changes})
+        self.accepted.update(changes)
+        self.pool.submit(self._configure, dict(changes))
+
+    def _configure(self, changes):
+        try:
+            self.controller.configure(changes)
+            self.get_logger().info(f'applied before step {self.steps + 1}: '
+                                   + ', '.join(f'{k} = {v!r}' for k, v in changes.items()))
+        except Exception as e:
+            self.report_error(f'parameter change {changes!r} not applied: {e!r}')
 
     def on_path(self, msg):
         try:
@@ -119,12 +124,11 @@ class ControllerNode(Node):
             keep = 'keeping the previous path' if self.path_si is not None else 'no command until a valid path'
             self.report_error(f'rejected path: {e}; {keep}')
             return
-        # a running step keeps the path it was given; the next one uses this
+        # a running step keeps the path it was given; the next one uses this (a new array: the
+        # controller resets its warm start when it first sees it)
         self.path_si = points
-        self.path_mm = pose_si_to_paper(points)
         self.done = False
         self.usable_at = time.monotonic()
-        self.path_changed()
         self.get_logger().info(f'path with {len(points)} points')
 
     def on_odom(self, msg):
@@ -177,7 +181,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f'waiting for {self.min_command_subscribers} subscriber(s) on fish/coil_cmd; '
                                       'holding', throttle_duration_sec=5.0)
             return
-        self.running = self.pool.submit(self._step, stamp_ns, state, now_ns, self.path_si, self.path_mm)
+        self.running = self.pool.submit(self._step, stamp_ns, state, now_ns, self.path_si)
 
     def on_hold_timer(self):
         if self.held is None:
@@ -198,35 +202,41 @@ class ControllerNode(Node):
                           f'(future_tolerance {self.gate.future_tolerance_ns * 1e-9:g} s) and not reached within '
                           f'future_hold {self.future_hold:g} s; no command from it')
 
-    def _step(self, stamp_ns, state_si, now_ns, path_si, path_mm):
+    def _step(self, stamp_ns, state_si, now_ns, path_si):
         try:
             t0 = time.perf_counter()
             ahead_s = (self.gate.effect_ns(now_ns) - stamp_ns) * 1e-9 if self.predict else 0.0
-            result = self.compute(stamp_ns, predict_state(state_si, ahead_s), path_si, path_mm)
-            if result is None:
+            step = self.controller.step(predict_state(state_si, ahead_s), path_si)
+            if step is None:
+                self.on_no_command(stamp_ns)
                 return
-            left, right, ref_index, values = result
+            left, right = step.action
             solve_ms = (time.perf_counter() - t0) * 1e3
             # the simulation's /clock may trail its odometry a little (within future_tolerance)
             send_ns = max(self.get_clock().now().nanoseconds, stamp_ns)
             step_end_ns = self.gate.commanded(send_ns, left, right)
             self.cmd_pub.publish(make_coil_command(left, right))
             self.steps += 1
-            if ref_index is not None:
-                self.ref_pub.publish(make_pose_stamped(stamp_ns, path_si[ref_index]))
-            step_s = left + right
-            overrun = solve_ms * 1e-3 > step_s
+            if step.reference is not None:
+                self.ref_pub.publish(make_pose_stamped(stamp_ns, step.reference))
+            if step.plan is not None and self.plan_pub is not None:
+                self.plan_pub.publish(make_path(step.plan, stamp_ns, TANK_FRAME))
+            overrun = solve_ms * 1e-3 > left + right
             if overrun:
-                self.get_logger().warning(f'solve took {solve_ms:.0f} ms, longer than the {step_s * 1e3:.0f} ms '
-                                          'step it plans: too slow for the real robot', throttle_duration_sec=10.0)
+                self.get_logger().warning(f'solve took {solve_ms:.0f} ms, longer than the {(left + right) * 1e3:.0f} '
+                                          'ms step it plans: too slow for the real robot', throttle_duration_sec=10.0)
+            ref = step.reference_index
             self.publish_diagnostics(DiagnosticStatus.WARN if overrun else DiagnosticStatus.OK,
                                      'solve overran the step' if overrun else 'solved', {
-                                         'step': self.steps, 'solve_ms': f'{solve_ms:.3f}', **values,
+                                         'step': self.steps, 'solve_ms': f'{solve_ms:.3f}',
+                                         **{k: render(v) for k, v in step.diagnostics.items()},
                                          'on_time_s': f'{left:.4f},{right:.4f}',
-                                         'reference_index': '' if ref_index is None else ref_index,
+                                         'reference_index': '' if ref is None else ref,
                                          'state_stamp_ns': stamp_ns, 'state_received_ns': now_ns,
                                          'predicted_s': f'{max(ahead_s, 0.0):.4f}',
                                          'send_ns': send_ns, 'step_end_ns': step_end_ns})
+            self.done = self.done or self.controller.done
+            self.on_step(stamp_ns, step)
         except Exception as e:  # a failed step must not kill the node silently
             self.report_error(f'control step failed: {e!r}; no command')
 

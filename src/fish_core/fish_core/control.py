@@ -1,0 +1,70 @@
+"""The controller protocol every controller follows (G-MPC, the ILC, the excitation), and its result. No ROS.
+
+A controller is one object, built from its component's parameter schema (fish_core.schema), SI in
+and SI out. The node (fish_ros.controller_node), closed_loop.run_episode, the ILC's demonstrations,
+its evaluation and the benches all call it the same way, so identical parameters give identical
+actions everywhere:
+
+    step(state_si, path_si) -> Step | None
+        One control step from the world state (x, y, yaw, v_x^W, v_y^W, omega in m, rad, m/s, rad/s)
+        along the path ((M, 3) poses in m, m, rad; None for a controller that follows no path).
+        None: send nothing for this state (the excitation while it waits for the robot to be put
+        back). The controller keeps what it carries from step to step (G-MPC's warm start).
+    reset()
+        Drop what is carried between steps (the warm start). Called on a new path: step() calls it
+        itself when it is handed a path object it has not seen, so a caller passes a new path as a
+        new array, and calls reset() between episodes that reuse one path.
+    configure(values)
+        Apply SI parameter changes (a partial dict by name, checked with `schema`; ValueError if
+        bad, and nothing changes). The caller applies them between steps, never during one.
+    check(values)
+        The full parameter values configure(values) would give, or ValueError: nothing is applied.
+    schema
+        The component's fish_core.schema.Schema (what configure() accepts).
+    done
+        True once the controller has nothing more to send (the excitation after `steps`).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .units import pose_si_to_paper
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """What one control step decided."""
+    action: tuple                      # (b, d): the left and right on-times, s
+    reference_index: int | None = None  # index into the path of the reference point p_ref,k+1
+    reference: tuple | None = None      # that point (x, y, yaw) in m, m, rad
+    plan: np.ndarray | None = None      # (H + 1, 3) predicted poses s_k .. s_k+H in m, m, rad (G-MPC)
+    diagnostics: dict = field(default_factory=dict)   # key -> str or number, for /diagnostics
+
+
+class PathController:
+    """What the path-following controllers share: the path in the paper's units (mm, rad), converted
+    once per path, and reset() when a path object arrives that the controller has not seen."""
+
+    done = False
+
+    def __init__(self):
+        self._path_si = None
+        self._path_mm = None
+
+    def reset(self):
+        """Drop what is carried between steps (nothing here)."""
+
+    def path_mm(self, path_si):
+        """path_si in mm, rad; a new path object resets the controller first."""
+        if path_si is not self._path_si:
+            self.reset()
+            self._path_si, self._path_mm = path_si, np.ascontiguousarray(pose_si_to_paper(path_si))
+            self.new_path(self._path_mm)
+        return self._path_mm
+
+    def new_path(self, path_mm):
+        """Called once per new path (e.g. to build a search structure over it)."""
+
+    def reference(self, path_si, index):
+        return tuple(float(v) for v in np.asarray(path_si)[index, :3])

@@ -1,0 +1,101 @@
+"""G-MPC as one controller object (the fish_core.control protocol), from one parameter schema. No ROS.
+
+GMPC is the schema of the G-MPC's parameters (SI, Table 2 defaults): gmpc_node declares them from
+it, and gmpc_config() is the one place they become the solver's paper-unit GmpcConfig (mm, ms).
+GmpcController owns the warm start (the previous solution shifted by one step, fast mode) so that
+gmpc_node, closed_loop, the ILC's demonstrations and evaluation and the benches behave the same
+for the same parameters.
+
+    controller = GmpcController(fdm.load(...), {'lookahead': 0.02})
+    step = controller.step(state_si, path_si)       # Step: action (b, d) s, reference, plan, diagnostics
+"""
+
+import numpy as np
+
+from fish_core.control import PathController, Step
+from fish_core.schema import Param, Schema
+from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
+
+from .gmpc import GmpcConfig, GmpcSolver
+from .solvers import MODES, make_solver
+
+GMPC = Schema('gmpc', [
+    Param('mode', 'fast', "solver: 'fast' (compiled, warm-started, early stop) or 'faithful' (Algorithm 1 "
+          'exactly: eager autograd, cold start, all N iterations)', choices=MODES),
+    Param('horizon', 10, 'prediction horizon H', unit='steps', lo=1, hi=100, read_only=True),
+    Param('iterations', 1000, 'optimisation iterations N per step', lo=0, hi=100000),
+    Param('learning_rate', 0.005, 'AdamW learning rate on normalised actions', lo=1e-6, hi=10.0),
+    Param('weight_decay', 0.01, 'AdamW weight decay', lo=0.0, hi=1.0),
+    Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
+    Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
+    Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2)'),
+    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
+    Param('on_time_max', 0.9, 'longest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
+    Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step', unit='s'),
+    Param('warm_start', True, 'fast mode: start from the previous solution shifted by one step'),
+    Param('cold_restart', True, 'fast mode: also solve from the cold start and keep the lower cost'),
+    Param('tolerance', 1e-4, 'fast mode: early stop when the best cost falls by less than this share over '
+          '`patience` iterations; 0 runs all N', lo=0.0, hi=1.0),
+    Param('patience', 50, 'fast mode: window of the early stop', unit='iterations', lo=1, hi=10000),
+])
+
+
+def gmpc_config(values=None):
+    """SI parameter values (GMPC; missing ones take their defaults) -> the solver's GmpcConfig in the
+    paper's units (mm, ms). ValueError for a bad or inconsistent value."""
+    p = GMPC.check(values)
+    try:
+        return GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
+                          weight_decay=p['weight_decay'], lookahead_mm=m_to_mm(p['lookahead']),
+                          heading_weight=m_to_mm(m_to_mm(p['heading_weight'])),
+                          cost_weights=tuple(p['cost_weights']), on_time_min_ms=s_to_ms(p['on_time_min']),
+                          on_time_max_ms=s_to_ms(p['on_time_max']),
+                          initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
+                          tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'])
+    except TypeError as e:
+        raise ValueError(str(e)) from e
+
+
+class GmpcController(PathController):
+    """G-MPC on the learned FDM `model`, configured by SI `values` (GMPC; ValueError if bad)."""
+
+    schema = GMPC
+
+    def __init__(self, model, values=None):
+        super().__init__()
+        self.model = model
+        self.values = GMPC.check(values)
+        self.solver = make_solver(self.values['mode'], model, gmpc_config(self.values))
+        self.previous = None           # the last optimised sequence (ms): the next warm start
+
+    @property
+    def config(self):
+        return self.solver.config
+
+    def reset(self):
+        self.previous = None
+
+    def check(self, values):
+        full = GMPC.check({**self.values, **values})
+        gmpc_config(full)
+        return full
+
+    def configure(self, values):
+        full = self.check(values)
+        self.solver = make_solver(full['mode'], self.model, gmpc_config(full))
+        self.values = full
+        self.reset()
+
+    def step(self, state_si, path_si):
+        path_mm = self.path_mm(path_si)
+        v = self.values
+        warm = v['mode'] == 'fast' and v['warm_start'] and self.previous is not None
+        result = self.solver.solve(state_si_to_paper(state_si), path_mm,
+                                   GmpcSolver.shift(self.previous) if warm else None)
+        self.previous = result.actions_ms
+        b, d = (float(x) for x in ms_to_s(result.actions_ms[0]))
+        return Step(action=(b, d), reference_index=result.reference_index,
+                    reference=self.reference(path_si, result.reference_index),
+                    plan=pose_paper_to_si(result.plan[:, :3]),
+                    diagnostics={'mode': v['mode'], 'iterations': result.iterations, 'cost': result.cost,
+                                 'initial_cost': result.initial_cost, 'nearest_index': result.nearest_index})

@@ -1,0 +1,61 @@
+"""The ILC as one controller object (the fish_core.control protocol): GetRef, then one forward pass. No ROS.
+
+ILC is the schema of its parameters: GetRef's look-ahead and heading weight, by default the ones
+the ILC was trained with (the G-MPC demonstrator's, in the model file's meta). ilc_node,
+closed_loop, the evaluation and DAgger's rollouts all use IlcController.
+"""
+
+from fish_core.control import PathController, Step
+from fish_core.schema import Param, Schema
+from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
+from fish_gmpc.controller import GMPC
+from fish_gmpc.gmpc_fast import BlockGetRef
+
+ILC = Schema('ilc', [
+    Param('lookahead', 0.0, 'look-ahead L of GetRef; 0: the one the ILC was trained with', unit='m',
+          lo=0.0, hi=1.0, read_only=True),
+    Param('heading_weight', -1.0, 'w_h of GetRef; negative: the one the ILC was trained with',
+          unit='m^2/rad^2', lo=-1.0, hi=10.0, read_only=True),
+])
+
+
+def trained_getref(policy):
+    """(lookahead m, heading weight m^2/rad^2) the ILC was trained with (G-MPC's defaults if unrecorded)."""
+    expert = policy.meta.get('expert', {})
+    return (expert.get('lookahead_m', GMPC['lookahead'].default),
+            expert.get('heading_weight_m2', GMPC['heading_weight'].default))
+
+
+class IlcController(PathController):
+    """A trained ILC (fish_ilc.policy.IlcPolicy) configured by SI `values` (ILC)."""
+
+    schema = ILC
+
+    def __init__(self, policy, values=None):
+        super().__init__()
+        self.policy = policy
+        self.method = policy.meta.get('method', 'unknown')
+        self.getref = None
+        self.configure(values or {})
+
+    def check(self, values):
+        return ILC.check({**getattr(self, 'values', {}), **values})
+
+    def configure(self, values):
+        self.values = self.check(values)
+        lookahead, heading_weight = trained_getref(self.policy)
+        self.lookahead = self.values['lookahead'] or lookahead
+        self.heading_weight = self.values['heading_weight'] if self.values['heading_weight'] >= 0 else heading_weight
+        self.lookahead_mm = m_to_mm(self.lookahead)
+        self.heading_weight_mm2 = m_to_mm(m_to_mm(self.heading_weight))
+
+    def new_path(self, path_mm):
+        self.getref = BlockGetRef(path_mm)     # the compiled GetRef: the same indices, ~2 us
+
+    def step(self, state_si, path_si):
+        path_mm = self.path_mm(path_si)
+        action_ms, i_ref = self.policy.act(state_si_to_paper(state_si), path_mm, self.lookahead_mm,
+                                           self.heading_weight_mm2, self.getref)
+        b, d = (float(v) for v in ms_to_s(action_ms))
+        return Step(action=(b, d), reference_index=int(i_ref), reference=self.reference(path_si, i_ref),
+                    diagnostics={'method': self.method})
