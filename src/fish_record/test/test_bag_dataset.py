@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from fish_core.episode import measure
 from fish_core.frames import body_twist_to_world_state
+from fish_core.units import state_si_to_paper
 from fish_record.bag import BagWriter
 from fish_record.bag_dataset import Command, CutSettings, cut, extract, main
 from synthetic_bags import RELIABLE, command_cdr, odom_cdr, sent_cdr
@@ -47,6 +49,16 @@ def test_chained_steps_share_states_and_one_episode():
     arrays, report = cut(commands, ns, states)
     assert report['tuples'] == 6 and report['episodes'] == 1 and report['placements'] == 0
     assert np.all(arrays['episode'] == 0)
+
+
+def test_the_cut_ends_each_step_where_the_episode_measure_does():
+    ns, states = straight_track()
+    commands = [cmd(0.5 + 0.55 * k) for k in range(6)]
+    arrays, _ = cut(commands, ns, states)
+    result = measure(commands, ns, states, np.array([[0.3, 0.1, YAW], [0.3, 0.5, YAW]]))
+    assert result.steps == 6
+    np.testing.assert_allclose(arrays['next_world_state'], state_si_to_paper(result.positions), atol=1e-9)
+    np.testing.assert_allclose(arrays['world_state'][0], state_si_to_paper(result.start_state), atol=1e-9)
 
 
 def drop_reason(commands, ns, states, **settings):
