@@ -27,6 +27,7 @@ the odometry is stamped at the clock's now and settle is 0: nothing is predicted
 
 import math
 
+from .episode import ends_step, step_end_ns
 from .schema import Param, Schema
 
 READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'
@@ -66,7 +67,7 @@ class StepGate:
     """
 
     def __init__(self, tolerance_s=0.005, settle_s=0.0, max_state_age_s=0.0, future_tolerance_s=0.05):
-        self.tolerance_ns = _ns(tolerance_s)
+        self.tolerance_s, self.settle_s = tolerance_s, settle_s     # the step end: fish_core.episode
         self.settle_ns = _ns(settle_s)
         self.max_state_age_ns = _ns(max_state_age_s)
         self.future_tolerance_ns = _ns(future_tolerance_s)
@@ -78,7 +79,7 @@ class StepGate:
             return AHEAD
         if self.max_state_age_ns and now_ns - stamp_ns > self.max_state_age_ns:
             return STALE
-        if self.step_end_ns is not None and stamp_ns < self.step_end_ns - self.tolerance_ns:
+        if self.step_end_ns is not None and not ends_step(stamp_ns, self.step_end_ns, self.tolerance_s):
             return EARLY
         return READY
 
@@ -88,7 +89,7 @@ class StepGate:
 
     def commanded(self, send_ns, left_s, right_s):
         """Record a command sent at send_ns; the step it starts ends settle + b + d later."""
-        self.step_end_ns = int(send_ns) + self.settle_ns + _ns(left_s + right_s)
+        self.step_end_ns = step_end_ns(send_ns, left_s, right_s, self.settle_s)
         return self.step_end_ns
 
 
