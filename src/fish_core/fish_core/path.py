@@ -10,6 +10,7 @@ import csv
 import numpy as np
 
 from .frames import wrap_angle
+from .schema import Param, Schema
 
 # The paper's target (Sec. 4.2): a cubic Bezier 90-degree right turn, in metres.
 PAPER_BEZIER_M = ((0.05, 0.40), (0.35, 0.40), (0.50, 0.35), (0.50, 0.10))
@@ -154,3 +155,19 @@ def progress(path, points):
 def reached_end(path, point, goal_tolerance):
     """True when `point` is within goal_tolerance of the path's last point."""
     return bool(np.linalg.norm(np.asarray(point, dtype=float)[:2] - path[-1, :2]) <= goal_tolerance)
+
+
+# path_publisher's parameters (fish_gmpc): which path, how dense, in which frame
+PATH = Schema('path', [
+    Param('path_file', '', "CSV of x,y waypoints (m); empty: the paper's Bezier turn", unit='path', read_only=True),
+    Param('spacing', DEFAULT_SPACING_M, 'distance between path points', unit='m', lo=1e-4, hi=0.05, read_only=True),
+    Param('frame_id', 'tank', 'frame of the path (the tank frame, docs/interfaces.md)', read_only=True),
+])
+
+
+def path_from(values):
+    """The (M, 3) path of checked PATH values: the CSV's waypoints or the paper's Bezier turn, densified to
+    spacing. PathError for a file that cannot be used."""
+    if values['path_file']:
+        return polyline_path(load_waypoints_csv(values['path_file']), values['spacing'])
+    return bezier_path(spacing=values['spacing'])

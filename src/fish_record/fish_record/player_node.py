@@ -8,6 +8,8 @@ so nodes with use_sim_time follow the bag.
 Without `loop` the node logs a summary and exits when the bag has been played.
 
     ros2 run fish_record player_node --ros-args -p bag:=out/sim/bag -p rate:=2.0 -p clock:=true
+
+Parameters: fish_record.bag_params.PLAYER (docs/interfaces.md).
 """
 
 import os
@@ -20,26 +22,23 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from fish_ros.msg_conv import ns_to_stamp
-from fish_ros.ros_node import ConfigError, declare, run
+from fish_ros.params import declare_schema
+from fish_ros.ros_node import ConfigError, run
 
 from .bag import BagError, BagReader
-from .topics import declare_topics, matching_qos, message_class
+from .bag_params import PLAYER
+from .topics import matching_qos, message_class
+
+PARAMETERS = PLAYER
 
 
 class PlayerNode(Node):
     def __init__(self):
         super().__init__('player_node')
-        path = declare(self, 'bag', '', 'bag directory to play', read_only=True)
-        self.rate = declare(self, 'rate', 1.0, 'playback speed factor', 0.01, 1000.0, read_only=True)
-        self.loop = declare(self, 'loop', False, 'start over at the end of the bag', read_only=True)
-        self.clock = declare(self, 'clock', False, 'publish /clock from the bag time', read_only=True)
-        clock_rate = declare(self, 'clock_rate', 100.0, '/clock rate between messages (Hz, wall)', 1.0, 1000.0,
-                             read_only=True)
-        self.min_subscribers = declare(self, 'min_subscribers', 0, 'first wait until every played topic has this '
-                                       'many subscribers', 0, 100, read_only=True)
-        self.start_delay = declare(self, 'start_delay', 0.5, 'then wait this long (wall s) for subscribers to '
-                                   'match before the first message', 0.0, 60.0, read_only=True)
-        topics = declare_topics(self, 'topics to play; unset: all of the bag')
+        p = declare_schema(self, PARAMETERS)
+        path, self.rate, self.loop, self.clock = p['bag'], p['rate'], p['loop'], p['clock']
+        self.min_subscribers, self.start_delay, clock_rate = p['min_subscribers'], p['start_delay'], p['clock_rate']
+        topics = p['topics'] or None        # None: all of the bag
         if not path:
             raise ConfigError('player_node needs the bag parameter (a rosbag2 directory)')
         try:

@@ -9,6 +9,8 @@ clock at receipt (sim time with use_sim_time). On SIGINT/SIGTERM the bag is clos
 message received is in it, and metadata.yaml is written.
 
     ros2 run fish_record recorder_node --ros-args -p output:=out/run1/bag -p topics:="[fish/odom, fish/coil_cmd]"
+
+Parameters: fish_record.bag_params.RECORDER (docs/interfaces.md).
 """
 
 import os
@@ -18,28 +20,22 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from fish_ros.ros_node import ConfigError, declare, run
+from fish_ros.params import declare_schema
+from fish_ros.ros_node import ConfigError, run
 
-from .bag import STORAGES, BagError, BagWriter
-from .topics import declare_topics, matching_qos, message_class, offered_qos
+from .bag import BagError, BagWriter
+from .bag_params import RECORDER
+from .topics import matching_qos, message_class, offered_qos
+
+PARAMETERS = RECORDER
 
 
 class RecorderNode(Node):
     def __init__(self):
         super().__init__('recorder_node')
-        output = declare(self, 'output', '', 'bag directory to create; empty: rosbag2_<date>-<time> here',
-                         read_only=True)
-        storage = declare(self, 'storage', 'mcap', f'storage plugin: {" or ".join(STORAGES)}', read_only=True)
-        topics = declare_topics(self, 'topics to record (relative names resolve in the node namespace); '
-                                'unset: all topics')
-        self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
-                                   'topics never recorded when recording all', read_only=True))
-        period = declare(self, 'discovery_period', 0.1, 'how often to look for new topics (s)', 0.01, 10.0,
-                         read_only=True)
-        self.depth = declare(self, 'queue_depth', 1000, 'subscription queue depth', 1, 100000, read_only=True)
-        if storage not in STORAGES:
-            raise ConfigError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
-        self.wanted = None if topics is None else {self.resolve_topic_name(t) for t in topics if t}
+        p = declare_schema(self, PARAMETERS)
+        output, storage, self.exclude, self.depth = p['output'], p['storage'], set(p['exclude']), p['queue_depth']
+        self.wanted = {self.resolve_topic_name(t) for t in p['topics'] if t} or None    # None: every topic
         self.path = output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         parent = os.path.dirname(os.path.abspath(self.path))
         os.makedirs(parent, exist_ok=True)
@@ -50,7 +46,7 @@ class RecorderNode(Node):
         self.lock = threading.Lock()
         self.subscriptions_by_topic = {}
         # discovery runs on the wall clock: with use_sim_time, ROS time stands still until /clock arrives
-        self.create_timer(period, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(p['discovery_period'], self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.discover()
         self.get_logger().info(f'recording {"all topics" if self.wanted is None else sorted(self.wanted)} '
                                f'into {self.path} ({storage})')

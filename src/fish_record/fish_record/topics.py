@@ -1,11 +1,8 @@
 """What recorder_node and player_node share on the ROS side: message classes by type name, the
-QoS that matches recorded publishers, the optional topic list parameter."""
+QoS that matches recorded publishers (their parameters: bag_params)."""
 
 import importlib
 
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import make_qos
@@ -34,12 +31,3 @@ def matching_qos(offered, depth):
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
-
-def declare_topics(node, description):
-    """The read-only string-array parameter `topics`; None when it is not set (meaning: all)."""
-    node.declare_parameter('topics', Parameter.Type.STRING_ARRAY,
-                           ParameterDescriptor(description=description, read_only=True))
-    try:
-        return node.get_parameter('topics').value
-    except ParameterUninitializedException:
-        return None

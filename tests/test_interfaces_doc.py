@@ -1,0 +1,82 @@
+"""docs/interfaces.md and the params files agree with the nodes' parameter schemas (each module's PARAMETERS);
+a bad parameter at start-up ends a node with [fatal] and status 2."""
+
+import glob
+import os
+import time
+
+import pytest
+import yaml
+
+from fish_bringup import interfaces_doc
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOC = os.path.join(ROOT, 'docs', 'interfaces.md')
+PARAMS = sorted(glob.glob(os.path.join(ROOT, 'src', 'fish_bringup', 'params', '*.yaml')))
+ROS_OWN = {'use_sim_time'}
+
+
+def test_the_parameter_tables_are_what_the_schemas_write():
+    with open(DOC) as f:
+        text = f.read()
+    assert sorted(interfaces_doc.marked_nodes(text)) == sorted(interfaces_doc.NODES)
+    assert interfaces_doc.render(text) == text, \
+        'docs/interfaces.md: run python -m fish_bringup.interfaces_doc --write docs/interfaces.md'
+
+
+def test_a_changed_schema_changes_the_table():
+    with open(DOC) as f:
+        text = f.read()
+    edited = text.replace('| spacing | double | `0.001` |', '| spacing | double | `0.002` |')
+    assert edited != text and interfaces_doc.render(edited) == text
+    assert interfaces_doc.main([DOC, '--check']) == 0
+
+
+def _entries():
+    for path in PARAMS:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+        for node, body in data.items():
+            yield os.path.basename(path), node, ((body or {}).get('ros__parameters') or {})
+
+
+@pytest.mark.parametrize('file, node, values', list(_entries()), ids=lambda v: v if isinstance(v, str) else '')
+def test_every_params_file_value_is_declared_and_valid(file, node, values):
+    assert node in interfaces_doc.NODES, f'{file}: {node} is not a node of the project'
+    schema = interfaces_doc.schema_of(node)
+    given = {k: v for k, v in values.items() if k not in ROS_OWN}
+    unknown = sorted(set(given) - set(schema.names()))
+    assert not unknown, f'{file}: {node} declares no {unknown}'
+    schema.check(given)            # raises ValueError with the reason
+
+
+def _ends_with_fatal(ros_env, tmp_path, package, executable, ros_args):
+    from fish_bringup import launch as fish_launch
+    with fish_launch.Graph(ros_env, str(tmp_path / 'logs')) as graph:
+        node = graph.start(package, executable, ros_args=ros_args)
+        deadline = time.monotonic() + 60
+        while node.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not node.alive(), 'the node kept running with a bad parameter'
+    return node.proc.returncode, node.log_tail(50)
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'spacing:=1.0'], 'spacing'),                 # out of range (descriptor: [0.0001, 0.05])
+    (['-p', 'spacing:=dense'], 'spacing'),               # wrong type
+])
+def test_a_bad_start_parameter_ends_path_publisher_with_fatal(ros_env, tmp_path, args, words):
+    status, log = _ends_with_fatal(ros_env, tmp_path, 'fish_gmpc', 'path_publisher', args)
+    assert status == 2, log
+    assert '[fatal]' in log and words in log and 'Traceback' not in log
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'seed:=-3'], 'seed'),                                      # out of range
+    (['-p', 'initial_pose:=[0.1, 0.2]'], 'must have 3 elements'),
+    (['-p', 'model:=mujoco'], 'must be one of fdm, plant'),
+])
+def test_a_bad_start_parameter_ends_fdm_sim_node_with_fatal(ros_env, tmp_path, args, words):
+    status, log = _ends_with_fatal(ros_env, tmp_path, 'fish_fdm_sim', 'fdm_sim_node', args)
+    assert status == 2, log
+    assert '[fatal]' in log and words in log and 'Traceback' not in log
