@@ -27,7 +27,7 @@ the odometry is stamped at the clock's now and settle is 0: nothing is predicted
 
 import math
 
-from .episode import ends_step, step_end_ns
+from .episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, ends_step, step_end_ns
 from .schema import Param, Schema
 
 READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'
@@ -35,12 +35,12 @@ READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'
 
 # The controller shell's own parameters (fish_ros.controller_node), declared by every controller node.
 SHELL = Schema('controller_shell', [
-    Param('goal_tolerance', 0.025, 'stop commanding once within this distance of the path end; 0 never stops',
+    Param('goal_tolerance', GOAL_TOLERANCE, 'stop commanding once within this distance of the path end; 0 never stops',
           unit='m', lo=0.0, hi=1.0, read_only=True),
-    Param('step_end_tolerance', 0.005, 'odometry this much before the expected step end still counts as the '
-          'step end', unit='s', lo=0.0, hi=1.0, read_only=True),
-    Param('settle_time', 0.0, 'plan from the first odometry at or after send time + b + d + this: the radio and '
-          'firmware delay before the coils start (0 in simulation)', unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('step_end_tolerance', STEP_END_TOLERANCE, 'odometry this much before the expected step end still counts '
+          'as the step end', unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('settle_time', SETTLE_TIME, 'plan from the first odometry at or after send time + b + d + this: the radio '
+          'and firmware delay before the coils start (0 in simulation)', unit='s', lo=0.0, hi=1.0, read_only=True),
     Param('max_state_age', 0.5, 'odometry older than this on arrival is not planned from (dropped and counted); '
           '0: no bound', unit='s', lo=0.0, hi=60.0, read_only=True),
     Param('future_tolerance', 0.05, 'odometry stamped more than this after the clock is held until the clock '
@@ -66,7 +66,8 @@ class StepGate:
     future_tolerance_s: odometry stamped more than this after the clock is 'ahead'.
     """
 
-    def __init__(self, tolerance_s=0.005, settle_s=0.0, max_state_age_s=0.0, future_tolerance_s=0.05):
+    def __init__(self, tolerance_s=STEP_END_TOLERANCE, settle_s=SETTLE_TIME, max_state_age_s=0.0,
+                 future_tolerance_s=0.05):
         self.tolerance_s, self.settle_s = tolerance_s, settle_s     # the step end: fish_core.episode
         self.settle_ns = _ns(settle_s)
         self.max_state_age_ns = _ns(max_state_age_s)
