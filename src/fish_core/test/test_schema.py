@@ -42,3 +42,18 @@ def test_kinds_ranges_and_doc_values():
     assert format_value(S['weights'].default) == '[5, 5, 1]' and format_value('') == "''"
     with pytest.raises(ValueError, match='repeat'):
         Schema('twice', [Param('a', 1, ''), Param('a', 2, '')])
+
+
+def test_lists_of_any_length_empty_defaults_and_one_sided_ranges():
+    s = Schema('lists', [
+        Param('topics', [], 'topics', items='str', any_length=True),
+        Param('exclude', ['/rosout', '/parameter_events'], 'never', any_length=True),
+        Param('seed', 0, 'seed', lo=0),
+    ])
+    assert [p.kind for p in s] == ['str[]', 'str[]', 'int']
+    assert s.check({'topics': ['/a', '/b', '/c'], 'exclude': []})['topics'] == ['/a', '/b', '/c']
+    with pytest.raises(ValueError, match='topics must be a string'):
+        s.check({'topics': [1.0]})
+    assert s['seed'].range_text() == '>= 0'
+    with pytest.raises(ValueError, match=r'seed must be in >= 0, got -1'):
+        s.check({'seed': -1})
