@@ -3,7 +3,7 @@
 A thread renders and publishes; fish_ros.ros_node.run() spins the node and stops it on SIGINT or
 SIGTERM (exit status 0), or when the run's --seconds are over. Paced on the node's clock (the wall
 clock): frame k is captured at origin + k / (fps x rate), and each time the thread is free it
-renders the newest frame whose capture time has come (render_camera.frame_due), so its stamps never
+renders the newest frame whose capture time has come (camera_run.frame_due), so its stamps never
 fall behind the clock; capture times it had no time for are skipped, counted (`skipped` on
 /diagnostics, WARN while it skips) and warned about (throttled). fish/ground_truth carries the
 plant's true state at every capture time, skipped frames included.
@@ -25,7 +25,7 @@ from fish_ros.msg_conv import diagnostic_status, make_odometry, ns_to_stamp
 from fish_tracker.image_conv import array_to_image
 from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
-from .render_camera import frame_due
+from .camera_run import frame_due
 from .synthetic import plant_samples, truth_row
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from fish_emulation.render_camera import frame_due, parse_args
+from fish_emulation.camera_run import frame_due
+from fish_emulation.render_camera import parse_args
 
 FPS = 30.0
 
