@@ -127,6 +127,13 @@ def lab_command(controller, start, out, domain_id, extra=()):
     return cmd + ['--out', out, '--domain-id', str(domain_id), '--quiet', *extra]
 
 
+def lab_calibration(tmp):
+    """The emulated camera's calibration as run_real.py --emulate makes it (seed 0), made once: --quick passes it to
+    every lab run (--calibration) instead of each run repeating the set-up (10 s quiet, up to 100 s loaded)."""
+    from fish_emulation.lens import emulated_calibration
+    return emulated_calibration(os.path.join(tmp, 'calibration'), seed=0)[0]
+
+
 def plant_command(controller, start, out, domain_id):
     """The same controller and start on the plant simulation (run_sim.py --model plant)."""
     cmd = [PYTHON, RUN_SIM, '--model', 'plant', '--controller', controller, '--start', start]

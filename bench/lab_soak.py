@@ -13,7 +13,8 @@ Per run: reached_end, end_reason, steps, RMSE and its ratio to the plant simulat
 start, wall time, and every node's exit code and seconds from SIGINT to exit. Targets (issue 12):
 reaches the end 10/10 quiet and 5/5 loaded, RMSE within 2x of the plant simulation, every node
 stopping on SIGINT within 2 s with exit 0. --quick: 2 runs (G-MPC and ILC from above, each next to
-its plant simulation), the same checks.
+its plant simulation), the same checks, with one camera calibration for both lab runs
+(_bench.lab_calibration) instead of each run's own.
 """
 
 import contextlib
@@ -41,6 +42,7 @@ def main(argv=None):
     plan = [COMBOS[k % len(COMBOS)] for k in range(runs_wanted)]
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
+        extra = ('--calibration', _bench.lab_calibration(tmp)) if args.quick else ()
         plant = {}
         for start, controller in sorted(set(plan)):
             code, summary, err = _bench.run(_bench.plant_command(controller, start, os.path.join(
@@ -51,7 +53,8 @@ def main(argv=None):
         with _bench.busy_load() if args.load else contextlib.nullcontext(0) as loops:
             for k, (start, controller) in enumerate(plan):
                 out = os.path.join(tmp, f'lab{k}')
-                code, s, err = _bench.run(_bench.lab_command(controller, start, out, args.domain_id), timeout=900)
+                code, s, err = _bench.run(_bench.lab_command(controller, start, out, args.domain_id, extra),
+                                          timeout=900)
                 s = s or {}
                 ref = plant[(controller, start)]
                 row = {'controller': controller, 'start': start, 'exit': code,

@@ -24,7 +24,8 @@ The frame stages are timed at this probe (a subscriber like the others; under lo
 late), the step stages with the nodes' own stamps. Reports median and p99 of each, in ms.
 Targets (issue 12), quiet: stamp_to_wire median <= 20 ms, p99 <= 50 ms. Nothing here is a test:
 the figures depend on the machine and its load. --quick: one episode per controller and condition,
-cut at QUICK_STEPS control steps (--max-steps), both controllers, quiet and loaded, side by side.
+cut at QUICK_STEPS control steps (--max-steps), both controllers, quiet and loaded, side by side, with
+one camera calibration for all (_bench.lab_calibration) instead of each run's own.
 """
 
 import os
@@ -139,7 +140,7 @@ def measure(controller, episodes, tmp, domain_id, label, extra=()):
         start = STARTS[k % len(STARTS)]
         probe = Probe(domain_id)
         try:
-            out = os.path.join(tmp, f'{label}{k}')
+            out = os.path.join(tmp, f'{label}_{controller}{k}')
             code, summary, err = _bench.run(_bench.lab_command(controller, start, out, domain_id, extra),
                                              timeout=900)
         finally:
@@ -173,9 +174,9 @@ def main(argv=None):
     session = _bench.Session('latency', args, argv)
     controllers = [c for c in args.controllers.split(',') if c]
     episodes = args.episodes or (1 if args.quick else 3)
-    extra = ('--max-steps', str(QUICK_STEPS)) if args.quick else ()
     result = {}
     with tempfile.TemporaryDirectory() as tmp:
+        extra = ('--max-steps', str(QUICK_STEPS), '--calibration', _bench.lab_calibration(tmp)) if args.quick else ()
         for controller in controllers:
             print(f'{controller}, quiet:')
             result.setdefault('quiet', {})[controller] = measure(controller, episodes, tmp, args.domain_id, 'q', extra)
