@@ -109,26 +109,26 @@ def lab(tmp_path, ros_env, emulated_calibration):
     started = []
 
     def start(controller='ilc', *sets):
+        from fish_bringup.graphs import lab_graph
         args = run_real.build_parser().parse_args(
             ['--emulate', '--controller', controller, '--start', 'on', '--calibration', emulated_calibration,
-             *[x for s in sets for x in ('--set', s)]])
-        params = run_real.merged_params(args, emulated_calibration, str(tmp_path / 'robot_link'))
-        package, executable = fish_launch.CONTROLLERS[controller]
+             '--no-record', *[x for s in sets for x in ('--set', s)]])
+        spec = lab_graph(controller, emulate=True, record=False)
+        link = str(tmp_path / 'robot_link')
+        params = run_real.merged_params(args, spec, emulated_calibration, link)
+        executable = fish_launch.CONTROLLERS[controller][1]
         params[executable]['ros__parameters']['min_command_subscribers'] = 2   # the bridge and the probe
         params_file = tmp_path / 'params.yaml'
         params_file.write_text(yaml.safe_dump(params))
         probe = LabProbe(ros_env)
-        graph = fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file))
+        graph = fish_launch.Graph.for_spec(spec, ros_env, str(tmp_path / 'logs'), str(params_file))
         started.append((probe, graph))
-        for pkg, exe in (('fish_emulation', 'robot_emulator'), ('fish_emulation', 'camera_emulator'),
-                         ('fish_tracker', 'tracker_node'), ('fish_bridge', 'bridge_node'),
-                         ('fish_gmpc', 'path_publisher'), (package, executable)):
-            graph.start(pkg, exe)
+        assert graph.start_spec(spec, {'link': run_real.wait_for_file(link)}) is None
         return probe, graph
 
     yield start
     for probe, graph in started:
-        graph.stop(order=[('gmpc_node', 'ilc_node'), ('bridge_node',)])
+        graph.stop()          # the graph's stop order: the controller, then the bridge
         probe.close()
 
 

@@ -24,10 +24,10 @@ import os
 import sys
 import time
 
-import yaml
-
-from . import launch as fish_launch
-from .launch import LaunchError, parse_set, put_param
+from . import cli
+from .graphs import collect_graph, graph_params, put_param
+from .runner import Graph, LaunchError, ros_env, use_env_here
+from .session import prepare_bag, write_params
 
 
 def on_time_range(text):
@@ -41,20 +41,15 @@ def on_time_range(text):
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser(__doc__)
     ap.add_argument('--steps', type=int, default=300, help='commands of the collection session')
     ap.add_argument('--seed', type=int, default=0, help='seed of the on-times, placements and plant noise')
     ap.add_argument('--on-time-range', type=on_time_range, default=(0.2, 0.9), metavar='MIN,MAX',
                     help='on-times in s (Sec. 4.1; default 0.2,0.9)')
-    ap.add_argument('--out', default='out/collect', metavar='DIR')
     ap.add_argument('--bags', nargs='+', default=None, help='extract from these bags instead of collecting')
     ap.add_argument('--epochs', type=int, default=100, help='FDM training epochs (Table 1: 100)')
-    ap.add_argument('--set', type=parse_set, action='append', default=[], metavar='NODE.PARAM=VALUE',
-                    help='override one node parameter, e.g. excitation_node.wall_margin=0.1 (repeatable)')
     ap.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit of the collection (s)')
-    ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: environment or 0)')
-    ap.add_argument('--install', default=None, help='colcon install dir (default: sourced or ros2_ws/install)')
-    ap.add_argument('--quiet', action='store_true', help='no progress bars')
+    cli.add_graph_options(ap, 'out/collect', 'excitation_node.wall_margin=0.1', 'no progress bars')
     return ap
 
 
@@ -72,9 +67,7 @@ def collect_params(args):
             ('fdm_sim_node', 'min_subscribers', 2), ('fdm_sim_node', 'min_sent_subscribers', 1),
             ('recorder_node', 'use_sim_time', True)):
         put_param(params, node, name, value)
-    for node, name, value in args.set:
-        put_param(params, node, name, value)
-    return params
+    return graph_params(collect_graph(), params, args.set)
 
 
 def collect(args, env):
@@ -85,10 +78,9 @@ def collect(args, env):
     from tqdm import tqdm
 
     params = collect_params(args)
-    bag = fish_launch.prepare_bag(params, args.out)
-    params_file = os.path.join(os.path.abspath(args.out), 'params.yaml')
-    with open(params_file, 'w') as f:
-        yaml.safe_dump(params, f, sort_keys=False)
+    bag = prepare_bag(params, args.out)
+    params_file = write_params(params, args.out)
+    spec = collect_graph()
     rclpy.init(args=[])
     node = rclpy.create_node('run_collect_monitor')
     sent = []
@@ -96,10 +88,8 @@ def collect(args, env):
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     bar = tqdm(total=args.steps, desc='collecting', unit='step', disable=args.quiet)
     try:
-        with fish_launch.Graph(env, os.path.join(args.out, 'logs'), params_file) as graph:
-            graph.start('fish_record', 'recorder_node')
-            graph.start('fish_record', 'excitation_node')
-            graph.start('fish_fdm_sim', 'fdm_sim_node')
+        with Graph.for_spec(spec, env, os.path.join(args.out, 'logs'), params_file) as graph:
+            graph.start_spec(spec)
             t0 = last = time.monotonic()
             while len(sent) < args.steps:
                 rclpy.spin_once(node, timeout_sec=0.05)
@@ -150,8 +140,8 @@ def evaluate(data_file, model_file):
 
 
 def run(args):
-    env = fish_launch.ros_env(args.install, args.domain_id)
-    fish_launch.use_env_here(env)
+    env = ros_env(args.install, args.domain_id)
+    use_env_here(env)
     from fish_core import dataset
     from fish_core.fdm_train import train
     from fish_record.bag import BagError

@@ -20,57 +20,41 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 a camera PC and a control PC, set SUBNET and the same ROS_DOMAIN_ID on both (README).
 """
 
-import argparse
 import os
 import sys
 import time
 
 import yaml
 
-from . import launch as fish_launch
-from .launch import CONTROLLERS, STARTS, add_recording, parse_set, parse_start, put_param
+from . import cli
+from .graphs import CONTROLLERS, graph_params, lab_graph, put_param
 from .paths import params_file
-
-LAB_NODES = ('tracker_node', 'bridge_node', 'path_publisher')
-EMULATED_NODES = ('robot_emulator', 'camera_emulator')
+from .runner import ros_env
+from .session import run_episode
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--controller', choices=sorted(CONTROLLERS), default='gmpc')
+    ap = cli.parser(__doc__)
+    cli.add_episode_options(ap, params_file('real'), '--emulate: start pose in m, m, rad, or above|on|below',
+                            timeout=600.0, stall_timeout=30.0)
     ap.add_argument('--emulate', action='store_true', help='run against the emulated robot and camera')
-    ap.add_argument('--start', type=parse_start, default=STARTS['above'], metavar='X,Y,YAW',
-                    help='--emulate: start pose in m, m, rad, or above|on|below')
-    ap.add_argument('--path', default='', metavar='FILE', help='CSV of x,y waypoints in m (default: paper\'s turn)')
-    ap.add_argument('--out', default='out/real', metavar='DIR')
-    ap.add_argument('--params', default=params_file('real'), help='base params YAML')
-    ap.add_argument('--set', type=parse_set, action='append', default=[], metavar='NODE.PARAM=VALUE',
-                    help='override one parameter, e.g. gmpc_node.lookahead=0.02 (repeatable)')
     ap.add_argument('--camera', help='tracker_node source (lab), e.g. camera:0 or a video file')
     ap.add_argument('--calibration', help='calibration YAML for tracker_node (with --emulate: skip the set-up)')
     ap.add_argument('--port', help='bridge_node serial port (lab), e.g. /dev/ttyUSB0')
     ap.add_argument('--seed', type=int, default=None, help='--emulate: seed of the plant and camera noise')
-    add_recording(ap)
-    ap.add_argument('--max-steps', type=int, default=150, help='step budget of the episode')
-    ap.add_argument('--timeout', type=float, default=600.0, help='wall-clock limit (s)')
-    ap.add_argument('--stall-timeout', type=float, default=30.0,
-                    help='give up when no step ends for this long (s)')
-    ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: environment or 0)')
-    ap.add_argument('--install', default=None, help='colcon install dir (default: sourced or ros2_ws/install)')
-    ap.add_argument('--quiet', action='store_true', help='do not print the summary')
+    cli.add_graph_options(ap, 'out/real', 'gmpc_node.lookahead=0.02')
     return ap
 
 
-def merged_params(args, calibration_file, link_path):
+def merged_params(args, spec, calibration_file, link_path):
     with open(args.params) as f:
         params = yaml.safe_load(f) or {}
-    controller = CONTROLLERS[args.controller][1]
 
     def put(node, name, value):
         put_param(params, node, name, value)
 
     # on fish/coil_cmd: bridge_node, this script's monitor and the recorder; the controller waits for them
-    put(controller, 'min_command_subscribers', 2 + bool(args.record))
+    put(CONTROLLERS[args.controller][1], 'min_command_subscribers', 2 + bool(args.record))
     if args.path:
         put('path_publisher', 'path_file', os.path.abspath(args.path))
     if calibration_file:
@@ -87,86 +71,50 @@ def merged_params(args, calibration_file, link_path):
         if args.seed is not None:
             put('robot_emulator', 'seed', args.seed)
             put('camera_emulator', 'seed', args.seed)
-    for node, name, value in args.set:
-        put(node, name, value)
-    keep = LAB_NODES + (controller,) + (EMULATED_NODES if args.emulate else ()) + (
-        ('recorder_node',) if args.record else ())
-    return {k: v for k, v in params.items() if k in keep}
+    return graph_params(spec, params, args.set)
+
+
+def wait_for_file(path, timeout_s=120.0):
+    """A wait for Graph.start_spec: None once `path` exists, else why not (a node exited, time-out)."""
+    def wait(graph):
+        deadline = time.monotonic() + timeout_s
+        while not os.path.exists(path):
+            if graph.dead() or time.monotonic() > deadline:
+                return f'{path} did not appear (' + (', '.join(f'{n.name} exited' for n in graph.dead())
+                                                     or f'{timeout_s:.0f} s') + ')'
+            time.sleep(0.02)
+        return None
+    return wait
 
 
 def run(args):
-    if args.path and not os.path.isfile(args.path):
-        raise SystemExit(f'run_real.py: --path {args.path!r}: no such file')
-    if args.calibration and not os.path.isfile(args.calibration):
-        raise SystemExit(f'run_real.py: --calibration {args.calibration!r}: no such file')
-    env = fish_launch.ros_env(args.install, args.domain_id)
-    fish_launch.use_env_here(env)
-    import rclpy
-
-    from .monitor import EpisodeMonitor, show_exited_logs, wait_for_controller, wait_for_episode, write_outputs
-
-    os.makedirs(args.out, exist_ok=True)
+    cli.check_files('run_real.py', path=args.path, calibration=args.calibration)
+    env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
+    os.makedirs(out, exist_ok=True)
     calibration = args.calibration
-    seed = args.seed if args.seed is not None else 0
     if args.emulate and not calibration:
         from fish_emulation.lens import emulated_calibration
         if not args.quiet:
             print('calibrating the emulated camera (lens from checkerboard views, then the corner markers) ...')
-        calibration, _ = emulated_calibration(os.path.join(out, 'calibration'), seed=seed)
-    params = merged_params(args, calibration, os.path.join(out, 'robot_link'))
-    bag = fish_launch.prepare_bag(params, out, args.storage) if args.record else None
+        calibration, _ = emulated_calibration(os.path.join(out, 'calibration'),
+                                              seed=args.seed if args.seed is not None else 0)
+    spec = lab_graph(args.controller, args.emulate, args.record)
+    link = os.path.join(out, 'robot_link')
+    params = merged_params(args, spec, calibration, link)
     if not params.get('tracker_node', {}).get('ros__parameters', {}).get('calibration_file'):
         raise SystemExit('run_real.py: tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
-    params_file = os.path.join(out, 'params.yaml')
-    with open(params_file, 'w') as f:
-        yaml.safe_dump(params, f, sort_keys=False)
-    package, executable = CONTROLLERS[args.controller]
-    t0 = time.monotonic()
-    rclpy.init(args=[])
-    node = rclpy.create_node('run_real_monitor')
-    try:
-        monitor = EpisodeMonitor.for_controller(node, params[executable]['ros__parameters'], args.max_steps)
-        graph = fish_launch.Graph(env, os.path.join(out, 'logs'), params_file)
-        try:
-            if bag:
-                graph.start('fish_record', 'recorder_node')
-            if args.emulate:
-                emulator = graph.start('fish_emulation', 'robot_emulator')
-                graph.start('fish_emulation', 'camera_emulator')
-                # the bridge opens the emulator's pty: start it once the link exists, as a dongle would
-                link = params['robot_emulator']['ros__parameters']['link_path']
-                deadline = time.monotonic() + 120.0
-                while not os.path.exists(link) and emulator.alive() and time.monotonic() < deadline:
-                    time.sleep(0.05)
-            graph.start('fish_tracker', 'tracker_node')
-            graph.start('fish_bridge', 'bridge_node')
-            graph.start('fish_gmpc', 'path_publisher')
-            graph.start(package, executable)
-            reason = wait_for_controller(node, monitor, graph, 120.0)
-            if reason is None:
-                reason = wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
-            show_exited_logs(graph, reason)
-        finally:
-            # the controller first, then the bridge (its shutdown stop still reaches the robot), then the rest
-            graph.stop(order=[(executable,), ('bridge_node',)])
-        info = {'controller': args.controller, 'graph': 'emulated' if args.emulate else 'lab',
-                'model': 'emulated plant' if args.emulate else 'robot', 'start': list(args.start),
-                'path': args.path or 'paper_bezier', 'domain_id': env.get('ROS_DOMAIN_ID', '0'),
-                'stop_seconds': {n.name: round(n.stop_seconds, 3) for n in graph.nodes},
-                'exit_codes': {n.name: n.proc.returncode for n in graph.nodes}}
-        if bag:
-            info['bag'] = {'path': bag, 'messages': fish_launch.bag_counts(bag)}
-        summary = write_outputs(out, monitor, info, time.monotonic() - t0,
-                                f'{args.controller}, {info["graph"]} lab graph, start {tuple(args.start)}')
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return summary
+    info = {'controller': args.controller, 'graph': spec.name,
+            'model': 'emulated plant' if args.emulate else 'robot', 'start': list(args.start),
+            'path': args.path or 'paper_bezier'}
+    # the emulated robot's pty: the bridge opens it once it exists, as it would a dongle
+    return run_episode('run_real.py', args, spec, params, info,
+                       f'{args.controller}, {spec.name} lab graph, start {tuple(args.start)}', out,
+                       controller_timeout=120.0, waits={'link': wait_for_file(link)}, env=env)
 
 
 def main(argv=None):
-    return fish_launch.script_main('run_real.py', build_parser, run, argv)
+    return cli.script_main('run_real.py', build_parser, run, argv)
 
 
 if __name__ == '__main__':

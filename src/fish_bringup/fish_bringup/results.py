@@ -30,7 +30,8 @@ from tqdm import tqdm
 
 from fish_ilc.assets import shipped as ilc_file
 
-from . import launch as fish_launch
+from . import verdicts
+from .runner import ros_env, use_env_here
 
 RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
 RUN_REAL = 'fish_bringup.real'
@@ -126,9 +127,18 @@ def gmpc_section(results, fig_rel):
               'this robot a turn costs travel (the shorter stroke of an asymmetric action pushes less and the '
               'step is shorter), so with L = 50 mm the optimiser trades cross-track error in the turn for '
               'distance and the robot cuts inside the curve. With L = 20 mm, within a step\'s reach, speed '
-              'stops paying and the cross-track error goes. The paper does not give its robot\'s per-step '
-              'travel; its 0.62 mm on-path result suggests its robot reached L within a step.', '']
+              'stops paying. ' + gmpc_lookahead_reading(results) + ' The paper does not give its robot\'s '
+              'per-step travel; its 0.62 mm on-path result suggests its robot reached L within a step.', '']
     return lines
+
+
+def gmpc_lookahead_reading(results):
+    """L = 20 mm against L = 50 mm over the cases both have, in words decided by the numbers."""
+    pairs = [(results[f'gmpc_L20_{m}_{s}']['rmse_mm'], results[f'gmpc_L50_{m}_{s}']['rmse_mm'])
+             for m in MODELS for s in STARTS if f'gmpc_L20_{m}_{s}' in results and f'gmpc_L50_{m}_{s}' in results]
+    if not pairs:
+        return ''
+    return verdicts.lookahead_reading([a for a, _ in pairs], [b for _, b in pairs])
 
 
 def ilc_in_process(fig_dir):
@@ -233,25 +243,35 @@ def ilc_section(graph, ilc, fig_rel):
     off_dg, _ = agg('fdm', 'dagger', 'off_grid')
     off_ref, _ = agg('fdm', 'gmpc', 'off_grid')
     paper_ok = all(agg('fdm', c, 'paper')[0][0] <= PAPER_ILC_MM for c in ('bc', 'dagger'))
-    lines += ['', 'Against the targets (FDM sim):', '',
-              f"- ≤ {PAPER_ILC_MM} mm on the paper's case: {'met' if paper_ok else 'missed'} by BC and DAgger.",
-              f'- within 1.5× of G-MPC and reaching the end on every grid start: DAgger '
-              f'{"met" if np.max(fdm_dg / ref) <= 1.5 else "missed"} (worst {np.max(fdm_dg / ref):.2f}×), BC '
-              f'{"met" if np.max(fdm_bc / ref) <= 1.5 else "missed"} (worst {np.max(fdm_bc / ref):.2f}×, on the '
-              'on-path starts, where G-MPC is under 1.5 mm).',
-              f'- DAgger no worse than BC on any grid start: {"met" if np.all(fdm_dg <= fdm_bc) else "missed"} '
-              f'(higher on {int(np.sum(fdm_dg > fdm_bc))} of 27, by at most {fmt(np.max(fdm_dg - fdm_bc))} mm; the '
-              'starts 50 mm above or below the path, where the approach dominates the RMSE). The demonstrator '
-              f'itself, G-MPC, is higher than BC on {int(np.sum(ref > fdm_bc))} of 27 grid starts (by at most '
-              f'{fmt(np.max(ref - fdm_bc))} mm): a perfect imitation of G-MPC would miss this target too.',
-              f'- DAgger better off the grid (G-MPC\'s own mean there is {fmt(off_ref.mean())} mm, about the best an '
-              f'imitator can do): mean {fmt(off_dg.mean())} against {fmt(off_bc.mean())} mm, median '
-              f'{fmt(np.median(off_dg))} against {fmt(np.median(off_bc))} mm, lower on {int(np.sum(off_dg < off_bc))} '
-              'of 20 starts: not clearly better.']
+    lines += ['', 'Against the targets (FDM sim):', ''] + ilc_targets(
+        paper_ok, list(fdm_bc), list(fdm_dg), list(ref), list(off_bc), list(off_dg), list(off_ref))
     lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
               f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '',
               f'Every start: [{fig_rel}/ilc_per_start.csv]({fig_rel}/ilc_per_start.csv).', '']
     return lines
+
+
+def ilc_targets(paper_ok, bc, dagger, gmpc, off_bc, off_dagger, off_gmpc):
+    """The ILC target lines (grid: bc, dagger, gmpc; off the grid: off_*; RMSE in mm, start by start)."""
+    dg_ratio, dg_where = verdicts.worst_ratio(dagger, gmpc)
+    bc_ratio, bc_where = verdicts.worst_ratio(bc, gmpc)
+    _, dg_higher, dg_excess = verdicts.count_lower(dagger, bc)
+    _, ref_higher, ref_excess = verdicts.count_lower(gmpc, bc)
+    off_lower, _, _ = verdicts.count_lower(off_dagger, off_bc)
+    imitation = (f'The demonstrator itself, G-MPC, is higher than BC on {ref_higher} of {len(bc)} grid starts (by '
+                 f'at most {fmt(ref_excess)} mm): a perfect imitation of G-MPC would miss this target too.'
+                 if ref_higher else 'G-MPC is nowhere higher than BC.')
+    return [
+        f"- ≤ {PAPER_ILC_MM} mm on the paper's case: {verdicts.met(paper_ok)} by BC and DAgger.",
+        f'- within 1.5× of G-MPC and reaching the end on every grid start: DAgger {verdicts.met(dg_ratio <= 1.5)} '
+        f'(worst {dg_ratio:.2f}×, where G-MPC has {fmt(dg_where)} mm), BC {verdicts.met(bc_ratio <= 1.5)} (worst '
+        f'{bc_ratio:.2f}×, where G-MPC has {fmt(bc_where)} mm).',
+        f'- DAgger no worse than BC on any grid start: {verdicts.met(dg_higher == 0)} (higher on {dg_higher} of '
+        f'{len(bc)}, by at most {fmt(dg_excess)} mm). ' + imitation,
+        f"- DAgger better off the grid (G-MPC's own mean there is {fmt(float(np.mean(off_gmpc)))} mm, about the best "
+        f'an imitator can do): mean {fmt(float(np.mean(off_dagger)))} against {fmt(float(np.mean(off_bc)))} mm, '
+        f'median {fmt(float(np.median(off_dagger)))} against {fmt(float(np.median(off_bc)))} mm, lower on '
+        f'{off_lower} of {len(off_bc)} starts: {verdicts.compare(off_dagger, off_bc)}.']
 
 
 def real_section(graph, fig_rel):
@@ -273,6 +293,12 @@ def real_section(graph, fig_rel):
             lines.append(f"| {'G-MPC' if ctrl == 'gmpc' else 'ILC'} | {start} | {fmt(sim.get('rmse_mm'))} "
                          f"| {fmt(emu.get('rmse_mm'))} | {fmt(ratio)} | {emu.get('steps', '-')} / "
                          f"{'yes' if emu.get('reached_end') else 'no'} | {fmt(emu.get('wall_s'), 0)} |")
+    pairs = [(graph[f'real_{c}_emulated_{s}'], graph[f'real_{c}_plantsim_{s}']) for c in ('gmpc', 'ilc')
+             for s in STARTS
+             if f'real_{c}_emulated_{s}' in graph and graph.get(f'real_{c}_plantsim_{s}', {}).get('rmse_mm')]
+    if pairs:
+        lines += ['', verdicts.within([e['rmse_mm'] / p['rmse_mm'] for e, p in pairs], 2.0,
+                                      [bool(e.get('reached_end')) for e, _ in pairs])]
     lines.append('')
     for ctrl in ('gmpc', 'ilc'):
         imgs = ' '.join(f'![{ctrl} emulated {s}]({fig_rel}/real_{ctrl}_emulated_{s}.png)' for s in STARTS)
@@ -320,7 +346,7 @@ def live_section(bench_dir):
         if q:
             met = q['median'] <= 20 and q['p99'] <= 50
             lines += ['', f"Target, quiet: stamp → wire median ≤ 20 ms and p99 ≤ 50 ms: "
-                          f"{'met' if met else 'missed'} (G-MPC {fmt(q['median'], 1)} / {fmt(q['p99'], 1)} ms)."]
+                          f"{verdicts.met(met)} (G-MPC {fmt(q['median'], 1)} / {fmt(q['p99'], 1)} ms)."]
         lines.append('')
     for name, soak, target in (('quiet', quiet, 10), ('loaded', loaded, 5)):
         if not soak:
@@ -356,8 +382,37 @@ def previous_sections(doc):
         if current:
             out[current].append(line)
     for block in out.values():
-        block.append('')
+        if block[-1] != '':
+            block.append('')
     return out
+
+
+def render(results, doc, header, sections, bench_dir):
+    """The text of docs/results.md from the results (results.json's dict): each section from its data,
+    else (no data) the section as the current doc has it; 'live' from bench_dir when asked for."""
+    lines = ['# Results', '', header, '']
+    kept = previous_sections(doc)
+    if any(name in results['graph'] for name, *_ in graph_cases(['gmpc'])):
+        lines += gmpc_section(results['graph'], 'results')
+    else:
+        lines += kept.get('## G-MPC', [])
+    if results.get('ilc'):
+        lines += ilc_section(results['graph'], results['ilc'], 'results')
+    else:
+        lines += kept.get('## ILC', [])
+    if any(k.startswith('real_') for k in results['graph']):
+        lines += real_section(results['graph'], 'results')
+    else:
+        lines += kept.get('## The lab graph', [])
+    lines += live_section(bench_dir) if 'live' in sections else kept.get('## Live', [])
+    return '\n'.join(lines)
+
+
+def previous_header(doc):
+    """The 'Generated by' line of the current doc (what was run when), or None."""
+    if not os.path.exists(doc):
+        return None
+    return next((line for line in open(doc).read().splitlines() if line.startswith('Generated by')), None)
 
 
 def main(argv=None):
@@ -369,22 +424,33 @@ def main(argv=None):
     ap.add_argument('--only', default='', help='run only graph cases whose name contains this text')
     ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
+    ap.add_argument('--no-run', action='store_true',
+                    help='run nothing: rewrite --doc from --out/results.json and the bench JSON (the text, with '
+                         'its verdicts, from the data as it is)')
     args = ap.parse_args(argv)
     sections = [x.strip() for x in args.sections.split(',') if x.strip()]
     unknown = set(sections) - {'gmpc', 'ilc', 'real', 'live'}
     if unknown:
         ap.error(f'unknown sections {sorted(unknown)}')
-    env = fish_launch.ros_env()
-    fish_launch.use_env_here(env)
-    os.makedirs(args.out, exist_ok=True)
-    fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
-    os.makedirs(fig_dir, exist_ok=True)
     results_file = os.path.join(args.out, 'results.json')
     results = {'graph': {}, 'ilc': None}
     if os.path.exists(results_file):
         with open(results_file) as f:
             old = json.load(f)             # sections not rerun keep their last results
         results.update(old if 'graph' in old else {'graph': old})
+    bench_dir = os.path.join('bench', 'results')
+    if args.no_run:
+        header = previous_header(args.doc) or 'Generated by `make results`. Per-run summaries are in out/results/.'
+        text = render(results, args.doc, header, ['live'], bench_dir)   # (reads the doc it replaces)
+        with open(args.doc, 'w') as f:
+            f.write(text)
+        print(f'wrote {args.doc} (from {results_file}; nothing rerun)')
+        return 0
+    env = ros_env()
+    use_env_here(env)
+    os.makedirs(args.out, exist_ok=True)
+    fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
+    os.makedirs(fig_dir, exist_ok=True)
     todo = [c for c in graph_cases(sections) if args.only in c[0]]
     extra = [x for s in args.set for x in ('--set', s)]
     t0 = time.monotonic()
@@ -414,28 +480,13 @@ def main(argv=None):
         png = os.path.join(args.out, name, 'trajectory.png')
         if os.path.exists(png):
             shutil.copy(png, os.path.join(fig_dir, f'{name}.png'))
-    lines = ['# Results', '',
-             f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
-             f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine'
-             + ('' if set(sections) >= {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
-             + '). Per-run summaries are in out/results/.', '']
-    # a section neither rerun nor in out/results/results.json keeps its text from the current doc
-    kept = previous_sections(args.doc)
-    if 'gmpc' in sections or any(name in results['graph'] for name, *_ in graph_cases(['gmpc'])):
-        lines += gmpc_section(results['graph'], 'results')
-    else:
-        lines += kept.get('## G-MPC', [])
-    if results['ilc']:
-        lines += ilc_section(results['graph'], results['ilc'], 'results')
-    else:
-        lines += kept.get('## ILC', [])
-    if any(k.startswith('real_') for k in results['graph']):
-        lines += real_section(results['graph'], 'results')
-    else:
-        lines += kept.get('## The lab graph', [])
-    lines += live_section(os.path.join('bench', 'results')) if 'live' in sections else kept.get('## Live', [])
+    header = (f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
+              f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine'
+              + ('' if set(sections) >= {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
+              + '). Per-run summaries are in out/results/.')
+    text = render(results, args.doc, header, sections, bench_dir)   # (reads the doc it replaces)
     with open(args.doc, 'w') as f:
-        f.write('\n'.join(lines))
+        f.write(text)
     print(f'wrote {args.doc}')
     return 0
 
