@@ -3,63 +3,65 @@
 
     python bench/gmpc_speed.py [--json FILE] [--quick]
 
-1. Closed-loop episodes with the faithful solver from the paper's three starts, on the FDM
+Both modes are fish_gmpc.controller.GmpcController, the object gmpc_node runs, with Table 2's
+parameters; only `mode` differs.
+
+Full run (~25 min, faithful dominates):
+1. Closed-loop episodes with the faithful controller from the paper's three starts, on the FDM
    simulation and on the reference plant: the states it planned from are the benchmark's states,
    with the faithful solver's time, iterations and final cost at each.
-2. The fast solver along the same recorded states, in order (so its warm start is the one it
+2. The fast controller along the same recorded states, in order (so its warm start is the one it
    would have in the loop): time, iterations and final cost at each state.
-3. Closed-loop episodes with the fast solver from the same starts, for its own RMSE.
+3. Closed-loop episodes with the fast controller from the same starts, for its own RMSE.
+
+--quick (~2-3 min): the same comparison on fewer states, still faithful N = 1000: fast closed-loop
+episodes from the three starts on the FDM simulation (their RMSE, and their states, fast solving
+each with the warm start it has in the loop), and the faithful controller cold on QUICK_STATES of
+those states, spread over the three episodes. Time and cost side by side on exactly those states.
 
 Single thread (torch.set_num_threads(1); the Numba kernels are serial). Time per control step is
-wall time of solve(); the first solve of each mode is a warm-up and not counted; Numba's compile
+wall time of step(); the first step of each mode is a warm-up and not counted; Numba's compile
 (or cache load) time is reported separately as compile_s.
 """
 
-import argparse
-import json
 import os
 import sys
 import time
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 
+import _bench  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for pkg in ('fish_core', 'fish_fdm_sim', 'fish_gmpc'):
-    sys.path.insert(0, os.path.join(ROOT, 'src', pkg))
 
 from fish_core import assets, fdm  # noqa: E402
 from fish_core.closed_loop import run_episode  # noqa: E402
 from fish_core.path import bezier_path  # noqa: E402
-from fish_core.units import ms_to_s, pose_si_to_paper, state_paper_to_si, state_si_to_paper  # noqa: E402
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot  # noqa: E402
-from fish_gmpc.gmpc import GmpcSolver  # noqa: E402
+from fish_gmpc.controller import GmpcController  # noqa: E402
 from fish_gmpc.gmpc_fast import warm_up  # noqa: E402
-from fish_gmpc.solvers import make_solver  # noqa: E402
 
 STARTS = {'above': (0.10, 0.45, 0.0), 'on': (0.10, 0.40, 0.0), 'below': (0.10, 0.35, 0.0)}
+QUICK_STATES = 15
 
 
-class Recorder:
-    """A G-MPC controller for run_episode that times every solve."""
+class Timed:
+    """A controller that times every step and keeps the state it planned from (for run_episode too)."""
 
-    def __init__(self, solver, path_mm, warm):
-        self.solver, self.path_mm, self.warm = solver, path_mm, warm
-        self.previous = None
+    def __init__(self, controller):
+        self.controller = controller
         self.records = []
 
-    def __call__(self, state_si):
-        s = state_si_to_paper(state_si)
-        init = GmpcSolver.shift(self.previous) if self.warm and self.previous is not None else None
+    def reset(self):
+        self.controller.reset()
+
+    def step(self, state, path):
         t0 = time.perf_counter()
-        r = self.solver.solve(s, self.path_mm, init)
-        dt = time.perf_counter() - t0
-        self.previous = r.actions_ms
-        self.records.append({'state': s, 'ms': dt * 1e3, 'iterations': r.iterations, 'cost': r.cost})
-        b, d = ms_to_s(r.actions_ms[0])
-        return float(b), float(d), {}
+        step = self.controller.step(state, path)
+        ms = (time.perf_counter() - t0) * 1e3
+        self.records.append({'state': state, 'ms': ms, 'iterations': step.diagnostics['iterations'],
+                             'cost': step.diagnostics['cost']})
+        return step
 
 
 def robot(model_name, fdm_model, seed):
@@ -73,49 +75,70 @@ def stats(records):
             'cost_median': float(np.median([r['cost'] for r in records])), 'solves': int(len(ms))}
 
 
+def full(model, path_m, seed):
+    """(faithful records, fast records along the same states, RMSE by mode and start)."""
+    faithful_records, fast_records = [], []
+    rmse = {'faithful': {}, 'fast': {}}
+    for model_name in ('fdm', 'plant'):
+        for start_name, start in STARTS.items():
+            key = start_name if model_name == 'fdm' else f'{start_name}_plant'
+            faithful = Timed(GmpcController(model, {'mode': 'faithful'}))
+            rmse['faithful'][key] = run_episode(faithful, robot(model_name, model, seed), path_m,
+                                                start).summary(path_m)['rmse_mm']
+            faithful_records += faithful.records
+            # fast along the faithful episode's states, warm-starting from its own previous solution
+            along = Timed(GmpcController(model))
+            for r in faithful.records:
+                along.step(r['state'], path_m)
+            fast_records += along.records
+            rmse['fast'][key] = run_episode(GmpcController(model), robot(model_name, model, seed), path_m,
+                                            start).summary(path_m)['rmse_mm']
+            print(f'{model_name:5s} {start_name:5s}: faithful RMSE {rmse["faithful"][key]:6.2f} mm '
+                  f'({len(faithful.records)} steps), fast RMSE {rmse["fast"][key]:6.2f} mm', flush=True)
+    return faithful_records, fast_records, rmse
+
+
+def quick(model, path_m):
+    """(faithful records on QUICK_STATES states, fast records on the same states, RMSE by mode and start)."""
+    episodes = []
+    rmse = {'faithful': {}, 'fast': {}}
+    for start_name, start in STARTS.items():
+        fast = Timed(GmpcController(model))
+        rmse['fast'][start_name] = run_episode(fast, FdmRobot(model), path_m, start).summary(path_m)['rmse_mm']
+        episodes.append(fast.records)
+    # QUICK_STATES states spread evenly over the three episodes, in order within each
+    counts = np.diff(np.linspace(0, QUICK_STATES, len(episodes) + 1).round().astype(int))
+    fast_records = [rec[i] for rec, n in zip(episodes, counts)
+                    for i in np.linspace(0, len(rec) - 1, n).round().astype(int)]
+    faithful = Timed(GmpcController(model, {'mode': 'faithful'}))
+    for k, r in enumerate(fast_records):
+        faithful.step(r['state'], path_m)
+        print(f'faithful state {k + 1}/{len(fast_records)}: {faithful.records[-1]["ms"]:.0f} ms', flush=True)
+    for name, rec in zip(STARTS, episodes):
+        print(f'fdm   {name:5s}: fast RMSE {rmse["fast"][name]:6.2f} mm ({len(rec)} steps)', flush=True)
+    return faithful.records, fast_records, rmse
+
+
+def parser():
+    return _bench.parser(__doc__, f'faithful N = 1000 on {QUICK_STATES} states of the fast episodes (FDM sim), '
+                         'side by side with fast on the same states; ~2-3 min')
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE', help='write the results as JSON')
-    ap.add_argument('--quick', action='store_true', help='FDM sim only, faithful N = 100 (a smoke run, not the '
-                    'benchmark)')
+    ap = parser()
     ap.add_argument('--seed', type=int, default=0, help='plant noise seed')
     args = ap.parse_args(argv)
+    session = _bench.Session('gmpc_speed', args, argv)
     torch.set_num_threads(1)
     model = fdm.load(assets.shipped(assets.FDM))
     path_m = bezier_path()
-    path_mm = np.ascontiguousarray(pose_si_to_paper(path_m))
-    overrides = {'iterations': 100} if args.quick else {}
-    faithful = make_solver('faithful', model, **overrides)
-    fast = make_solver('fast', model)
     compile_s, compiled = warm_up()
     print(f'numba kernels {"compiled" if compiled else "loaded from cache"} in {compile_s:.2f} s')
-    models = ('fdm',) if args.quick else ('fdm', 'plant')
-
-    # warm-up solves, not counted
-    s0 = state_si_to_paper(np.array([0.1, 0.45, 0, 0, 0, 0]))
-    faithful.solve(s0, path_mm)
-    fast.solve(s0, path_mm)
-
-    faithful_records, fast_records, ratios = [], [], []
-    rmse = {'faithful': {}, 'fast': {}}
-    for model_name in models:
-        for start_name, start in STARTS.items():
-            key = start_name if model_name == 'fdm' else f'{start_name}_plant'
-            rec = Recorder(faithful, path_mm, warm=False)
-            ep = run_episode(rec, robot(model_name, model, args.seed), path_m, start)
-            rmse['faithful'][key] = ep.summary(path_m)['rmse_mm']
-            faithful_records += rec.records
-            # fast along the faithful episode's states, warm-starting from its own previous solution
-            along = Recorder(fast, path_mm, warm=True)
-            for r in rec.records:
-                along(state_paper_to_si(r['state']))
-            fast_records += along.records
-            ratios += [f['cost'] / r['cost'] for f, r in zip(along.records, rec.records)]
-            ep_fast = run_episode(Recorder(fast, path_mm, warm=True), robot(model_name, model, args.seed),
-                                  path_m, start)
-            rmse['fast'][key] = ep_fast.summary(path_m)['rmse_mm']
-            print(f'{model_name:5s} {start_name:5s}: faithful RMSE {rmse["faithful"][key]:6.2f} mm '
-                  f'({len(rec.records)} steps), fast RMSE {rmse["fast"][key]:6.2f} mm', flush=True)
+    s0 = np.array([0.1, 0.45, 0, 0, 0, 0])
+    for mode in ('faithful', 'fast'):          # warm-up steps, not counted
+        GmpcController(model, {'mode': mode}).step(s0, path_m)
+    faithful_records, fast_records, rmse = quick(model, path_m) if args.quick else full(model, path_m, args.seed)
+    ratios = [f['cost'] / r['cost'] for f, r in zip(fast_records, faithful_records)]
 
     out = {'faithful': stats(faithful_records), 'fast': stats(fast_records)}
     out['faithful'].update(rmse_mm=rmse['faithful'], compile_s=0.0)
@@ -124,7 +147,6 @@ def main(argv=None):
     out['cost_ratio'] = float(np.median(ratios))
     out['cost_ratio_p95'] = float(np.percentile(ratios, 95))
     out['states'] = len(ratios)
-    out['quick'] = bool(args.quick)
     print()
     print(f'{"mode":9s} {"median ms":>10s} {"p95 ms":>9s} {"iterations":>11s} {"cost":>10s}')
     for mode in ('faithful', 'fast'):
@@ -133,12 +155,9 @@ def main(argv=None):
               f'{o["cost_median"]:10.1f}')
     print(f'speedup (faithful/fast median time) {out["speedup"]:.0f}x; cost ratio fast/faithful: median '
           f'{out["cost_ratio"]:.4f}, p95 {out["cost_ratio_p95"]:.4f} over {out["states"]} states')
-    print('closed-loop RMSE (mm):', ', '.join(f'{k}: faithful {rmse["faithful"][k]:.2f} / fast '
-                                              f'{rmse["fast"][k]:.2f}' for k in rmse['faithful']))
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(out, f, indent=2)
-        print(f'wrote {args.json}')
+    print('closed-loop RMSE (mm):', ', '.join(f'{k}: ' + ' / '.join(f'{mode} {rmse[mode][k]:.2f}' for mode in rmse
+                                                                    if k in rmse[mode]) for k in rmse['fast']))
+    session.write(args.json, out)
     return 0
 
 

@@ -1,38 +1,35 @@
 #!/usr/bin/env python3
 """Time per action of the ILC next to G-MPC fast and faithful, in one run, on one core.
 
-    python bench/ilc_speed.py [--json FILE] [--faithful-states 10]
+    python bench/ilc_speed.py [--json FILE] [--quick] [--faithful-states 10]
 
-States: the shipped G-MPC demonstrations (robot states along the 27 grid episodes). The ILC is
-timed as in ilc_node: `ilc_forward` is the one forward pass (NumPy), `ilc` adds GetRef (the
-compiled block search ilc_node uses) and the robot-frame input:
-what a control step costs. G-MPC is timed per control step (one action),
-fast warm-starting along the states in order, faithful cold as Algorithm 1. Warm-up excluded.
+States: the shipped G-MPC demonstrations (robot states along the 27 grid episodes). Every
+controller is the object its node runs (fish_ilc.controller.IlcController,
+fish_gmpc.controller.GmpcController), timed per control step, step(state, path): `ilc` is what
+ilc_node's step costs (compiled GetRef, robot-frame input, forward pass); `ilc_forward` the forward
+pass alone (NumPy). G-MPC has the GetRef settings the ILC was trained with; fast warm-starts along
+the states in order, faithful runs cold as Algorithm 1 on --faithful-states states spread over them.
+Warm-up excluded. --quick: 3 faithful states instead of 10 (the ILC and fast still on every state).
 """
 
-import argparse
-import json
 import os
 import sys
 import time
 
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 
+import _bench  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for pkg in ('fish_core', 'fish_fdm_sim', 'fish_gmpc', 'fish_ilc'):
-    sys.path.insert(0, os.path.join(ROOT, 'src', pkg))
 
 from fish_core import assets as core_assets  # noqa: E402
 from fish_core import fdm  # noqa: E402
 from fish_core.path import bezier_path  # noqa: E402
-from fish_core.units import pose_si_to_paper  # noqa: E402
-from fish_gmpc.gmpc import GmpcSolver  # noqa: E402
-from fish_gmpc.gmpc_fast import BlockGetRef, warm_up  # noqa: E402
-from fish_gmpc.solvers import make_solver  # noqa: E402
+from fish_core.units import state_paper_to_si  # noqa: E402
+from fish_gmpc.controller import GmpcController  # noqa: E402
+from fish_gmpc.gmpc_fast import warm_up  # noqa: E402
 from fish_ilc import assets, demonstrations  # noqa: E402
+from fish_ilc.controller import IlcController  # noqa: E402
 from fish_ilc.policy import features, load  # noqa: E402
 
 
@@ -51,52 +48,48 @@ def timed(fn, items, repeat=1):
     return out
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--json', metavar='FILE')
+def parser():
+    ap = _bench.parser(__doc__, '3 faithful states instead of --faithful-states (ILC and fast on every state)')
     ap.add_argument('--faithful-states', type=int, default=10, help='faithful solves to time (~7 s each)')
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    session = _bench.Session('ilc_speed', args, argv)
     torch.set_num_threads(1)
     data, _, _ = demonstrations.load(assets.shipped(assets.DEMONSTRATIONS))
-    states = data['state']
+    states = [state_paper_to_si(s) for s in data['state']]
     _, policy = load(assets.shipped(assets.ILC_DAGGER))
-    expert = policy.meta['expert']
-    look_mm, wh = 1000 * expert['lookahead_m'], 1e6 * expert['heading_weight_m2']
-    path_mm = np.ascontiguousarray(pose_si_to_paper(bezier_path()))
+    path_m = bezier_path()
     model = fdm.load(core_assets.shipped(core_assets.FDM))
     warm_up()
 
-    x = features(states, data['reference'])
+    ilc = IlcController(policy)
+    x = features(data['state'], data['reference'])
     policy.action_ms(x[0])
     forward = timed(policy.action_ms, x, repeat=5)
-    getref = BlockGetRef(path_mm)   # what ilc_node uses: the same indices as fish_core.path.get_ref
-    with_getref = timed(lambda s: policy.act(s, path_mm, look_mm, wh, getref), states, repeat=5)
+    ilc.step(states[0], path_m)
+    with_getref = timed(lambda s: ilc.step(s, path_m), states, repeat=5)
 
-    fast = make_solver('fast', model, lookahead_mm=look_mm, heading_weight=wh)
-    previous = [None]
-
-    def fast_step(s):
-        init = GmpcSolver.shift(previous[0]) if previous[0] is not None else None
-        previous[0] = fast.solve(s, path_mm, init).actions_ms
-
-    fast_step(states[0])
-    fast_t = timed(fast_step, states)
-    faithful = make_solver('faithful', model, lookahead_mm=look_mm, heading_weight=wh)
-    pick = np.linspace(0, len(states) - 1, args.faithful_states).astype(int)
-    faithful.solve(states[0], path_mm)
-    faithful_t = timed(lambda s: faithful.solve(s, path_mm), states[pick])
+    getref = {'lookahead': ilc.lookahead, 'heading_weight': ilc.heading_weight}
+    fast = GmpcController(model, getref)
+    fast.step(states[0], path_m)
+    fast.reset()
+    fast_t = timed(lambda s: fast.step(s, path_m), states)
+    faithful = GmpcController(model, {**getref, 'mode': 'faithful'})
+    pick = np.linspace(0, len(states) - 1, 3 if args.quick else args.faithful_states).astype(int)
+    faithful.step(states[0], path_m)
+    faithful_t = timed(lambda s: faithful.step(s, path_m), [states[i] for i in pick])
 
     out = {'ilc': stats_us(with_getref), 'ilc_forward': stats_us(forward), 'gmpc_fast': stats_us(fast_t),
            'gmpc_faithful': stats_us(faithful_t), 'states': int(len(states)),
-           'model': 'ilc_dagger.pt', 'lookahead_mm': look_mm}
+           'model': 'ilc_dagger.pt', 'lookahead_mm': ilc.lookahead_mm}
     for k in ('ilc_forward', 'ilc', 'gmpc_fast', 'gmpc_faithful'):
         print(f'{k:14s} median {out[k]["median_us"]:12.1f} us   p95 {out[k]["p95_us"]:12.1f} us   (n={out[k]["n"]})')
     print(f'ILC (with GetRef) is {out["gmpc_fast"]["median_us"] / out["ilc"]["median_us"]:.0f}x faster than '
           f'G-MPC fast and {out["gmpc_faithful"]["median_us"] / out["ilc"]["median_us"]:.0f}x faster than faithful')
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(out, f, indent=2)
-        print(f'wrote {args.json}')
+    session.write(args.json, out)
     return 0
 
 

@@ -12,8 +12,7 @@ from unittest import mock
 import pytest
 
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'bench')
-# H1's gmpc_speed.py and ilc_speed.py join this list once they take --quick and _bench.parser
-BENCHES = ('bag_fdm', 'bridge', 'lab_soak', 'latency', 'node_startup', 'tracker')
+BENCHES = ('bag_fdm', 'bridge', 'gmpc_speed', 'ilc_speed', 'lab_soak', 'latency', 'node_startup', 'tracker')
 
 
 def load(name):
