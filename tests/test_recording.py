@@ -2,6 +2,7 @@
 independent mcap reader, the recorder's clean close on SIGINT/SIGTERM, player -> subscriber, and
 the collection chain (excitation -> bag -> data set -> FDM). Own ROS domain each, loopback only."""
 
+import csv
 import glob
 import json
 import os
@@ -74,11 +75,16 @@ def test_a_recorded_sim_run_reads_back(tmp_path, colcon_install, domain_id):
                 assert len(msg.data) == 2 and 0.2 <= min(msg.data) <= max(msg.data) <= 0.9
     assert seen == counts
 
-    # the report from the bag alone measures what the run's monitor measured
+    # the report from the bag alone measures what the run's monitor measured (fish_core.episode.measure):
+    # the same steps, the same position after each, so the same RMSE and max error
     report, _, trajectory, _ = run_report(str(bag_dir))
     assert report['steps'] == steps and report['reached_end']
     assert report['rmse_mm'] == pytest.approx(summary['rmse_mm'], abs=1e-6)
+    assert report['max_error_mm'] == pytest.approx(summary['max_error_mm'], abs=1e-6)
     assert len(trajectory) == steps + 1
+    with open(out / 'trajectory.csv', newline='') as f:
+        rows = list(csv.DictReader(f))
+    assert [(float(r['x_m']), float(r['y_m'])) for r in rows] == [tuple(p[:2]) for p in trajectory]
     from fish_record.report import main as report_main
     assert report_main([str(bag_dir), '--out', str(tmp_path / 'report')]) == 0
     assert json.loads((tmp_path / 'report' / 'report.json').read_text())['rmse_mm'] == report['rmse_mm']
