@@ -20,7 +20,7 @@ import tempfile
 
 import _bench
 
-from fish_bringup import launch as fish_launch
+from fish_bringup import runner
 
 DOMAIN_ID = 98
 
@@ -62,8 +62,8 @@ def main(argv=None):
     args = parser().parse_args(argv)
     session = _bench.Session('bag_fdm', args, argv)
     seeds = [int(s) for s in (args.seeds or ('0,1' if args.quick else '0,1,2,3,4')).split(',')]
-    env = fish_launch.ros_env(domain_id=DOMAIN_ID)
-    fish_launch.use_env_here(env)
+    env = runner.ros_env(domain_id=DOMAIN_ID)
+    runner.use_env_here(env)
     import torch
     torch.set_num_threads(1)
     rows = []

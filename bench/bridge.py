@@ -36,7 +36,7 @@ import time
 import _bench
 import yaml
 
-from fish_bringup import launch as fish_launch
+from fish_bringup import runner
 
 ACK_TIMEOUT_S = 0.05
 MAX_RETRIES = 3
@@ -289,9 +289,9 @@ def main(argv=None):
             setattr(args, name, value)
 
     domain = args.domain_id if args.domain_id is not None else 150 + os.getpid() % 80
-    env = fish_launch.ros_env(args.install, domain)
+    env = runner.ros_env(args.install, domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    fish_launch.use_env_here(env)
+    runner.use_env_here(env)
     from fish_bridge import protocol
     from fish_emulation.emulator import Faults, RobotEmulator
 
@@ -305,7 +305,7 @@ def main(argv=None):
     frame_time_s = protocol.frame_time_s(protocol.Stop(0), BAUDRATE)
     emu = RobotEmulator(link).start()
     ctl = Controller()
-    graph = fish_launch.Graph(env, os.path.join(tmp, 'logs'), params_file)
+    graph = runner.Graph(env, os.path.join(tmp, 'logs'), params_file)
     try:
         bridge = graph.start('fish_bridge', 'bridge_node')
         if not ctl.spin(30, lambda: ctl.node.count_subscribers('/fish/coil_cmd') > 0 and ctl.link is not None

@@ -16,14 +16,14 @@ import time
 
 import _bench
 
-from fish_bringup import launch as fish_launch
+from fish_bringup import runner
 
 READY = re.compile(r'G-MPC fast: H=')
 
 
 def start_once(env, log_dir, name, timeout=120.0):
     t0 = time.monotonic()
-    with fish_launch.Graph(env, log_dir) as graph:
+    with runner.Graph(env, log_dir) as graph:
         node = graph.start('fish_gmpc', 'gmpc_node', name=name)
         while time.monotonic() - t0 < timeout:
             text = open(node.log_path, errors='replace').read() if os.path.exists(node.log_path) else ''
@@ -48,7 +48,7 @@ def main(argv=None):
     session = _bench.Session('node_startup', args, argv)
     runs = args.runs or (1 if args.quick else 3)
     with tempfile.TemporaryDirectory() as tmp:
-        env = fish_launch.ros_env(domain_id=99)
+        env = runner.ros_env(domain_id=99)
         env['NUMBA_CACHE_DIR'] = os.path.join(tmp, 'numba-cache')
         cold, compiled = start_once(env, tmp, 'cold')
         warm = [start_once(env, tmp, f'warm{i}') for i in range(runs)]

@@ -33,7 +33,7 @@ def _load(name, module_name):
 
 def test_every_bench_is_listed():
     found = {os.path.basename(p)[:-3] for p in glob.glob(os.path.join(BENCH, '*.py'))} - {'_bench'}
-    assert set(BENCHES) <= found
+    assert set(BENCHES) == found              # a new bench joins the list (and takes --quick)
 
 
 @pytest.mark.parametrize('name', BENCHES)
