@@ -80,7 +80,7 @@ def publish_live(args):
         nodes.append(LiveCameraNode(args, cam))
         return nodes[-1]
 
-    status = run(factory, [sys.argv[0]])
+    status = run(factory, [sys.argv[0]], exit_now=False)
     if nodes:
         node = nodes[0]
         if args.out:

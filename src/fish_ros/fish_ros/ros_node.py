@@ -3,6 +3,7 @@
 With msg_conv, the only fish_core module that imports ROS; the math modules never do.
 """
 
+import os
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -43,7 +44,7 @@ def diagnostic_array(stamp_ns, name, hardware_id, level, message, values):
     return arr
 
 
-def run(node_factory, args=None, multithreaded=False):
+def run(node_factory, args=None, multithreaded=False, exit_now=True):
     """rclpy.init, build the node, spin until SIGINT/SIGTERM, then close, destroy and shut down.
 
     The signals are handled here rather than by rclpy, so the context is still up when the node's
@@ -112,4 +113,10 @@ def run(node_factory, args=None, multithreaded=False):
             status = status or getattr(node, 'exit_status', 0)
             node.destroy_node()
         rclpy.try_shutdown()
+    if exit_now:
+        # everything is closed and shut down: leave without the interpreter's teardown, which takes 1-2 s
+        # once torch and numba are loaded (a graph's stop waits for it); exit_now=False to go on
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
     return status
