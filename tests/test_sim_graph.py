@@ -1,6 +1,8 @@
 """Topic-level tests of the simulation graph: every node its own process, own ROS domain,
 discovery on loopback only, bounded in time."""
 
+import csv
+import io
 import json
 import math
 import os
@@ -42,6 +44,20 @@ def test_sim_graph_reaches_the_path_end_from_above(tmp_path, colcon_install, dom
     assert len(rows) == summary['steps'] + 2  # header, start, one row per step
     for name in ('fdm_sim_node', 'gmpc_node', 'path_publisher'):
         assert 'Traceback' not in (out / 'logs' / f'{name}.log').read_text()
+    # the node and closed_loop run the same controller object: the same actions, the same trajectory
+    from fish_core import assets, fdm
+    from fish_core.closed_loop import run_episode
+    from fish_core.path import bezier_path
+    from fish_fdm_sim.simulator import FdmRobot
+    from fish_gmpc.controller import GmpcController
+    model = fdm.load(assets.shipped(assets.FDM))
+    ep = run_episode(GmpcController(model, {'mode': 'fast', 'lookahead': 0.02}), FdmRobot(model), bezier_path(),
+                     (0.10, 0.45, 0.0))
+    steps = list(csv.DictReader(io.StringIO('\n'.join(rows))))[1:]
+    assert len(ep.actions) == len(steps)
+    for (b, d), row in zip(ep.actions, steps):
+        assert (b, d) == pytest.approx((float(row['left_on_time_s']), float(row['right_on_time_s'])), abs=1e-6)
+    assert ep.summary(bezier_path())['rmse_mm'] == pytest.approx(summary['rmse_mm'], abs=0.01)
 
 
 def test_sim_graph_with_the_ilc_follows_the_paper_case(tmp_path, colcon_install, domain_id):
