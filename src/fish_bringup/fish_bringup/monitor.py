@@ -56,11 +56,12 @@ class EpisodeMonitor:
         self.references = []       # (stamp ns, x, y, yaw)
         self.solve_ms = []
         self.last_progress = time.monotonic()
+        self.command_at = self.sent_at = None   # monotonic arrival of the last fish/coil_cmd and fish/coil_sent
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
-        node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, RELIABLE)
         self.controller_topics = [
+            node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, RELIABLE),
             node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
             node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
             node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)]
@@ -74,7 +75,8 @@ class EpisodeMonitor:
                    controller_params.get('settle_time', SETTLE_TIME))
 
     def hears_controller(self):
-        """The controller's publishers are matched with this monitor's subscriptions."""
+        """The controller's publishers, and fish/coil_sent's (the simulation or the bridge), are matched with
+        this monitor's subscriptions."""
         return self.path is not None and all(s.get_publisher_count() > 0 for s in self.controller_topics)
 
     def on_path(self, msg):
@@ -94,7 +96,7 @@ class EpisodeMonitor:
 
     def on_command(self, msg):
         self.requested += 1            # (a malformed one is rejected by the robot's side: its coil_sent says so)
-        self.last_progress = time.monotonic()
+        self.last_progress = self.command_at = time.monotonic()
         self.check_end()
 
     def on_sent(self, msg):
@@ -103,7 +105,7 @@ class EpisodeMonitor:
         except MessageError as e:
             self.node.get_logger().warning(str(e))
             return
-        self.last_progress = time.monotonic()
+        self.last_progress = self.sent_at = time.monotonic()
         self.check_end()
 
     def on_reference(self, msg):
@@ -132,8 +134,14 @@ class EpisodeMonitor:
         """Commands the graph has taken: on fish/coil_cmd, or already reported on fish/coil_sent."""
         return max(self.requested, len(self.sent))
 
+    def in_flight(self):
+        """A command is on its way: fewer fish/coil_sent than fish/coil_cmd, and the last command arrived after
+        the last report. Both must say so: a report lost before this monitor's subscription matched (counts) or
+        a report overtaking its command on another path (order) alone must not hold the episode open."""
+        return len(self.sent) < self.requested and (self.sent_at is None or self.command_at > self.sent_at)
+
     def check_end(self):
-        if self.end_reason or self.path is None or not self.requested or len(self.sent) < self.requested:
+        if self.end_reason or self.path is None or not self.requested or self.in_flight():
             return      # no command yet, or one whose fish/coil_sent has not arrived
         result = self.result()
         if result.steps < len(result.commands):
