@@ -170,6 +170,17 @@ def show_exited_logs(graph, reason):
         sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
 
 
+def other_graph(node):
+    """Why this episode cannot be measured, when a second graph shares the ROS domain (two path
+    publishers or two controllers: their paths, odometry and commands would mix), else None."""
+    counts = {t: node.count_publishers(t) for t in ('fish/path', 'fish/coil_cmd')}
+    if max(counts.values()) <= 1:
+        return None
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    return (f'another graph runs on ROS domain {domain} ({counts["fish/path"]} publishers on fish/path, '
+            f'{counts["fish/coil_cmd"]} on fish/coil_cmd): stop it or give this run --domain-id')
+
+
 def wait_for_controller(node, monitor, graph, timeout_s):
     """Spin until the path arrived and the controller's topics are matched; None, or why it failed.
 
@@ -181,6 +192,10 @@ def wait_for_controller(node, monitor, graph, timeout_s):
         if exited(monitor, graph):
             return monitor.end_reason
         if monitor.hears_controller():
+            foreign = other_graph(node)
+            if foreign:
+                monitor.end_reason = foreign
+                return foreign
             monitor.last_progress = time.monotonic()
             return None
     monitor.end_reason = 'timeout waiting for the path and the controller'

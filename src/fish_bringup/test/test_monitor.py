@@ -92,3 +92,18 @@ def test_world_state_round_trip_used_here():
     # make_odometry/odometry_to_state carry a world state; the monitor keeps it per stamp
     m = monitor()
     assert np.allclose(m.odom[0], body_twist_to_world_state((0.01, 0.3, 0.0), (0.0, 0.0, 0.0)))
+
+
+class CountingNode(FakeNode):
+    def __init__(self, counts):
+        self.counts = counts
+
+    def count_publishers(self, topic):
+        return self.counts.get(topic, 0)
+
+
+def test_a_second_graph_on_the_domain_is_named():
+    from fish_bringup.monitor import other_graph
+    assert other_graph(CountingNode({'fish/path': 1, 'fish/coil_cmd': 1})) is None
+    text = other_graph(CountingNode({'fish/path': 2, 'fish/coil_cmd': 1}))
+    assert 'another graph' in text and '2 publishers on fish/path' in text and '--domain-id' in text
