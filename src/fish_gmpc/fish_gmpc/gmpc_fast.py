@@ -19,6 +19,7 @@ Compiled code is cached on disk (Numba cache=True), so only the very first start
 """
 
 import math
+import os
 import time
 
 import numpy as np
@@ -373,6 +374,17 @@ class FastGmpcSolver(GmpcSolver):
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=float(initial_cost),
                           iterations=total, plan=states, references=path[refs], nearest_index=int(i_near),
                           reference_index=int(i_ref), extra={'starts': len(starts)})
+
+
+def kernel_cache():
+    """(cached, folder): whether Numba's on-disk cache holds every kernel warm_up() prepares (None: cannot
+    tell), and where that cache is. For the start-up message: loading takes ~1 s, compiling tens of s."""
+    kernels = (_optimise, _rollout, _nearest, _reference, _workspace)
+    try:
+        files = [f._cache._cache_file._index_path for f in kernels]
+        return all(os.path.exists(p) for p in files), os.path.dirname(files[0])
+    except AttributeError:      # Numba's cache internals moved: say nothing we do not know
+        return None, ''
 
 
 def warm_up():

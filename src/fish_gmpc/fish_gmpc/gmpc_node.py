@@ -13,7 +13,7 @@ from fish_ros.controller_node import ControllerNode
 from fish_ros.ros_node import ConfigError, run
 
 from .controller import GMPC, GmpcController
-from .gmpc_fast import warm_up
+from .gmpc_fast import kernel_cache, warm_up
 
 PARAMETERS = SHELL + GMPC + Schema('gmpc_node', [
     Param('fdm_file', '', 'FDM model file; empty: the shipped one', read_only=True)])
@@ -34,7 +34,11 @@ class GmpcNode(ControllerNode):
         except ValueError as e:
             raise ConfigError(f'invalid G-MPC parameters: {e}') from e
         if controller.values['mode'] == 'fast':
-            self.get_logger().info('loading the fast G-MPC kernels (the very first start compiles them, ~10 s)')
+            cached, folder = kernel_cache()
+            self.get_logger().info(
+                f'loading the fast G-MPC kernels from Numba\'s cache in {folder}' if cached else
+                'compiling the fast G-MPC kernels (first start of this install: no Numba cache yet; tens of '
+                'seconds, longer on a busy machine; later starts load them in about a second)')
             seconds, compiled = warm_up()
             self.get_logger().info(f'G-MPC kernels {"compiled" if compiled else "loaded from cache"} in '
                                    f'{seconds:.1f} s')

@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -96,3 +97,12 @@ def test_faithful_mode_is_algorithm_1(model):
                                faithful.solve(s, PATH_MM).initial_cost)
     with pytest.raises(ValueError, match='mode'):
         make_solver('quick', model, gmpc_config())
+
+
+def test_after_warm_up_the_kernel_cache_is_there_to_load():
+    """gmpc_node's start-up message says whether it loads or compiles; after a warm-up, it loads."""
+    from fish_gmpc.gmpc_fast import kernel_cache, warm_up
+    warm_up()
+    cached, folder = kernel_cache()
+    assert cached in (True, None)
+    assert cached is None or os.path.isdir(folder)
