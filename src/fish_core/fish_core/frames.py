@@ -11,11 +11,16 @@ of step k. The FDM learns exactly this map, so it never sees where in the tank t
 
 All functions work on the last axis of numpy arrays or torch tensors (so the G-MPC can
 backpropagate through them) and are unit-agnostic (any consistent length unit).
+
+The frames' names on topics (header.frame_id, child_frame_id; docs/interfaces.md) are written here once.
 """
 
 import math
 
 import numpy as np
+
+TANK_FRAME = 'tank'     # the world frame: the tank, z up (REP 103)
+BODY_FRAME = 'fish'     # the robot's body frame: x forward, y to its left; the Odometry twist is in it
 
 
 def _is_torch(a):

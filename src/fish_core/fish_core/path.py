@@ -9,7 +9,7 @@ import csv
 
 import numpy as np
 
-from .frames import wrap_angle
+from .frames import TANK_FRAME, wrap_angle
 from .schema import Param, Schema
 
 # The paper's target (Sec. 4.2): a cubic Bezier 90-degree right turn, in metres.
@@ -161,7 +161,7 @@ def reached_end(path, point, goal_tolerance):
 PATH = Schema('path', [
     Param('path_file', '', "CSV of x,y waypoints (m); empty: the paper's Bezier turn", unit='path', read_only=True),
     Param('spacing', DEFAULT_SPACING_M, 'distance between path points', unit='m', lo=1e-4, hi=0.05, read_only=True),
-    Param('frame_id', 'tank', 'frame of the path (the tank frame, docs/interfaces.md)', read_only=True),
+    Param('frame_id', TANK_FRAME, 'frame of the path (the tank frame, docs/interfaces.md)', read_only=True),
 ])
 
 

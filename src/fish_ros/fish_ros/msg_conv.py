@@ -14,10 +14,8 @@ from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fish_core.episode import Command
-from fish_core.frames import body_twist_to_world_state
+from fish_core.frames import BODY_FRAME, TANK_FRAME, body_twist_to_world_state
 
-TANK_FRAME = 'tank'
-BODY_FRAME = 'fish'
 COIL_CMD_LABEL = 'on_time_s:left,right'
 
 
