@@ -236,6 +236,21 @@ def test_unplugged_port_is_reported_and_reconnected(bridge):
     assert probe.link_status()[-1][3]['disconnects'] == '1'
 
 
+def test_a_failure_after_a_stop_is_reported_like_any_other(bridge):
+    # a stop's outcome is logged at info, a failure at error: rclpy refuses a second level at one call site, so
+    # sharing one lost every report (fish/coil_sent, the ERROR) of the first failure after a stop
+    probe, emu, node = bridge()
+    assert probe.send(0.3, 0.3)['result'] == 'acked'
+    assert probe.call(probe.estop).success and probe.call(probe.release).success
+    assert probe.spin(10, lambda: any(s['kind'] == 'stop' and s['result'] == 'acked' for s in probe.sent))
+    emu.unplug()
+    assert probe.spin(10, lambda: probe.link_status()[-1][0] == 2)
+    out = probe.send(0.4, 0.4)
+    assert out['result'] == 'failed' and 'port down' in out['detail'] and out['level'] == 2
+    assert probe.spin(10, lambda: any('command seq' in e and 'port down' in e for e in probe.errors()))
+    assert node.alive() and 'callback' not in node.log_tail(200)
+
+
 def test_invalid_commands_are_rejected_and_never_forwarded(bridge):
     probe, emu, node = bridge()
     bad = [[math.nan, 0.5], [0.5, math.inf], [0.5, 0.5, 0.5], [0.5], [], [2.0, 0.5], [0.5, -0.1]]

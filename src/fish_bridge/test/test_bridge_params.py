@@ -1,4 +1,4 @@
-"""The bridge's parameters (link.BRIDGE) and what bridge_node derives from them, without ROS."""
+"""The bridge's parameters (link.BRIDGE) and what bridge_node derives from them (link, reports), without ROS."""
 
 import pytest
 
@@ -10,15 +10,11 @@ from fish_bridge.link import (
     CommandError,
     Outcome,
     check_bridge,
-    estop_reply,
     link_core,
-    link_status,
-    outcome_report,
     prepare_command,
-    ros_stamps,
-    sent_values,
     stop_budget_s,
 )
+from fish_bridge.reports import estop_reply, link_status, outcome_report, ros_stamps, sent_values
 
 
 @pytest.mark.parametrize('values, words', [

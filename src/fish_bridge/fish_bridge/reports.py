@@ -1,0 +1,184 @@
+"""What bridge_node counts and says: its log lines, its /diagnostics statuses and its fish/coil_sent reports.
+
+No ROS here (bridge_node turns each into a log call or a DiagnosticArray). Every command in, outcome out,
+late ACK, port change and status comes back as plain values:
+
+    reports = BridgeReports(check_bridge(values))
+    left_ms, right_ms, says = reports.prepare(reports.received(data), left_s, right_s)   # CommandError ...
+    log, sent, failure = reports.outcome(outcome, time.monotonic(), ros_now_ns)          # a LinkCore Outcome
+    name, level, message, values = reports.link(serial_link.stats(), serial_link.last_port_error)
+
+A Say is one log line (level 'debug' | 'info' | 'warning' | 'error') and, where it has one, the
+/diagnostics status that goes with it (name, level 'OK' | 'WARN' | 'ERROR', message, values).
+"""
+
+from dataclasses import dataclass
+
+from . import protocol
+from .link import ACKED, DRY_RUN, FAILED, prepare_command
+from .protocol import AckStatus
+
+LINK_COUNTS = ('connected', 'commands', 'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks',
+               'stale_acks', 'rx_errors', 'not_written', 'connects', 'disconnects', 'estop_latched')
+COMMAND = 'bridge_node: command'
+LINK = 'bridge_node: link'
+
+
+@dataclass(frozen=True)
+class Say:
+    log: str                      # 'debug' | 'info' | 'warning' | 'error'
+    text: str
+    status: tuple | None = None   # (name, level, message, values) for /diagnostics, or None
+    throttle_s: float = 0.0       # > 0: log it at most this often
+
+
+class BridgeReports:
+    """bridge_node's counts (commands received, rejected, clamped; the last round trip) and what it says, from
+    checked BRIDGE values (link.check_bridge)."""
+
+    def __init__(self, values):
+        self.p = values
+        self.hardware_id = 'dry_run' if values['dry_run'] else values['port']
+        self.frame_time_s = protocol.frame_time_s(protocol.Command(0, 0, 0), values['baudrate'])
+        self.counts = {'received': 0, 'rejected': 0, 'clamped': 0}
+        self.last_rtt_ms = None
+
+    # --- commands in ------------------------------------------------------------------------
+    def received(self, data):
+        """Count a command (fish/coil_cmd's data); returns it as a list, the way the texts show it."""
+        self.counts['received'] += 1
+        return list(data)
+
+    def prepare(self, data, left_s, right_s):
+        """(left_ms, right_ms, [Say]) of a command in s as the protocol sends it: clamped with a WARN when
+        clamp_to_range, and a (throttled) warning when the step is longer than the watchdog allows.
+        CommandError or ValueError when it must not be forwarded."""
+        left_ms, right_ms, note = prepare_command(left_s, right_s, self.p)
+        says = []
+        if note:
+            self.counts['clamped'] += 1
+            text = f'command {data} clamped ({note})'
+            says.append(Say('warning', text, (COMMAND, 'WARN', text, {'clamped': self.counts['clamped']})))
+        step_s = protocol.on_time_s(left_ms) + protocol.on_time_s(right_ms)
+        if step_s > self.p['watchdog_period']:
+            says.append(Say('warning', f'step of {step_s:.3f} s is longer than watchdog_period '
+                                       f'{self.p["watchdog_period"]} s: the watchdog will cut it short',
+                            throttle_s=10.0))
+        return left_ms, right_ms, says
+
+    def rejected(self, data, why):
+        """The ERROR of a command that is not sent (invalid, or refused by the link)."""
+        self.counts['rejected'] += 1
+        text = f'rejected command {data}: {why}'
+        return Say('error', text, (COMMAND, 'ERROR', text, {'rejected': self.counts['rejected']}))
+
+    # --- outcomes out -----------------------------------------------------------------------
+    def outcome(self, o, mono_now, ros_now_ns):
+        """How Outcome o is reported, given the monotonic time and the ROS time (ns) now: (log Say, the
+        fish/coil_sent status (stamp_ns, name, hardware_id, level, message, values), failure Say or None).
+        Stamped when it was (last) sent; the failure is the ERROR status of outcome_report's failed."""
+        if o.rtt_s is not None:
+            self.last_rtt_ms = o.rtt_s * 1e3
+        level, text, failed = outcome_report(o)
+        ros_ns = ros_stamps(mono_now, ros_now_ns)
+        when = o.sent_at if o.sent_at is not None else o.submitted_at
+        status = ('ERROR', f'failed: {o.detail}') if o.result == FAILED else ('OK', o.result)
+        name = f'bridge_node: {o.kind}'
+        sent = (ros_ns(when), name, self.hardware_id, *status, sent_values(o, ros_ns))
+        failure = Say(level, text, (name, 'ERROR', text, {'seq': o.seq, 'attempts': o.attempts})) if failed else None
+        return Say(level, text), sent, failure
+
+    def late_ack(self, la):
+        """The WARN of a LateAck: a request reported failed did run."""
+        text = (f'{la.kind} seq {la.seq} was reported failed ({la.previous_detail}) but the robot acknowledged '
+                f'it late: it did run')
+        return Say('warning', text, (COMMAND, 'WARN', text, {'seq': la.seq}))
+
+    # --- the link ---------------------------------------------------------------------------
+    def link(self, stats, port_error):
+        """The bridge_node: link status (name, level, message, values) of SerialLink.stats() and its last port
+        error."""
+        level, message = link_status(stats, self.p['dry_run'], port_error)
+        values = {'port': self.p['port'], 'dry_run': self.p['dry_run'], **self.counts,
+                  **{k: stats.get(k, 0) for k in LINK_COUNTS},
+                  'last_rtt_ms': '' if self.last_rtt_ms is None else f'{self.last_rtt_ms:.3f}',
+                  'frame_time_ms': f'{self.frame_time_s * 1e3:.3f}', 'watchdog_period_s': self.p['watchdog_period']}
+        return LINK, level, message, values
+
+
+def port_say(event):
+    """The log line of SerialLink's on_port event (up, text): info when it came up, else an error."""
+    up, text = event
+    return Say('info', text) if up else Say('error', f'{text}; retrying')
+
+
+def startup_text(values):
+    """bridge_node's start-up log line for checked BRIDGE values."""
+    v = values
+    return (f'bridge on {"no port (dry run)" if v["dry_run"] else v["port"]} at {v["baudrate"]} bit/s: ack timeout '
+            f'{v["ack_timeout"]} s x {1 + v["max_retries"]} attempts, watchdog {v["watchdog_period"]} s (stop sent '
+            f'{v["watchdog_lead"]} s early), on-times [{v["on_time_min"]}, {v["on_time_max"]}] s'
+            f'{" clamped" if v["clamp_to_range"] else ""}')
+
+
+def release_reply(was_latched):
+    """(success, message) of the e-stop release service."""
+    return True, 'e-stop released: commands are forwarded again' if was_latched else 'e-stop was not latched'
+
+
+def shutdown_text(out):
+    """What bridge_node prints of its shutdown stop's Outcome (None: none in time)."""
+    if out is None or out.result == FAILED:
+        return f'[bridge_node] shutdown stop not confirmed: {out.detail if out else "no outcome"}'
+    return f'[bridge_node] shutdown stop seq {out.seq} {out.result}'
+
+
+def sent_values(o, ros_ns):
+    """The fish/coil_sent values of Outcome o; ros_ns(t) turns a monotonic time into a ROS stamp (ns or '')."""
+    return {
+        'seq': o.seq, 'kind': o.kind, 'result': o.result, 'detail': o.detail,
+        'left_on_time_s': '' if o.left_ms is None else f'{protocol.on_time_s(o.left_ms):.3f}',
+        'right_on_time_s': '' if o.right_ms is None else f'{protocol.on_time_s(o.right_ms):.3f}',
+        'stop_reason': o.reason,
+        'robot_status': '' if o.robot_status is None else AckStatus(o.robot_status).name.lower(),
+        'attempts': o.attempts,
+        'rtt_ms': '' if o.rtt_s is None else f'{o.rtt_s * 1e3:.3f}',
+        'submitted_ns': ros_ns(o.submitted_at), 'first_sent_ns': ros_ns(o.first_sent_at),
+        'sent_ns': ros_ns(o.sent_at), 'acked_ns': ros_ns(o.acked_at),
+    }
+
+
+def link_status(stats, dry_run, port_error):
+    """(level, message) of the link: 'OK' | 'WARN' | 'ERROR'; stats as SerialLink.stats()."""
+    if dry_run:
+        return 'OK', 'dry run: no port'
+    if not stats['connected']:
+        return 'ERROR', f'disconnected: {port_error}'
+    if stats['estop_latched']:
+        return 'WARN', 'connected, e-stop latched'
+    return 'OK', 'connected'
+
+
+def outcome_report(o):
+    """How bridge_node logs Outcome o: (log level 'error' | 'info' | 'debug', text, failed). A failed outcome
+    also gets an ERROR status, except a watchdog stop superseded by a command (the controller came back)."""
+    what = f'{o.kind} seq {o.seq}' + (f' [{o.left_ms}, {o.right_ms}] ms' if o.kind == 'command' else f' ({o.reason})')
+    benign = o.kind == 'stop' and o.detail.startswith('superseded')
+    if o.result == FAILED and not benign:
+        return 'error', f'{what} failed: {o.detail}', True
+    if o.kind == 'stop' or o.result == DRY_RUN:
+        return 'info', f'{what} {o.result} ({o.detail})', False
+    return 'debug', f'{what} acked after {o.attempts} attempt(s)', False
+
+
+def estop_reply(seq, out):
+    """(success, message) of the e-stop service for stop seq and its Outcome (None: none yet)."""
+    if out is None:
+        return False, f'stop seq {seq} sent, no outcome yet; commands refused until fish/estop_release'
+    return out.result in (ACKED, DRY_RUN), (f'stop seq {seq} {out.result} ({out.detail}); commands refused until '
+                                            'fish/estop_release')
+
+
+def ros_stamps(mono_now, ros_now_ns):
+    """t (monotonic s, or None) -> the ROS time then (ns, or '')."""
+    return lambda t: '' if t is None else ros_now_ns - int(round((mono_now - t) * 1e9))

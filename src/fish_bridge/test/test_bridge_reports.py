@@ -1,0 +1,117 @@
+"""What bridge_node counts and says (fish_bridge.reports), without ROS: the command checks and their texts,
+each outcome's fish/coil_sent report and failure, late ACKs, port changes and the link status."""
+
+import pytest
+
+from fish_bridge.link import ACKED, DRY_RUN, FAILED, CommandError, LateAck, Outcome, check_bridge
+from fish_bridge.reports import (
+    COMMAND,
+    LINK,
+    LINK_COUNTS,
+    BridgeReports,
+    Say,
+    port_say,
+    release_reply,
+    shutdown_text,
+    startup_text,
+)
+
+
+def reports(**values):
+    return BridgeReports(check_bridge({'port': '/dev/ttyUSB1', **values}))
+
+
+def outcome(**kw):
+    base = dict(seq=7, kind='command', left_ms=300, right_ms=400, reason='', result=ACKED, detail='ok',
+                robot_status=0, attempts=1, submitted_at=10.0, first_sent_at=10.001, sent_at=10.001,
+                acked_at=10.011)
+    return Outcome(**{**base, **kw})
+
+
+def test_a_command_in_range_goes_out_in_ms_with_nothing_to_say():
+    r = reports()
+    data = r.received([0.3, 0.4])
+    assert r.prepare(data, 0.3, 0.4) == (300, 400, [])
+    assert r.counts == {'received': 1, 'rejected': 0, 'clamped': 0}
+
+
+def test_a_clamped_command_warns_and_a_long_step_warns_throttled():
+    r = reports(clamp_to_range=True, on_time_max=0.9, watchdog_period=1.0, watchdog_lead=0.01)
+    data = r.received([0.5, 1.2])
+    left_ms, right_ms, (clamped, long_step) = r.prepare(data, 0.5, 1.2)
+    assert (left_ms, right_ms) == (500, 900)
+    text = 'command [0.5, 1.2] clamped (right 1.2 s clamped to 0.9 s)'
+    assert clamped == Say('warning', text, (COMMAND, 'WARN', text, {'clamped': 1}))
+    assert long_step.log == 'warning' and long_step.status is None and long_step.throttle_s == 10.0
+    assert long_step.text == 'step of 1.400 s is longer than watchdog_period 1.0 s: the watchdog will cut it short'
+    assert r.counts['clamped'] == 1
+
+
+def test_a_rejected_command_is_an_error_with_its_count():
+    r = reports(on_time_max=0.9)
+    data = r.received([0.5, 1.2])
+    with pytest.raises(CommandError) as e:
+        r.prepare(data, 0.5, 1.2)
+    first = r.rejected(data, f'{e.value}; not forwarded')
+    text = 'rejected command [0.5, 1.2]: right on-time 1.2 s outside [0.0, 0.9] s; not forwarded'
+    assert first == Say('error', text, (COMMAND, 'ERROR', text, {'rejected': 1}))
+    assert r.rejected(data, 'e-stop is latched').status[3] == {'rejected': 2}
+
+
+def test_an_acked_outcome_is_stamped_when_sent_on_the_ros_clock_and_keeps_the_round_trip():
+    r = reports()
+    log, sent, failure = r.outcome(outcome(), 20.0, 1_000_000_000_000)
+    assert log == Say('debug', 'command seq 7 [300, 400] ms acked after 1 attempt(s)') and failure is None
+    stamp_ns, name, hardware_id, level, message, values = sent
+    assert stamp_ns == 1_000_000_000_000 - int(round(9.999 * 1e9)) == int(values['sent_ns'])
+    assert (name, hardware_id, level, message) == ('bridge_node: command', '/dev/ttyUSB1', 'OK', 'acked')
+    assert r.last_rtt_ms == pytest.approx(10.0)
+    assert r.link({'connected': True, 'estop_latched': False}, '')[3]['last_rtt_ms'] == '10.000'
+
+
+def test_a_failed_outcome_is_an_error_on_both_topics_and_a_never_sent_one_is_stamped_when_submitted():
+    r = reports()
+    failed = outcome(result=FAILED, detail='no ack after 4 attempts', attempts=4, robot_status=None, acked_at=None,
+                     first_sent_at=None, sent_at=None)
+    log, sent, failure = r.outcome(failed, 20.0, 1_000_000_000_000)
+    text = 'command seq 7 [300, 400] ms failed: no ack after 4 attempts'
+    assert log == Say('error', text)
+    assert failure == Say('error', text, (COMMAND, 'ERROR', text, {'seq': 7, 'attempts': 4}))
+    assert sent[0] == 1_000_000_000_000 - 10 * 10**9 and sent[3:5] == ('ERROR', 'failed: no ack after 4 attempts')
+    assert sent[5]['sent_ns'] == '' and r.last_rtt_ms is None
+    stop = outcome(kind='stop', reason='watchdog', left_ms=None, right_ms=None, result=FAILED,
+                   detail='superseded by seq 8', acked_at=None)
+    log, sent, failure = r.outcome(stop, 20.0, 1_000_000_000_000)
+    assert log.log == 'info' and failure is None and sent[1] == 'bridge_node: stop' and sent[3] == 'ERROR'
+    log, sent, failure = reports(dry_run=True).outcome(outcome(result=DRY_RUN, detail='dry run: no port'), 20.0, 0)
+    assert log.log == 'info' and sent[2:5] == ('dry_run', 'OK', 'dry_run')
+
+
+def test_late_acks_port_changes_and_the_link_status():
+    r = reports()
+    late = r.late_ack(LateAck(5, 'command', 0, 'no ack after 4 attempts', 12.0))
+    assert late.log == 'warning' and late.status[:2] == (COMMAND, 'WARN') and late.status[3] == {'seq': 5}
+    assert 'seq 5 was reported failed (no ack after 4 attempts) but the robot acknowledged it late' in late.text
+    assert port_say((True, 'port /dev/ttyUSB1 open')) == Say('info', 'port /dev/ttyUSB1 open')
+    assert port_say((False, 'port lost: EIO')) == Say('error', 'port lost: EIO; retrying')
+    r.received([0.1, 0.1])
+    name, level, message, values = r.link({'connected': False, 'estop_latched': False, 'acked': 3}, 'EIO')
+    assert (name, level, message) == (LINK, 'ERROR', 'disconnected: EIO')
+    assert set(LINK_COUNTS) <= set(values) and values['acked'] == 3 and values['failed'] == 0
+    assert (values['port'], values['received'], values['last_rtt_ms'], values['watchdog_period_s']) == \
+        ('/dev/ttyUSB1', 1, '', 2.0)
+    assert values['frame_time_ms'] == f'{r.frame_time_s * 1e3:.3f}' and r.frame_time_s > 0
+
+
+def test_start_line_release_and_shutdown_texts():
+    v = check_bridge({'port': 'loop://', 'clamp_to_range': True})
+    assert startup_text(v) == ('bridge on loop:// at 115200 bit/s: ack timeout 0.05 s x 4 attempts, watchdog 2.0 s '
+                               '(stop sent 0.025 s early), on-times [0.0, 1.5] s clamped')
+    assert startup_text({**v, 'dry_run': True}).startswith('bridge on no port (dry run) at')
+    assert release_reply(True) == (True, 'e-stop released: commands are forwarded again')
+    assert release_reply(False) == (True, 'e-stop was not latched')
+    stop = outcome(seq=9, kind='stop', reason='shutdown')
+    assert shutdown_text(stop) == '[bridge_node] shutdown stop seq 9 acked'
+    assert shutdown_text(None) == '[bridge_node] shutdown stop not confirmed: no outcome'
+    assert shutdown_text(outcome(result=FAILED, detail='no ack after 4 attempts')) == \
+        '[bridge_node] shutdown stop not confirmed: no ack after 4 attempts'
