@@ -21,19 +21,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from fish_ros.msg_conv import (
-    BODY_FRAME,
-    TANK_FRAME,
-    MessageError,
-    coil_command_to_on_times,
-    make_odometry,
-    ns_to_stamp,
-    quaternion_to_yaw,
-)
+from fish_core.frames import BODY_FRAME, TANK_FRAME
+from fish_ros.msg_conv import MessageError, coil_command_to_on_times, make_odometry, ns_to_stamp, quaternion_to_yaw
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import ConfigError, diagnostic_array, run
 
-from .simulator import SIM, Lockstep, check_on_times, make_robot
+from .simulator import SIM, Lockstep, check_on_times, coil_sent_values, make_robot, startup_text
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = SIM
@@ -49,7 +42,6 @@ class FdmSimNode(Node):
             raise ConfigError(str(e)) from e
         self.sim = Lockstep(self.robot, p['initial_pose'], p['initial_twist'], p['real_time_factor'],
                             1.0 / p['clock_rate'])
-        self.last_error = ''
         self.odom_pub = self.create_publisher(Odometry, 'fish/odom', RELIABLE)
         self.truth_pub = self.create_publisher(Odometry, 'fish/ground_truth', RELIABLE)
         self.clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=1))
@@ -62,9 +54,7 @@ class FdmSimNode(Node):
         self.create_timer(0.05, self.on_idle)
         self.tick_timer = None
         self.publish_clock()
-        self.get_logger().info(f'simulating the {self.robot.kind} from pose {list(p["initial_pose"])}, '
-                               f'real_time_factor {p["real_time_factor"]}; waiting for {p["min_subscribers"]} '
-                               'subscriber(s) on fish/odom')
+        self.get_logger().info(startup_text(p, self.robot.kind))
 
     # --- commands ---------------------------------------------------------------------------
     def on_command(self, msg):
@@ -72,9 +62,9 @@ class FdmSimNode(Node):
             left, right = coil_command_to_on_times(msg)
             check_on_times(left, right, self.p)
         except (MessageError, ValueError) as e:
-            self.last_error = f'rejected command: {e}'
-            self.get_logger().error(self.last_error)
-            self.publish_diagnostics('ERROR')
+            text = f'rejected command: {e}'
+            self.get_logger().error(text)
+            self.publish_diagnostics(text)
             return
         if not self.started:
             self.get_logger().warning('command before the start state was published; ignored')
@@ -87,13 +77,14 @@ class FdmSimNode(Node):
     def advance(self, tick=False):
         for kind, sim_ns, what in self.sim.advance(tick):
             if kind == 'sent':
-                self.publish_sent(sim_ns, *what)
+                self.sent_pub.publish(diagnostic_array(sim_ns, 'fdm_sim_node: command', self.robot.kind, 'OK',
+                                                       'acked', coil_sent_values(sim_ns, *what)))
             elif kind == 'clock':
                 self.publish_clock()
             else:
                 self.publish_clock()
                 self.publish_state()
-                self.publish_diagnostics('OK', duration_s=what.duration_s)
+                self.publish_diagnostics(last_step_s=what.duration_s)
         if self.sim.pending is not None and self.tick_timer is None:
             self.tick_timer = self.create_timer(self.sim.tick_period_s, lambda: self.advance(tick=True))
         elif self.sim.pending is None and self.tick_timer is not None:
@@ -113,12 +104,6 @@ class FdmSimNode(Node):
             self.publish_state()
 
     # --- output -----------------------------------------------------------------------------
-    def publish_sent(self, sim_ns, left, right, duration_s, seq):
-        """fish/coil_sent, the keys bridge_node uses: the command as the robot ran it."""
-        self.sent_pub.publish(diagnostic_array(sim_ns, 'fdm_sim_node: command', self.robot.kind, 'OK', 'acked', {
-            'seq': seq, 'kind': 'command', 'result': 'acked', 'left_on_time_s': f'{left:.6f}',
-            'right_on_time_s': f'{right:.6f}', 'sent_ns': sim_ns, 'duration_s': f'{duration_s:.6f}'}))
-
     def on_idle(self):
         if not self.started:
             if (self.odom_pub.get_subscription_count() < self.p['min_subscribers']
@@ -142,13 +127,9 @@ class FdmSimNode(Node):
         self.truth_pub.publish(make_odometry(s.sim_ns, s.true_pose, s.true_twist, frame_id=TANK_FRAME,
                                              child_frame_id=BODY_FRAME))
 
-    def publish_diagnostics(self, level, duration_s=None):
-        values = {'model': self.robot.kind, 'steps': self.sim.steps, 'sim_time_s': f'{self.sim.sim_ns * 1e-9:.3f}'}
-        if duration_s is not None:
-            values['last_step_s'] = f'{duration_s:.3f}'
-        message = self.last_error if level != 'OK' else 'stepping'
-        self.diag_pub.publish(diagnostic_array(self.sim.sim_ns, 'fdm_sim_node: simulation', self.robot.kind, level,
-                                               message, values))
+    def publish_diagnostics(self, error='', last_step_s=None):
+        self.diag_pub.publish(diagnostic_array(self.sim.sim_ns, 'fdm_sim_node: simulation', self.robot.kind,
+                                               *self.sim.status(error, last_step_s)))
 
 
 def main(args=None):

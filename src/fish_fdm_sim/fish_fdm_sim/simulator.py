@@ -177,6 +177,14 @@ class Lockstep:
         self.true_pose, self.true_twist = step.true_pose, step.true_twist
         return ('done', end_ns, step)
 
+    def status(self, error='', last_step_s=None):
+        """(level, message, values) of fdm_sim_node's /diagnostics: ERROR with the error (a rejected command),
+        else OK stepping; last_step_s, the step that just ended."""
+        values = {'model': self.robot.kind, 'steps': self.steps, 'sim_time_s': f'{self.sim_ns * 1e-9:.3f}'}
+        if last_step_s is not None:
+            values['last_step_s'] = f'{last_step_s:.3f}'
+        return ('ERROR', error, values) if error else ('OK', 'stepping', values)
+
     def place(self, pose):
         """Put the robot at pose, at rest (a hand between steps); ValueError during a step or outside the tank."""
         validate_start(pose, (0.0, 0.0, 0.0))
@@ -192,3 +200,16 @@ def check_on_times(left_s, right_s, values):
     for side, t in (('left', left_s), ('right', right_s)):
         if not lo <= t <= hi:
             raise ValueError(f'{side} on-time {t} s outside [{lo}, {hi}] s')
+
+
+def coil_sent_values(sim_ns, left_s, right_s, duration_s, seq):
+    """The fish/coil_sent values of a step started at sim_ns, with the keys bridge_node uses: the command as
+    the robot ran it (Lockstep.advance's 'sent' event gives the rest)."""
+    return {'seq': seq, 'kind': 'command', 'result': 'acked', 'left_on_time_s': f'{left_s:.6f}',
+            'right_on_time_s': f'{right_s:.6f}', 'sent_ns': sim_ns, 'duration_s': f'{duration_s:.6f}'}
+
+
+def startup_text(values, kind):
+    """fdm_sim_node's start-up log line for checked SIM values and the robot's kind."""
+    return (f'simulating the {kind} from pose {list(values["initial_pose"])}, real_time_factor '
+            f'{values["real_time_factor"]}; waiting for {values["min_subscribers"]} subscriber(s) on fish/odom')

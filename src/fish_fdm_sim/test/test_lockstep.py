@@ -2,7 +2,15 @@
 
 import pytest
 
-from fish_fdm_sim.simulator import SIM, Lockstep, PlantRobot, check_on_times, make_robot
+from fish_fdm_sim.simulator import (
+    SIM,
+    Lockstep,
+    PlantRobot,
+    check_on_times,
+    coil_sent_values,
+    make_robot,
+    startup_text,
+)
 
 
 def test_unpaced_steps_end_as_they_start_and_queue_in_order():
@@ -59,3 +67,36 @@ def test_a_start_outside_the_tank_and_an_out_of_range_command_are_refused():
     check_on_times(0.2, 0.9, values)
     with pytest.raises(ValueError, match='right on-time 1.0 s outside'):
         check_on_times(0.2, 1.0, values)
+
+
+def test_the_status_says_stepping_or_the_rejection_with_the_sim_time():
+    sim = Lockstep(PlantRobot(seed=0), (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
+    assert sim.status() == ('OK', 'stepping', {'model': 'plant', 'steps': 0, 'sim_time_s': '0.000'})
+    sim.submit(0.3, 0.4)
+    (_, _, _), (_, _, step) = sim.advance()
+    level, message, values = sim.status(last_step_s=step.duration_s)
+    assert (level, message, values['steps'], values['last_step_s']) == ('OK', 'stepping', 1, f'{step.duration_s:.3f}')
+    assert values['sim_time_s'] == f'{sim.sim_ns * 1e-9:.3f}' != '0.000'
+    assert sim.status('rejected command: x')[:2] == ('ERROR', 'rejected command: x')
+    assert 'last_step_s' not in sim.status('rejected command: x')[2]
+
+
+def test_a_started_step_reads_back_as_the_command_the_monitor_measures():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from fish_core.episode import Command
+    from fish_ros.msg_conv import coil_sent_to_commands, diagnostic_status
+    sim = Lockstep(PlantRobot(seed=1), (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
+    sim.submit(0.25, 0.5)
+    sim.submit(0.5, 0.25)
+    started = [(sim_ns, what) for kind, sim_ns, what in sim.advance() if kind == 'sent']
+    values = [coil_sent_values(sim_ns, *what) for sim_ns, what in started]
+    assert [v['seq'] for v in values] == [1, 2] and values[1]['sent_ns'] == started[1][0] > 0
+    msg = DiagnosticArray(status=[diagnostic_status('fdm_sim_node: command', 'plant', 0, 'acked', v) for v in values])
+    assert coil_sent_to_commands(msg) == [Command(0, 0.25, 0.5, 'acked'), Command(started[1][0], 0.5, 0.25, 'acked')]
+
+
+def test_the_start_line_names_the_robot_pose_pace_and_subscribers():
+    text = startup_text(SIM.check({'real_time_factor': 1.0, 'min_subscribers': 2}), 'fdm')
+    assert text == ('simulating the fdm from pose [0.1, 0.45, 0.0], real_time_factor 1.0; waiting for 2 '
+                    'subscriber(s) on fish/odom')
