@@ -21,6 +21,8 @@ STATUS = Schema('tracker status', [
           unit='s', lo=0.1, hi=60.0, read_only=True),
 ])
 
+EVENTS = ('acquired', 'reacquired', 'restarted', 'lost')      # the TrackResult events that are logged
+
 # /diagnostics value -> counter
 _COUNTED = (('frames', 'frames'), ('published', 'published'), ('found_in_window', 'found_in_window'),
             ('found_in_frame', 'found_in_frame'), ('lost', 'lost'), ('reacquired', 'reacquired'),
@@ -108,6 +110,34 @@ class TrackStatus:
                   'last_stamp_ns': last_stamp if last_stamp is not None else '', 'end_of_stream': self.finished}
         return level, message, values
 
-    def end_text(self):
+    def source_ended(self, warning='', stopped=False):
+        """The frame source ended (stopped: the node closed it); returns what to log, (warning, info): the
+        source's warning (also the summary's problem unless there is one) and, unless stopped, the end's
+        counts. The caller sets `finished` once it has logged them."""
+        if warning:
+            self.note(warning)
         c = self.counts
-        return f'end of {self.source_name}: {c["frames"]} frames, {c["published"]} published, {c["lost"]} times lost'
+        end = '' if stopped else (f'end of {self.source_name}: {c["frames"]} frames, {c["published"]} published, '
+                                  f'{c["lost"]} times lost')
+        return warning, end
+
+
+def event_text(r):
+    """The log line of TrackResult r when its event is one of EVENTS, else ''."""
+    if r.event not in EVENTS:
+        return ''
+    where = f': {r.pose[0]:.3f}, {r.pose[1]:.3f} m' if r.publish else ''
+    return f'{r.event} at stamp {r.stamp_ns * 1e-9:.3f} s{where}'
+
+
+def startup_text(values, calibration, source_name):
+    """tracker_node's start-up log line for checked parameter values, the calibration and the source."""
+    return (f'tracking marker {values["marker_id"]} ({values["dictionary"]}, {values["marker_size"] * 1000:g} mm) '
+            f'from {source_name}; calibration {values["calibration_file"]} ({calibration.method}, plane '
+            f'{calibration.plane_height_m:g} m)')
+
+
+def incompatible_qos_text(source_name):
+    """The ERROR of an image_raw publisher whose QoS this subscription cannot match."""
+    return (f'an image_raw publisher has QoS incompatible with this subscription ({source_name}): its images do '
+            'not arrive; for a best-effort publisher set image_reliability to best_effort')

@@ -9,7 +9,6 @@ node exits with status 0 (exit_at_end). A bad source, calibration or parameter s
 start with `[fatal] ...` and status 2. Parameters: PARAMETERS (docs/interfaces.md).
 """
 
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -20,16 +19,16 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, make_odometry, stamp_to_ns
+from fish_core.frames import BODY_FRAME, TANK_FRAME
+from fish_ros.msg_conv import make_odometry, stamp_to_ns
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import ConfigError, diagnostic_array, run
 
-from . import calibration as calib
 from .image_conv import ImageError, image_to_array, single_threaded_opencv
 from .image_qos import image_qos
-from .sources import SOURCE, SourceError, open_source, stamped_frames
-from .track_status import STATUS, TrackStatus
-from .tracking import TRACKER, FrameSizeError, Tracker, tracker_config
+from .sources import SOURCE, FrameReader, SourceError, open_source
+from .track_status import STATUS, TrackStatus, event_text, incompatible_qos_text, startup_text
+from .tracking import TRACKER, FrameSizeError, tracker_from
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = SOURCE + TRACKER + STATUS
@@ -39,18 +38,14 @@ class TrackerNode(Node):
     def __init__(self):
         super().__init__('tracker_node')
         self.p = p = declare_schema(self, PARAMETERS)
-        if not p['calibration_file']:
-            raise ConfigError('calibration_file is required: write one with calibrate_camera (docs/tracker.md)')
         try:
-            self.calibration = cal = calib.load(p['calibration_file'])
-            self.tracker = Tracker(cal, tracker_config(p))
-        except (calib.CalibrationError, ValueError) as e:
+            self.tracker = tracker_from(p)
+        except ValueError as e:
             raise ConfigError(str(e)) from e
+        cal = self.tracker.calibration
         self.odom_pub = self.create_publisher(Odometry, 'fish/odom', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
-        self.exit_status = 0
-        self.stop = threading.Event()
-        self.source = self.thread = None
+        self.exit_status, self.reader = 0, None      # 1 when the frame source failed; the FrameReader of a source
         if p['source'] == 'topic':
             name = f'topic {self.resolve_topic_name("image_raw")} ({p["image_reliability"]})'
             events = SubscriptionEventCallbacks(incompatible_qos=self.on_incompatible_qos,
@@ -59,19 +54,19 @@ class TrackerNode(Node):
                                      event_callbacks=events)
         else:
             try:
-                self.source = open_source(p['source'], fps=p['fps'], width=cal.image_width, height=cal.image_height)
+                source = open_source(p['source'], fps=p['fps'], width=cal.image_width, height=cal.image_height)
             except SourceError as e:
                 raise ConfigError(str(e)) from e
-            name = self.source.description
-            self.thread = threading.Thread(target=self.read_source, name='frames', daemon=True)
+            name = source.description
+            self.reader = FrameReader(source, lambda: self.get_clock().now().nanoseconds, self.process_frame,
+                                      self.on_source_end, p['playback_rate'], p['stamp_origin'], p['camera_latency'],
+                                      ready=lambda: self.odom_pub.get_subscription_count() >= p['min_subscribers'])
         self.status = TrackStatus(name)
-        if self.thread is not None:
-            self.thread.start()
+        if self.reader is not None:
+            self.reader.start()
         self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         self.create_timer(0.1, self.on_watch)
-        self.get_logger().info(f'tracking marker {p["marker_id"]} ({p["dictionary"]}, {p["marker_size"] * 1000:g} mm) '
-                               f'from {name}; calibration {p["calibration_file"]} ({cal.method}, plane '
-                               f'{cal.plane_height_m:g} m)')
+        self.get_logger().info(startup_text(p, cal, name))
 
     # --- input ------------------------------------------------------------------------------
     def on_image(self, msg):
@@ -88,33 +83,23 @@ class TrackerNode(Node):
         self.process_frame(image, stamp_ns)
 
     def on_incompatible_qos(self, status):
-        self.count_problem('incompatible_qos', 'an image_raw publisher has QoS incompatible with this subscription '
-                           f'({self.status.source_name}): its images do not arrive; for a best-effort publisher '
-                           'set image_reliability to best_effort')
+        self.count_problem('incompatible_qos', incompatible_qos_text(self.status.source_name))
 
     def on_images_lost(self, status):
         self.status.count('images_lost', int(status.total_count_change))
         self.get_logger().warning(f'{status.total_count_change} image(s) lost in transport (total '
                                   f'{status.total_count})', throttle_duration_sec=5.0)
 
-    def read_source(self):
-        p, src = self.p, self.source
-        try:
-            while not self.stop.is_set() and self.odom_pub.get_subscription_count() < p['min_subscribers']:
-                self.stop.wait(0.05)
-            for image, stamp_ns in stamped_frames(src, self.stop, lambda: self.get_clock().now().nanoseconds,
-                                                  p['playback_rate'], p['stamp_origin'], p['camera_latency']):
-                self.process_frame(image, stamp_ns)
-        except SourceError as e:
-            self.count_problem('source_failed', str(e))
+    def on_source_end(self, error, warning, stopped):           # on the frame thread (FrameReader)
+        if error is not None:
+            self.count_problem('source_failed', str(error))
             self.exit_status = 1
-        finally:
-            if src.warning:
-                self.get_logger().warning(src.warning)
-                self.status.note(src.warning)
-            if not self.stop.is_set():
-                self.get_logger().info(self.status.end_text())
-            self.status.finished = True
+        warning, end = self.status.source_ended(warning, stopped)
+        if warning:
+            self.get_logger().warning(warning)
+        if end:
+            self.get_logger().info(end)
+        self.status.finished = True
 
     def process_frame(self, image, stamp_ns):
         t0 = time.perf_counter()
@@ -131,9 +116,8 @@ class TrackerNode(Node):
             self.odom_pub.publish(make_odometry(r.stamp_ns, r.pose, r.twist, r.pose_std, r.twist_std,
                                                 TANK_FRAME, BODY_FRAME))
         changed = self.status.record(r, (time.perf_counter() - t0) * 1e3, time.monotonic())
-        if r.event in ('acquired', 'reacquired', 'restarted', 'lost'):
-            self.get_logger().info(f'{r.event} at stamp {r.stamp_ns * 1e-9:.3f} s'
-                                   + (f': {r.pose[0]:.3f}, {r.pose[1]:.3f} m' if r.publish else ''))
+        if event_text(r):
+            self.get_logger().info(event_text(r))
         if changed:
             self.publish_diagnostics()
 
@@ -153,11 +137,8 @@ class TrackerNode(Node):
             raise ExternalShutdownException()       # run() treats it as a clean shutdown
 
     def close(self):
-        self.stop.set()
-        if self.thread is not None:
-            self.thread.join(timeout=5.0)
-        if self.source is not None:
-            self.source.close()
+        if self.reader is not None:
+            self.reader.close()
 
 
 def main(args=None):

@@ -21,6 +21,7 @@ import numpy as np
 
 from fish_core.schema import Param, Schema
 
+from . import calibration as calib
 from .detector import DETECTOR, DetectorConfig, MarkerDetector, detector_config, marker_pose_in_tank
 from .pose_filter import FILTER, FilterConfig, PoseFilter, filter_config
 
@@ -58,6 +59,14 @@ def tracker_config(values):
     """The TrackerConfig of checked TRACKER values (TRACKER.check)."""
     return TrackerConfig(detector=detector_config(values), filter=filter_config(values),
                          marker_size_m=values['marker_size'], lost_after_s=values['lost_timeout'])
+
+
+def tracker_from(values):
+    """The Tracker of checked TRACKER values, on the calibration of their calibration_file; ValueError (a
+    calib.CalibrationError for the file) says what is wrong."""
+    if not values['calibration_file']:
+        raise ValueError('calibration_file is required: write one with calibrate_camera (docs/tracker.md)')
+    return Tracker(calib.load(values['calibration_file']), tracker_config(values))
 
 
 @dataclass
