@@ -10,8 +10,13 @@ from fish_bridge.reports import (
     LINK_COUNTS,
     BridgeReports,
     Say,
+    estop_reply,
+    link_status,
+    outcome_report,
     port_say,
     release_reply,
+    ros_stamps,
+    sent_values,
     shutdown_text,
     startup_text,
 )
@@ -26,6 +31,27 @@ def outcome(**kw):
                 robot_status=0, attempts=1, submitted_at=10.0, first_sent_at=10.001, sent_at=10.001,
                 acked_at=10.011)
     return Outcome(**{**base, **kw})
+
+
+def test_reports_of_outcomes():
+    o = outcome(attempts=2, sent_at=10.051, acked_at=10.061)
+    values = sent_values(o, ros_stamps(20.0, 1_000_000_000_000))
+    assert values['left_on_time_s'] == '0.300' and values['rtt_ms'] == '10.000' and values['robot_status'] == 'ok'
+    assert values['sent_ns'] == 1_000_000_000_000 - int(round(9.949 * 1e9)) and values['acked_ns'] != ''
+    assert outcome_report(o)[0] == 'debug'
+    failed = outcome(result=FAILED, detail='no ack after 4 attempts', acked_at=None, robot_status=None)
+    assert outcome_report(failed) == ('error', 'command seq 7 [300, 400] ms failed: no ack after 4 attempts', True)
+    superseded = outcome(kind='stop', reason='watchdog', result=FAILED, detail='superseded by seq 8')
+    assert outcome_report(superseded)[2] is False
+    assert estop_reply(3, None)[0] is False and estop_reply(3, outcome(seq=3, kind='stop'))[0] is True
+
+
+def test_link_status_levels():
+    up = {'connected': True, 'estop_latched': False}
+    assert link_status(up, False, '') == ('OK', 'connected')
+    assert link_status({**up, 'estop_latched': True}, False, '')[0] == 'WARN'
+    assert link_status({**up, 'connected': False}, False, 'EIO') == ('ERROR', 'disconnected: EIO')
+    assert link_status({**up, 'connected': False}, True, '')[0] == 'OK'
 
 
 def test_a_command_in_range_goes_out_in_ms_with_nothing_to_say():

@@ -117,42 +117,6 @@ def stamped_frames(source, stop, clock_ns, playback_rate=1.0, stamp_origin=-1.0,
         yield frame.image, origin_ns + int(round(frame.media_time_s * 1e9))
 
 
-class FrameReader:
-    """stamped_frames on a thread of its own: waits until ready() (e.g. enough subscribers), then gives each
-    frame to on_frame(image, stamp_ns) until the source ends, fails or close() is called; then on_end(error,
-    warning, stopped): the SourceError or None, the source's warning, whether close() stopped it."""
-
-    def __init__(self, source, clock_ns, on_frame, on_end, playback_rate=1.0, stamp_origin=-1.0, latency_s=0.0,
-                 ready=lambda: True, poll_s=0.05):
-        self.source, self.clock_ns, self.on_frame, self.on_end, self.ready = source, clock_ns, on_frame, on_end, ready
-        self.pacing, self.poll_s = (playback_rate, stamp_origin, latency_s), poll_s
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, name='frames', daemon=True)
-
-    def start(self):
-        self.thread.start()
-        return self
-
-    def _run(self):
-        error = None
-        try:
-            while not self.stop.is_set() and not self.ready():
-                self.stop.wait(self.poll_s)
-            for image, stamp_ns in stamped_frames(self.source, self.stop, self.clock_ns, *self.pacing):
-                self.on_frame(image, stamp_ns)
-        except SourceError as e:
-            error = e
-        finally:
-            self.on_end(error, self.source.warning, self.stop.is_set())
-
-    def close(self, timeout_s=5.0):
-        """Stop reading, wait for the thread (at most timeout_s), close the source."""
-        self.stop.set()
-        if self.thread.ident is not None:
-            self.thread.join(timeout=timeout_s)
-        self.source.close()
-
-
 class VideoSource:
     kind = 'video'
     live = False
@@ -290,3 +254,39 @@ class CameraSource:
 
     def close(self):
         self.cap.release()
+
+
+class FrameReader:
+    """stamped_frames on a thread of its own: waits until ready() (e.g. enough subscribers), then gives each
+    frame to on_frame(image, stamp_ns) until the source ends, fails or close() is called; then on_end(error,
+    warning, stopped): the SourceError or None, the source's warning, whether close() stopped it."""
+
+    def __init__(self, source, clock_ns, on_frame, on_end, playback_rate=1.0, stamp_origin=-1.0, latency_s=0.0,
+                 ready=lambda: True, poll_s=0.05):
+        self.source, self.clock_ns, self.on_frame, self.on_end, self.ready = source, clock_ns, on_frame, on_end, ready
+        self.pacing, self.poll_s = (playback_rate, stamp_origin, latency_s), poll_s
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name='frames', daemon=True)
+
+    def start(self):
+        self.thread.start()
+        return self
+
+    def _run(self):
+        error = None
+        try:
+            while not self.stop.is_set() and not self.ready():
+                self.stop.wait(self.poll_s)
+            for image, stamp_ns in stamped_frames(self.source, self.stop, self.clock_ns, *self.pacing):
+                self.on_frame(image, stamp_ns)
+        except SourceError as e:
+            error = e
+        finally:
+            self.on_end(error, self.source.warning, self.stop.is_set())
+
+    def close(self, timeout_s=5.0):
+        """Stop reading, wait for the thread (at most timeout_s), close the source."""
+        self.stop.set()
+        if self.thread.ident is not None:
+            self.thread.join(timeout=timeout_s)
+        self.source.close()
