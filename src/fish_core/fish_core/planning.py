@@ -1,7 +1,10 @@
 """The planning rule every controller node follows (docs/interfaces.md, "The control step").
 
 No ROS here; fish_ros.controller_node applies it to the messages. SHELL is the schema of the
-controller shell's parameters (every controller node declares it).
+controller shell's parameters (every controller node declares it). StepGate classifies odometry
+against the step end; Planner makes every decision of the shell from plain numbers (stamps, the
+clock, wall time): plan, hold, drop, wait or end, what to log at which severity, and the status
+on /diagnostics.
 
 When to plan. A controller plans from the first odometry whose stamp is at or after the end of
 its previous command: send time + settle + b + d (settle: the radio and firmware delay before the
@@ -26,11 +29,19 @@ the odometry is stamped at the clock's now and settle is 0: nothing is predicted
 """
 
 import math
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from .episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, ends_step, step_end_ns
+from .path import reached_end
 from .schema import Param, Schema
 
-READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'
+READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'         # StepGate.classify
+PLAN, HOLD, DROP, WAIT, END = 'plan', 'hold', 'drop', 'wait', 'end'      # Decision.kind for odometry
+REJECT, REPORT, IDLE = 'reject', 'report', 'idle'                        # and otherwise
+INFO, WARNING, ERROR = 'info', 'warning', 'error'                         # log severities
+OK, WARN, FAULT = 0, 1, 2           # /diagnostics levels (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR)
+STALE_HINT_S = 5.0                  # odometry older than this on arrival: ask about use_sim_time (WARN)
 
 
 # The controller shell's own parameters (fish_ros.controller_node), declared by every controller node.
@@ -92,6 +103,189 @@ class StepGate:
         """Record a command sent at send_ns; the step it starts ends settle + b + d later."""
         self.step_end_ns = step_end_ns(send_ns, left_s, right_s, self.settle_s)
         return self.step_end_ns
+
+
+class Moment(NamedTuple):
+    """When the shell asks the Planner: the node's clock (ns), wall time (monotonic s), whether a step
+    is being computed, and how many subscribers listen on fish/coil_cmd."""
+    clock_ns: int
+    wall: float
+    running: bool = False
+    subscribers: int = 1
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the Planner decided: kind (for odometry PLAN: submit a step, HOLD: ahead of the clock,
+    DROP: stale, WAIT: early, a step running or too few subscribers, END: the path end; REJECT: a bad
+    input, REPORT: only log and publish, IDLE: nothing), the lines to log now ((severity, text),
+    throttled already), the status to publish now ((level, message, values) or None), and for PLAN
+    the odometry to plan from: (stamp ns, state, clock ns when it was taken)."""
+    kind: str
+    logs: tuple = ()
+    status: tuple | None = None
+    plan: tuple | None = None
+
+
+class Planner:
+    """The controller shell's decisions, from plain numbers; no ROS, no clock of its own.
+
+    values: the shell's parameters (SHELL; goal_tolerance missing: the path end never stops it).
+    wall: the wall time it starts at (the stale watch counts from it). follows_path False: a
+    controller without a path (excitation_node), active from the start, never at a path end.
+    Its state (the path, steps, counts, the held odometry) is read by the shell, written only here.
+    """
+
+    def __init__(self, values, wall, follows_path=True):
+        self.gate = StepGate(values['step_end_tolerance'], values['settle_time'], values['max_state_age'],
+                             values['future_tolerance'])
+        self.goal_tolerance = values.get('goal_tolerance', 0.0)
+        self.future_hold, self.predict = values['future_hold'], values['predict_state']
+        self.stale_timeout, self.min_subscribers = values['stale_timeout'], values['min_command_subscribers']
+        self.follows_path = follows_path
+        self.path = None
+        self.steps = 0
+        self.done = False
+        self.counts = {'odometry': 0, 'stale_dropped': 0, 'ahead_rejected': 0, 'rejected': 0}
+        self.held = None                        # (stamp ns, state, wall time received): odometry ahead of the clock
+        self.last_age_s = None                  # age on arrival of the last valid odometry
+        self.usable_at = wall                   # wall time of the last usable odometry (or of the start)
+        self.stale = False                      # reported as having no usable odometry
+        self._logged = {}                       # throttle key -> wall time last logged
+
+    def active(self):
+        return not self.done and (self.path is not None or not self.follows_path)
+
+    def new_path(self, points, wall):
+        """A valid path: the next step follows it; a path end reached before no longer counts."""
+        self.path, self.done = points, False
+        self.usable_at = wall
+
+    def received(self):
+        """Count an odometry message, valid or not."""
+        self.counts['odometry'] += 1
+
+    def odometry(self, stamp_ns, state, at):
+        """The decision for valid odometry stamped stamp_ns, received at `at` (a Moment)."""
+        if not self.active():
+            return Decision(IDLE)
+        kind = self.gate.classify(stamp_ns, at.clock_ns)
+        if kind == AHEAD:
+            if self.held is None or stamp_ns >= self.held[0]:
+                self.held = (stamp_ns, state, at.wall)
+            return Decision(HOLD)
+        return self._consider(kind, stamp_ns, state, at.wall, at)
+
+    def poll(self, at):
+        """Look at the held odometry again: released once the clock reaches it (the decision for it),
+        rejected once future_hold has passed without that; HOLD while it may still get there."""
+        if self.held is None:
+            return Decision(IDLE)
+        stamp_ns, state, received = self.held
+        kind = self.gate.classify(stamp_ns, at.clock_ns)
+        if kind == AHEAD and at.wall - received <= self.future_hold:
+            return Decision(HOLD)
+        self.held = None
+        if kind != AHEAD:
+            return self._consider(kind, stamp_ns, state, received, at) if self.active() else Decision(IDLE)
+        self.counts['ahead_rejected'] += 1
+        return self.error(f'rejected odometry: stamped {(stamp_ns - at.clock_ns) * 1e-9:.3f} s after the clock '
+                          f'(future_tolerance {self.gate.future_tolerance_ns * 1e-9:g} s) and not reached within '
+                          f'future_hold {self.future_hold:g} s; no command from it', at.wall, REJECT)
+
+    def _consider(self, kind, stamp_ns, state, received, at):
+        if self.held is not None and self.held[0] <= stamp_ns:
+            self.held = None        # superseded
+        self.last_age_s = (at.clock_ns - stamp_ns) * 1e-9
+        if kind == STALE:
+            self.counts['stale_dropped'] += 1
+            text = (f'odometry {self.last_age_s:.3f} s old on arrival (max_state_age '
+                    f'{self.gate.max_state_age_ns * 1e-9:g} s): not planned from')
+            if self.last_age_s > STALE_HINT_S:
+                return Decision(DROP, self._throttled('stale hint', 5.0, at.wall, WARNING,
+                                                      f'{text}; is use_sim_time as in the rest of the graph?'))
+            return Decision(DROP, self._throttled('stale', 5.0, at.wall, INFO, text))
+        self.usable_at = received
+        logs = ()
+        if self.stale:
+            self.stale = False
+            logs = ((INFO, 'usable odometry again: planning resumes'),)
+        if at.running or kind == EARLY:
+            return Decision(WAIT, logs)
+        if self.goal_tolerance > 0 and reached_end(self.path, state[:2], self.goal_tolerance):
+            self.done = True
+            return Decision(END, logs + ((INFO, f'path end reached after {self.steps} steps; no further commands'),),
+                            (OK, 'path end reached', {'steps': self.steps}))
+        if at.subscribers < self.min_subscribers:
+            return Decision(WAIT, logs + self._throttled(
+                'subscribers', 5.0, at.wall, WARNING,
+                f'waiting for {self.min_subscribers} subscriber(s) on fish/coil_cmd; holding'))
+        return Decision(PLAN, logs, plan=(stamp_ns, state, at.clock_ns))
+
+    def planning_state(self, stamp_ns, state, clock_ns):
+        """The state to plan from (predicted to the command's effect time) and how far it was predicted (s)."""
+        ahead_s = (self.gate.effect_ns(clock_ns) - stamp_ns) * 1e-9 if self.predict else 0.0
+        return predict_state(state, ahead_s), ahead_s
+
+    def commanded(self, step, plan, send_ns, solve_ms, ahead_s, wall, controller_done=False):
+        """Record the Step planned from `plan` (a PLAN decision's) and sent at clock send_ns, clamped to
+        its odometry's stamp (the simulation's /clock may trail it a little). Returns its status
+        (OK solved, WARN when the solve took longer than the step it plans, with a throttled WARN log)."""
+        stamp_ns, _, clock_ns = plan
+        send_ns = max(send_ns, stamp_ns)
+        left, right = step.action
+        step_end = self.gate.commanded(send_ns, left, right)
+        self.steps += 1
+        self.done = self.done or controller_done
+        ref = step.reference_index
+        values = {'step': self.steps, 'solve_ms': f'{solve_ms:.3f}',
+                  **{k: render(v) for k, v in step.diagnostics.items()},
+                  'on_time_s': f'{left:.4f},{right:.4f}', 'reference_index': '' if ref is None else ref,
+                  'state_stamp_ns': stamp_ns, 'state_received_ns': clock_ns,
+                  'predicted_s': f'{max(ahead_s, 0.0):.4f}', 'send_ns': send_ns, 'step_end_ns': step_end}
+        if solve_ms * 1e-3 <= left + right:
+            return Decision(REPORT, (), (OK, 'solved', values))
+        return Decision(PLAN, self._throttled('overrun', 10.0, wall, WARNING, f'solve took {solve_ms:.0f} ms, longer '
+                                              f'than the {(left + right) * 1e3:.0f} ms step it plans: too slow for '
+                                              'the real robot'), (WARN, 'solve overran the step', values))
+
+    def status(self, at):
+        """Once a second: the stale watch (no usable odometry for stale_timeout, a running step not
+        counted: WARN log, ERROR status) and the status with the counts."""
+        step_end = self.gate.step_end_ns
+        if at.running or (step_end is not None and at.clock_ns < step_end):
+            self.usable_at = max(self.usable_at, at.wall)     # a step is running: no new state is due
+        quiet_s = at.wall - self.usable_at
+        logs = ()
+        if self.active() and quiet_s > self.stale_timeout:
+            last = 'none yet' if self.last_age_s is None else f'the last was {self.last_age_s:.3f} s old on arrival'
+            text = f'no usable odometry for {quiet_s:.1f} s ({last}): not planning'
+            self.stale = True
+            level, logs = FAULT, self._throttled('quiet', 5.0, at.wall, WARNING, text)
+        else:
+            level = OK
+            text = 'path end reached' if self.done else 'running' if self.active() else 'waiting for a path'
+        values = {'steps': self.steps, **self.counts,
+                  'last_state_age_ms': '' if self.last_age_s is None else f'{self.last_age_s * 1e3:.1f}'}
+        return Decision(REPORT, logs, (level, text, values))
+
+    def error(self, text, wall, kind=REJECT):
+        """A rejected input or a failed step: counted, an ERROR log (throttled to one a second) and status."""
+        self.counts['rejected'] += 1
+        return Decision(kind, self._throttled('error', 1.0, wall, ERROR, text), (FAULT, text, {'steps': self.steps}))
+
+    def _throttled(self, key, period_s, wall, severity, text):
+        """((severity, text),) unless a line of this key was logged less than period_s ago."""
+        last = self._logged.get(key)
+        if last is not None and wall < last + period_s:
+            return ()
+        self._logged[key] = wall
+        return ((severity, text),)
+
+
+def render(value):
+    """A controller's diagnostic value as /diagnostics shows it (floats to 6 significant digits)."""
+    return f'{value:.6g}' if isinstance(value, float) else value
 
 
 def predict_state(state, dt_s):
