@@ -19,8 +19,9 @@ import math
 
 import numpy as np
 
-TANK_FRAME = 'tank'     # the world frame: the tank, z up (REP 103)
-BODY_FRAME = 'fish'     # the robot's body frame: x forward, y to its left; the Odometry twist is in it
+TANK_FRAME = 'tank'       # the world frame: the tank, z up (docs/interfaces.md, REP 105)
+BODY_FRAME = 'fish'       # the robot's body frame: x forward, y to its left; the Odometry twist is in it
+CAMERA_FRAME = 'camera'   # header.frame_id of the overhead camera's images (image_raw)
 
 
 def _is_torch(a):

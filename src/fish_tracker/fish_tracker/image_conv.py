@@ -12,6 +12,8 @@ import array
 import cv2
 import numpy as np
 
+from fish_core.frames import CAMERA_FRAME
+
 _CHANNELS = {'mono8': (1, np.uint8), 'mono16': (1, np.uint16), 'bgr8': (3, np.uint8), 'rgb8': (3, np.uint8),
              'bgra8': (4, np.uint8), 'rgba8': (4, np.uint8), 'yuv422': (2, np.uint8), 'uyvy': (2, np.uint8),
              'yuv422_yuy2': (2, np.uint8), 'yuyv': (2, np.uint8),
@@ -59,7 +61,7 @@ def image_to_array(msg):
     return arr
 
 
-def array_to_image(pixels, stamp_ns=0, frame_id='camera', encoding=None):
+def array_to_image(pixels, stamp_ns=0, frame_id=CAMERA_FRAME, encoding=None):
     """(H, W, 3) BGR or (H, W) grey uint8 array -> sensor_msgs/Image (bgr8 or mono8)."""
     from sensor_msgs.msg import Image
 
