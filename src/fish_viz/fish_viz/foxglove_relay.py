@@ -3,8 +3,9 @@
 For machines without foxglove_bridge. Every topic of `topics` is relayed once a publisher of it is
 discovered: a raw subscription (the CDR bytes as sent, nothing re-encoded) with a QoS its publishers
 are compatible with (reliable / transient local only when all of them are: a latched fish/path is
-caught late), and a channel with message encoding cdr and the ros2msg schema the mcap recordings carry
-(fish_viz.relay). Binds to 127.0.0.1 unless `host` says otherwise.
+caught late, and its last message goes to each Foxglove client when it subscribes), and a channel
+with message encoding cdr and the ros2msg schema the mcap recordings carry (fish_viz.relay). Binds
+to 127.0.0.1 unless `host` says otherwise.
 
     ros2 run fish_viz foxglove_relay       # then Foxglove: Open connection -> Foxglove WebSocket, ws://localhost:8765
 
@@ -13,6 +14,7 @@ Parameters: fish_viz.relay.RELAY (docs/interfaces.md).
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 
 from fish_record.topics import matching_qos, message_class, offered_qos
 from fish_ros.params import declare_schema
@@ -49,14 +51,14 @@ class FoxgloveRelay(Node):
             if not infos:
                 continue
             msgtype = types_of[topic][0]
+            qos = matching_qos([offered_qos(i) for i in infos], self.depth)
             try:
                 cls = message_class(msgtype)
-                self.relay.add(topic, msgtype)
+                self.relay.add(topic, msgtype, latched=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
             except (RelayError, ImportError, AttributeError, ValueError) as e:
                 self.get_logger().error(f'{topic}: cannot relay {msgtype}: {e}')
                 self.subscriptions_by_topic[topic] = None
                 continue
-            qos = matching_qos([offered_qos(i) for i in infos], self.depth)
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 cls, topic, lambda data, t=topic: self.relay.log(t, data, self.get_clock().now().nanoseconds),
                 qos, raw=True)

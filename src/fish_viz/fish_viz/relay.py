@@ -49,41 +49,55 @@ def ros2msg_schema(msgtype, typestore=None):
     return msgtype, SCHEMA_ENCODING, text.encode()
 
 
+class _Latching(foxglove.ServerListener):
+    """Sends a latched topic's last message again when a client subscribes to it (as a transient local
+    subscription would get it); the clients already subscribed get it once more."""
+
+    def __init__(self, relay):
+        self.relay = relay
+
+    def on_subscribe(self, client, channel):
+        kept = self.relay.kept.get(channel.topic)
+        if kept is not None:
+            self.relay.channels[channel.topic].log(kept[0], log_time=kept[1])
+
+
 class Relay:
     """A WebSocket server on (host, port) in a foxglove Context of its own; one channel per topic."""
 
     def __init__(self, host, port, name='fish'):
         self.context = foxglove.Context()
         self.typestore = jazzy_typestore()
+        self.kept = {}                # latched topic -> (its last message, log time)
         try:
-            self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context)
+            self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
+                                                server_listener=_Latching(self))
         except Exception as e:    # the SDK raises a RuntimeError of its own for a port in use or a bad host
             raise RelayError(f'cannot serve on {host}:{port}: {e}') from None
-        self.host = host
+        self.port = self.server.port
+        self.url = f'ws://{host}:{self.port}'
         self.channels = {}
         self.counts = {}
 
-    @property
-    def port(self):
-        return self.server.port
-
-    @property
-    def url(self):
-        return f'ws://{self.host}:{self.port}'
-
-    def add(self, topic, msgtype):
-        """Advertise `topic` with the recordings' schema of `msgtype`; RelayError if there is none."""
+    def add(self, topic, msgtype, latched=False):
+        """Advertise `topic` with the recordings' schema of `msgtype`; RelayError if there is none. The last
+        message of a latched topic goes to every client that subscribes later too."""
         name, encoding, data = ros2msg_schema(msgtype, self.typestore)
         schema = foxglove.Schema(name=name, encoding=encoding, data=data)
         self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding=MESSAGE_ENCODING,
                                                 context=self.context)
         self.counts[topic] = 0
+        if latched:
+            self.kept[topic] = None
 
     def log(self, topic, data, log_time_ns):
         """Send one CDR message (as a raw subscription gives it) to the clients subscribed to `topic`."""
         channel = self.channels.get(topic)
         if channel is not None:
-            channel.log(bytes(data), log_time=int(log_time_ns))
+            data, log_time = bytes(data), int(log_time_ns)
+            if topic in self.kept:
+                self.kept[topic] = (data, log_time)
+            channel.log(data, log_time=log_time)
             self.counts[topic] += 1
 
     def stop(self):

@@ -80,3 +80,15 @@ def test_a_client_receives_the_cdr_as_logged_and_decodes_it_from_the_advertised_
 def test_the_relay_binds_to_localhost_by_default():
     assert RELAY.defaults()['host'] == '127.0.0.1'
     assert '/diagnostics' in RELAY.defaults()['topics'] and 'fish/markers' in RELAY.defaults()['topics']
+
+
+def test_a_client_that_subscribes_late_gets_the_last_message_of_a_latched_topic(relay):
+    from synthetic_bags import empty_path_cdr
+    relay.add('/fish/path', 'nav_msgs/msg/Path', latched=True)
+    first, last = empty_path_cdr(1), empty_path_cdr(2)
+    relay.log('/fish/path', first, 1)
+    relay.log('/fish/path', last, 2)          # before any client is there
+    with FoxgloveClient(relay.url) as client:
+        client.subscribe('/fish/path', TIMEOUT)
+        topic, log_time, payload = client.next_message(TIMEOUT)
+    assert (topic, log_time, payload) == ('/fish/path', 2, last)
