@@ -28,6 +28,8 @@ NODES = {
     'recorder_node': 'fish_record.recorder_node',
     'player_node': 'fish_record.player_node',
     'excitation_node': 'fish_record.excitation_node',
+    'live_view': 'fish_viz.live_view',
+    'foxglove_relay': 'fish_viz.foxglove_relay',
 }
 ROS_TYPES = {'bool': 'bool', 'int': 'int', 'float': 'double', 'str': 'string'}
 BLOCK = re.compile(r'(<!-- parameters: (\S+) -->\n)(.*?)(<!-- /parameters -->)', re.S)
