@@ -64,7 +64,8 @@ def collect_params(args):
             ('excitation_node', 'use_sim_time', True),
             ('fdm_sim_node', 'model', 'plant'), ('fdm_sim_node', 'seed', args.seed),
             ('fdm_sim_node', 'initial_pose', [0.3, 0.3, 0.0]),
-            ('fdm_sim_node', 'min_subscribers', 2), ('fdm_sim_node', 'min_sent_subscribers', 1),
+            ('fdm_sim_node', 'min_subscribers', 2),
+            ('fdm_sim_node', 'min_sent_subscribers', 2),   # the recorder and this script's monitor: it counts the steps
             ('recorder_node', 'use_sim_time', True)):
         put_param(params, node, name, value)
     return graph_params(collect_graph(), params, args.set)
