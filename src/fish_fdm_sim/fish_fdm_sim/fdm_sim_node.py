@@ -6,8 +6,9 @@ against the wall clock (real_time_factor > 0, e.g. 1.0 to watch it live). Sim ti
 while a step runs (lockstep): time the controller spends solving costs no sim time here.
 
 Like bridge_node, it publishes each command it applies on fish/coil_sent, stamped with the sim time
-the step started, so a recorded bag says what the robot ran and when. A pose on /initialpose
-(geometry_msgs/PoseWithCovarianceStamped, RViz's "2D Pose Estimate") puts the robot there at rest
+the step started, so a recorded bag says what the robot ran and when. A pose on initialpose
+(relative, so /fish2/initialpose under -r __ns:=/fish2; geometry_msgs/PoseWithCovarianceStamped,
+RViz's "2D Pose Estimate" with its topic set to match) puts the robot there at rest
 between steps: the hand that picks the robot up and puts it back during data collection.
 """
 
@@ -48,7 +49,7 @@ class FdmSimNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.sent_pub = self.create_publisher(DiagnosticArray, 'fish/coil_sent', RELIABLE)
         self.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)
-        self.create_subscription(PoseWithCovarianceStamped, '/initialpose', self.on_place, RELIABLE)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self.on_place, RELIABLE)
         self.last_publish = 0.0
         self.started = False
         self.create_timer(0.05, self.on_idle)
@@ -97,7 +98,7 @@ class FdmSimNode(Node):
         try:
             self.sim.place(pose)
         except ValueError as e:
-            self.get_logger().error(f'/initialpose rejected: {e}')
+            self.get_logger().error(f'initialpose rejected: {e}')
             return
         self.get_logger().info(f'robot placed at {[round(v, 3) for v in pose]}, at rest')
         if self.started:

@@ -5,7 +5,7 @@ on_time_max] (seeded); the controller shell publishes them on fish/coil_cmd unde
 rule as the controllers (the next step is planned from the first odometry at or after the end of
 the previous one), so it drives fdm_sim_node and bridge_node alike. When the policy holds (near a
 wall, or after max_episode_steps steps of one episode) this node publishes its suggested placement
-on /initialpose (fdm_sim_node places the robot there; in the lab a person does, the pose is only a
+on initialpose (fdm_sim_node places the robot there; in the lab a person does, the pose is only a
 suggestion). After `steps` commands (0: no limit) it stops. Parameters: the shell's
 (fish_record.excitation.SHELL_PARAMETERS) and the policy's (fish_record.excitation.EXCITATION).
 
@@ -33,7 +33,7 @@ class ExcitationNode(ControllerNode):
             policy = ExcitationPolicy({name: self.params[name] for name in EXCITATION.names()})
         except ValueError as e:
             raise ConfigError(str(e)) from e
-        self.place_pub = self.create_publisher(PoseWithCovarianceStamped, '/initialpose', RELIABLE)
+        self.place_pub = self.create_publisher(PoseWithCovarianceStamped, 'initialpose', RELIABLE)
         self.start(policy)
         v = policy.values
         self.get_logger().info(f'excitation: on-times uniform in [{v["on_time_min"]}, {v["on_time_max"]}] s, '
@@ -57,7 +57,7 @@ class ExcitationNode(ControllerNode):
         msg.pose.pose.orientation = yaw_to_quaternion(pose[2])
         self.place_pub.publish(msg)
         text = (f'holding ({why}): put the robot back away from the walls, e.g. at x {pose[0]:.3f} m, '
-                f'y {pose[1]:.3f} m, yaw {pose[2]:.2f} rad (sent on /initialpose)')
+                f'y {pose[1]:.3f} m, yaw {pose[2]:.2f} rad (sent on initialpose)')
         self.get_logger().warning(text)
         self.publish_diagnostics(DiagnosticStatus.WARN, text, {'steps': self.steps,
                                                                'episodes': self.controller.episodes})
