@@ -7,6 +7,7 @@ import signal
 import pytest
 import yaml
 
+from fish_bringup.graphs import load_params
 from fish_bringup.paths import params_file
 from ros_probe import RosProbe, stamp_ns
 
@@ -46,8 +47,7 @@ class LoopProbe(RosProbe):
 def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):
     from fish_bringup import launch as fish_launch
     link = str(tmp_path / 'robot')
-    with open(BRIDGE_YAML) as f:
-        params = yaml.safe_load(f)          # the shipped defaults, so the test also loads that file
+    params = load_params(BRIDGE_YAML)       # the shipped defaults, so the test also loads that file
     params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.10, 0.40, 0.0],
                                                        idle_publish_period=0.5)
     params['bridge_node']['ros__parameters'].update(port=link, reconnect_period=0.1)

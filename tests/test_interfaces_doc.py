@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from fish_bringup import interfaces_doc
+from fish_bringup.graphs import ANY_NAMESPACE, node_of
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC = os.path.join(ROOT, 'docs', 'interfaces.md')
@@ -36,12 +37,15 @@ def _entries():
     for path in PARAMS:
         with open(path) as f:
             data = yaml.safe_load(f) or {}
-        for node, body in data.items():
-            yield os.path.basename(path), node, ((body or {}).get('ros__parameters') or {})
+        for key, body in data.items():
+            yield os.path.basename(path), key, ((body or {}).get('ros__parameters') or {})
 
 
-@pytest.mark.parametrize('file, node, values', list(_entries()), ids=lambda v: v if isinstance(v, str) else '')
-def test_every_params_file_value_is_declared_and_valid(file, node, values):
+@pytest.mark.parametrize('file, key, values', list(_entries()), ids=lambda v: v if isinstance(v, str) else '')
+def test_every_params_file_value_is_declared_and_valid(file, key, values):
+    # /**/NODE: applies to NODE in any namespace (a bare NODE would only in the root namespace)
+    assert key.startswith(ANY_NAMESPACE), f'{file}: key {key!r} does not apply under a namespace'
+    node = node_of(key)
     assert node in interfaces_doc.NODES, f'{file}: {node} is not a node of the project'
     schema = interfaces_doc.schema_of(node)
     given = {k: v for k, v in values.items() if k not in ROS_OWN}

@@ -14,6 +14,7 @@ import time
 import pytest
 import yaml
 
+from fish_bringup.graphs import load_params
 from fish_bringup.paths import params_file as shipped_params
 from ros_probe import RosProbe, stamp_ns
 
@@ -310,8 +311,7 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     from fish_record.bag_dataset import extract
     steps = 6
     link = str(tmp_path / 'robot')
-    with open(shipped_params('bridge')) as f:
-        params = yaml.safe_load(f)
+    params = load_params(shipped_params('bridge'))
     # its start state goes out once the excitation, the recorder and this test's probe listen on fish/odom
     params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.3, 0.3, 0.0],
                                                        min_subscribers=3)

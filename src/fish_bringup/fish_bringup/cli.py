@@ -5,6 +5,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 
 from .graphs import CONTROLLERS
@@ -38,16 +39,27 @@ def parse_set(text):
         raise argparse.ArgumentTypeError(f'--set needs NODE.PARAM=VALUE, got {text!r}') from None
 
 
+def parse_namespace(text):
+    """A ROS namespace for the whole graph: /fish2 (or fish2), tokens of letters, digits and _."""
+    name = '/' + text.strip('/')
+    if name == '/' or not all(re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', t) for t in name[1:].split('/')):
+        raise argparse.ArgumentTypeError(f'--namespace needs a ROS namespace such as /fish2, got {text!r}')
+    return name
+
+
 def parser(doc):
     return argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def add_graph_options(ap, out, set_example, quiet_help='do not print the summary'):
-    """What every script has: --out, --set, --timeout, --domain-id, --install, --quiet."""
+    """What every script has: --out, --set, --domain-id, --namespace, --install, --quiet."""
     ap.add_argument('--out', default=out, metavar='DIR')
     ap.add_argument('--set', type=parse_set, action='append', default=[], metavar='NODE.PARAM=VALUE',
                     help=f'override one parameter, e.g. {set_example} (repeatable)')
     ap.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: environment or 0)')
+    ap.add_argument('--namespace', type=parse_namespace, default=None, metavar='NS',
+                    help='start every node in namespace NS (e.g. /fish2: -r __ns:=/fish2), so a second robot '
+                         'can share the ROS domain (README: Two robots)')
     ap.add_argument('--install', default=None, help='colcon install dir (default: sourced or ros2_ws/install)')
     ap.add_argument('--quiet', action='store_true', help=quiet_help)
 

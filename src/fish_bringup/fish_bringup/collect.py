@@ -4,7 +4,7 @@
     python ros2_ws/run_collect.py --steps 300 --seed 0 --out out/collect
 
 1. collect: excitation_node (random on-times, seeded) drives fdm_sim_node on the reference plant;
-   near a wall it asks for the robot to be put back (/initialpose, which fdm_sim_node obeys);
+   near a wall it asks for the robot to be put back (initialpose, which fdm_sim_node obeys);
    recorder_node records everything into --out/bag.
 2. extract: bag_to_dataset cuts the bag at the command boundaries into transitions.npz, with a
    report of the dropped and suspicious steps (transitions.report.json).
@@ -83,13 +83,13 @@ def collect(args, env):
     params_file = write_params(params, args.out)
     spec = collect_graph()
     rclpy.init(args=[])
-    node = rclpy.create_node('run_collect_monitor')
+    node = rclpy.create_node('run_collect_monitor', namespace=args.namespace)
     sent = []
     node.create_subscription(DiagnosticArray, 'fish/coil_sent', lambda m: sent.extend(m.status),
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     bar = tqdm(total=args.steps, desc='collecting', unit='step', disable=args.quiet)
     try:
-        with Graph.for_spec(spec, env, os.path.join(args.out, 'logs'), params_file) as graph:
+        with Graph.for_spec(spec, env, os.path.join(args.out, 'logs'), params_file, args.namespace) as graph:
             graph.start_spec(spec)
             t0 = last = time.monotonic()
             while len(sent) < args.steps:

@@ -98,15 +98,61 @@ def collect_graph():
         stop_order=(('excitation_node',),))
 
 
+ANY_NAMESPACE = '/**/'     # rcl YAML: a key '/**/NAME' applies to the node NAME in any namespace
+
+
+def node_key(name):
+    """The params-file key of node `name` that applies under any namespace (`-r __ns:=/fish2`)."""
+    return name if name.startswith('/') else ANY_NAMESPACE + name
+
+
+def node_of(key):
+    """The node name a params-file key applies to: 'gmpc_node', '/gmpc_node' and '/**/gmpc_node' all
+    name gmpc_node ('/**', every node, stays as it is). A key for one namespace ('/fish2/gmpc_node')
+    is refused: the start scripts place the whole graph with --namespace instead."""
+    if key == '/**':
+        return key
+    name = key[len(ANY_NAMESPACE):] if key.startswith(ANY_NAMESPACE) else key.lstrip('/')
+    if not name or '/' in name or '*' in name:
+        raise ValueError(f'params key {key!r}: name a node (gmpc_node or /**/gmpc_node), not a namespace '
+                         '(give the start script --namespace)')
+    return name
+
+
+def load_params(path):
+    """A params file as a dict keyed by node name ({node: {'ros__parameters': {...}}}), whichever key
+    form it uses (see node_of)."""
+    import yaml
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    out = {}
+    for key, body in data.items():
+        put_params(out, node_of(key), (body or {}).get('ros__parameters') or {})
+    return out
+
+
+def params_document(params):
+    """The dict keyed by node name as a params file's content: each key '/**/NAME', so the file applies
+    under any namespace."""
+    return {node_key(k): v for k, v in params.items()}
+
+
+def put_params(params, node, values):
+    params.setdefault(node, {}).setdefault('ros__parameters', {}).update(values)
+
+
 def put_param(params, node, name, value):
-    """Set one parameter in a params-file dict ({node: {'ros__parameters': {...}}})."""
-    params.setdefault(node, {}).setdefault('ros__parameters', {})[name] = value
+    """Set one parameter in a params dict keyed by node name ({node: {'ros__parameters': {...}}})."""
+    put_params(params, node, {name: value})
 
 
 def graph_params(spec, params, sets=()):
-    """The params-file dict for `spec`: `params` with the --set overrides (node, name, value), only
-    the graph's nodes, and each held node's subscriber count raised by one (the script's gate)."""
-    out = {k: {'ros__parameters': dict(v.get('ros__parameters', {}))} for k, v in params.items()}
+    """The params dict for `spec`: `params` with the --set overrides (node, name, value), only the
+    graph's nodes (and '/**', if given), and each held node's subscriber count raised by one (the
+    script's gate). Keyed by node name; params_document() gives the file's keys."""
+    out = {}
+    for k, v in params.items():
+        put_params(out, node_of(k), v.get('ros__parameters', {}))
     for node, name, value in sets:
         put_param(out, node, name, value)
     for n in spec.held():
@@ -114,4 +160,4 @@ def graph_params(spec, params, sets=()):
         if current is None:
             raise ValueError(f'{n.name} holds its start: its params need {n.hold.param} (its other subscribers)')
         put_param(out, n.name, n.hold.param, int(current) + 1)
-    return {k: out[k] for k in spec.names() if k in out}
+    return {k: out[k] for k in ['/**'] + spec.names() if k in out}

@@ -24,10 +24,8 @@ import os
 import sys
 import time
 
-import yaml
-
 from . import cli
-from .graphs import CONTROLLERS, graph_params, lab_graph, put_param
+from .graphs import CONTROLLERS, graph_params, lab_graph, load_params, put_param
 from .paths import params_file
 from .runner import ros_env
 from .session import run_episode
@@ -47,8 +45,7 @@ def build_parser():
 
 
 def merged_params(args, spec, calibration_file, link_path):
-    with open(args.params) as f:
-        params = yaml.safe_load(f) or {}
+    params = load_params(args.params)
 
     def put(node, name, value):
         put_param(params, node, name, value)

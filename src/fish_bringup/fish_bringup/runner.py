@@ -128,10 +128,12 @@ def stop_groups(names, order=(), last=()):
 class Graph:
     """Context manager for a set of node processes: stops all of them on exit, whatever happened.
     Nodes named in stop_last (the recorder) stop after all others, so they miss nothing; `order`
-    (groups of names) is the default stop order of stop()."""
+    (groups of names) is the default stop order of stop(); `namespace` (e.g. '/fish2') places every
+    node it starts there (`-r __ns:=/fish2`), so its relative topics, services and parameters do too."""
 
-    def __init__(self, env, log_dir=None, params_file=None, stop_last=('recorder_node',), order=()):
+    def __init__(self, env, log_dir=None, params_file=None, stop_last=('recorder_node',), order=(), namespace=''):
         self.env, self.log_dir, self.params_file = env, log_dir, params_file
+        self.namespace = namespace or ''     # every node started in it (-r __ns:=NS); '' = as built
         self.stop_last = tuple(stop_last)
         self.order = tuple(order)
         self.nodes = []
@@ -139,11 +141,13 @@ class Graph:
             os.makedirs(log_dir, exist_ok=True)
 
     @classmethod
-    def for_spec(cls, spec, env, log_dir=None, params_file=None):
+    def for_spec(cls, spec, env, log_dir=None, params_file=None, namespace=''):
         """An empty Graph that stops in the order of a fish_bringup.graphs.GraphSpec."""
-        return cls(env, log_dir, params_file, stop_last=spec.stop_last, order=spec.stop_order)
+        return cls(env, log_dir, params_file, stop_last=spec.stop_last, order=spec.stop_order, namespace=namespace)
 
     def start(self, package, executable, ros_args=(), name=None):
+        if self.namespace:
+            ros_args = ['-r', f'__ns:={self.namespace}', *ros_args]
         node = NodeProcess(package, executable, self.env, self.params_file, ros_args, self.log_dir, name)
         self.nodes.append(node)
         return node

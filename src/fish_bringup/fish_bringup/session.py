@@ -44,9 +44,11 @@ def bag_counts(path):
 
 
 def write_params(params, out_dir):
+    """<out_dir>/params.yaml: `params` (keyed by node name) with keys /**/NODE, for any namespace."""
+    from .graphs import params_document
     path = os.path.join(os.path.abspath(out_dir), 'params.yaml')
     with open(path, 'w') as f:
-        yaml.safe_dump(params, f, sort_keys=False)
+        yaml.safe_dump(params_document(params), f, sort_keys=False)
     return path
 
 
@@ -57,9 +59,9 @@ def open_gate(node, spec, graph, timeout_s):
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     held = spec.held()
-    topics = {n.hold.topic for n in held}
-    mine = [s for s in node.subscriptions if s.topic_name.lstrip('/') in topics]
-    missing = topics - {s.topic_name.lstrip('/') for s in mine}
+    topics = {node.resolve_topic_name(n.hold.topic) for n in held}    # in the monitor's namespace
+    mine = [s for s in node.subscriptions if s.topic_name in topics]
+    missing = topics - {s.topic_name for s in mine}
     if missing:
         raise LaunchError(f'the episode monitor does not listen on {sorted(missing)}: nothing to hold for')
     deadline = time.monotonic() + timeout_s
@@ -68,7 +70,7 @@ def open_gate(node, spec, graph, timeout_s):
             return f'timeout waiting for {", ".join(n.name for n in held)} to publish'
         rclpy.spin_once(node, timeout_sec=0.02)
     for n in held:    # same type as the monitor's subscription, or DDS would not match it
-        msg_type = next(s.msg_type for s in mine if s.topic_name.lstrip('/') == n.hold.topic)
+        msg_type = next(s.msg_type for s in mine if s.topic_name == node.resolve_topic_name(n.hold.topic))
         node.create_subscription(msg_type, n.hold.topic, lambda _msg: None,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     return None
@@ -86,7 +88,7 @@ def run_episode(script, args, spec, params, info, title, out, controller_timeout
     params_file = write_params(params, out)
     controller_params = params[CONTROLLERS[args.controller][1]]['ros__parameters']
     t0 = time.monotonic()
-    graph = Graph.for_spec(spec, env, os.path.join(out, 'logs'), params_file)
+    graph = Graph.for_spec(spec, env, os.path.join(out, 'logs'), params_file, args.namespace)
     node = None
     try:
         started = graph.start_spec(spec, waits)
@@ -94,7 +96,7 @@ def run_episode(script, args, spec, params, info, title, out, controller_timeout
 
         from .monitor import EpisodeMonitor, show_exited_logs, wait_for_controller, wait_for_episode, write_outputs
         rclpy.init(args=[])
-        node = rclpy.create_node(f'{script.removesuffix(".py")}_monitor')
+        node = rclpy.create_node(f'{script.removesuffix(".py")}_monitor', namespace=args.namespace)
         monitor = EpisodeMonitor.for_controller(node, controller_params, args.max_steps)
         monitor.end_reason = started
         if monitor.end_reason is None and wait_for_controller(node, monitor, graph, controller_timeout) is None:
@@ -103,7 +105,7 @@ def run_episode(script, args, spec, params, info, title, out, controller_timeout
                 wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
         show_exited_logs(graph, monitor.end_reason or '')
         graph.stop()
-        info = dict(info, domain_id=env.get('ROS_DOMAIN_ID', '0'),
+        info = dict(info, domain_id=env.get('ROS_DOMAIN_ID', '0'), namespace=args.namespace or '/',
                     stop_seconds={n.name: round(n.stop_seconds, 3) for n in graph.nodes},
                     exit_codes={n.name: n.proc.returncode for n in graph.nodes})
         if bag:

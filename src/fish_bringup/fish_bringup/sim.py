@@ -14,10 +14,8 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 import os
 import sys
 
-import yaml
-
 from . import cli
-from .graphs import CONTROLLERS, graph_params, put_param, sim_graph
+from .graphs import CONTROLLERS, graph_params, load_params, put_param, sim_graph
 from .paths import params_file
 from .session import run_episode
 
@@ -35,8 +33,7 @@ def build_parser():
 
 
 def merged_params(args, spec):
-    with open(args.params) as f:
-        params = yaml.safe_load(f) or {}
+    params = load_params(args.params)
 
     def put(node, name, value):
         put_param(params, node, name, value)

@@ -2,7 +2,8 @@
 # Every parameter is documented in docs/interfaces.md; the wire protocol in
 # src/fish_bridge/docs/protocol.md. In the lab only bridge_node runs, with `port` the dongle
 # (better its stable /dev/serial/by-id/... link); robot_emulator stands in for radio + robot.
-bridge_node:
+# Keys /**/NODE apply to the node NODE in any namespace (ros2 run ... --ros-args -r __ns:=/fish2).
+/**/bridge_node:
   ros__parameters:
     port: /dev/ttyUSB0         # any pyserial URL: a device or pty path, loop://, socket://HOST:PORT
     baudrate: 115200
@@ -17,7 +18,7 @@ bridge_node:
     clamp_to_range: false      # false: out-of-range commands are rejected, never forwarded
     diagnostics_period: 1.0
 
-robot_emulator:
+/**/robot_emulator:
   ros__parameters:
     link_path: /tmp/fish_robot # give bridge_node port: /tmp/fish_robot to talk to the emulator
     max_on_time: 1.5

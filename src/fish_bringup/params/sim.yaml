@@ -1,7 +1,8 @@
 # Parameters of the simulation graph (run_sim.py). Units: SI (m, s, rad).
 # Every parameter is documented in docs/interfaces.md; run_sim.py writes the merged file it used
 # into its --out directory.
-fdm_sim_node:
+# Keys /**/NODE apply to the node NODE in any namespace (ros2 run ... --ros-args -r __ns:=/fish2).
+/**/fdm_sim_node:
   ros__parameters:
     model: fdm                 # fdm: the learned FDM (the paper's simulation); plant: the reference plant
     fdm_file: ''               # empty: the FDM shipped in fish_core
@@ -12,13 +13,13 @@ fdm_sim_node:
     on_time_min: 0.0
     on_time_max: 1.5
 
-path_publisher:
+/**/path_publisher:
   ros__parameters:
     use_sim_time: true
     path_file: ''              # empty: the paper's Bezier 90-degree right turn
     spacing: 0.001
 
-gmpc_node:
+/**/gmpc_node:
   ros__parameters:
     use_sim_time: true
     fdm_file: ''
@@ -39,7 +40,7 @@ gmpc_node:
     patience: 50
     goal_tolerance: 0.025
 
-ilc_node:
+/**/ilc_node:
   ros__parameters:
     use_sim_time: true
     model_file: ''             # empty: the shipped DAgger-trained ILC (ilc_bc.pt beside it is plain BC)
@@ -47,7 +48,7 @@ ilc_node:
     heading_weight: -1.0       # negative: the w_h the ILC was trained with
     goal_tolerance: 0.025
 
-recorder_node:                 # run_sim.py records every run (--no-record: not)
+/**/recorder_node:                 # run_sim.py records every run (--no-record: not)
   ros__parameters:
     use_sim_time: true         # bag time = sim time
     storage: mcap              # or sqlite3

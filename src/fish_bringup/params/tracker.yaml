@@ -1,6 +1,7 @@
 # Parameters of tracker_node (fish_tracker). Units: SI (m, s, rad). Every parameter is documented in
 # docs/interfaces.md; the calibration file format in docs/tracker.md.
-tracker_node:
+# Keys /**/NODE apply to the node NODE in any namespace (ros2 run ... --ros-args -r __ns:=/fish2).
+/**/tracker_node:
   ros__parameters:
     source: topic                  # topic (image_raw), camera:N or /dev/videoN, a video file, or a folder
     calibration_file: ''           # required: written by calibrate_camera

@@ -150,3 +150,40 @@ def test_an_unknown_executable_is_a_launch_error(fake_install):
     env, _ = fake_install
     with pytest.raises(LaunchError, match="'nope' of package 'p'"):
         find_executable('p', 'nope', env)
+
+
+def test_params_keys_apply_under_any_namespace_and_merge_by_node_name(tmp_path):
+    from fish_bringup.graphs import load_params, node_key, node_of, params_document, put_param
+    assert [node_of(k) for k in ('gmpc_node', '/gmpc_node', '/**/gmpc_node', '/**')] == ['gmpc_node'] * 3 + ['/**']
+    for bad in ('/fish2/gmpc_node', '/**/fish2/gmpc_node', '/*/gmpc_node', '/**/'):
+        with pytest.raises(ValueError, match='--namespace'):
+            node_of(bad)
+    assert node_key('gmpc_node') == '/**/gmpc_node' and node_key('/**') == '/**'
+    f = tmp_path / 'p.yaml'       # the key forms mix; one node's values from all of them
+    f.write_text('/**/gmpc_node:\n  ros__parameters:\n    lookahead: 0.02\n'
+                 'gmpc_node:\n  ros__parameters:\n    horizon: 5\n/**:\n  ros__parameters:\n    use_sim_time: true\n')
+    params = load_params(str(f))
+    assert params == {'gmpc_node': {'ros__parameters': {'lookahead': 0.02, 'horizon': 5}},
+                      '/**': {'ros__parameters': {'use_sim_time': True}}}
+    put_param(params, 'gmpc_node', 'lookahead', 0.03)
+    merged = graph_params(sim_graph('gmpc', record=False), dict(params, fdm_sim_node={
+        'ros__parameters': {'min_subscribers': 2}}))
+    assert list(params_document(merged)) == ['/**', '/**/gmpc_node', '/**/fdm_sim_node']
+    assert merged['gmpc_node']['ros__parameters'] == {'lookahead': 0.03, 'horizon': 5}
+
+
+def test_namespace_option_and_every_node_started_in_it(fake_install, tmp_path):
+    import argparse
+
+    from fish_bringup import cli
+    assert cli.parse_namespace('/fish2') == cli.parse_namespace('fish2/') == '/fish2'
+    assert cli.parse_namespace('/lab/fish_2') == '/lab/fish_2'
+    for bad in ('', '/', '/2fish', '/fish-2', '/a//b'):
+        with pytest.raises(argparse.ArgumentTypeError, match='--namespace'):
+            cli.parse_namespace(bad)
+    env, _ = fake_install
+    with Graph(env, str(tmp_path / 'logs'), namespace='/fish2') as graph, Graph(env) as plain:
+        graph.start('p', 'camera', ros_args=['-p', 'x:=1'])
+        plain.start('p', 'late')
+    assert graph.nodes[0].cmd[1:] == ['--ros-args', '-r', '__ns:=/fish2', '-p', 'x:=1']
+    assert plain.nodes[0].cmd[1:] == ['--ros-args']
