@@ -14,19 +14,18 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from fish_ros.diagnostics import Updater
 from fish_ros.msg_conv import MessageError, coil_command_to_on_times
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import ConfigError, diagnostic_array, run
+from fish_ros.ros_node import RELIABLE, ConfigError, diagnostic_array, run
 
 from .link import BRIDGE, CommandError, LinkRefused, check_bridge, link_core, stop_budget_s
 from .reports import BridgeReports, estop_reply, port_say, release_reply, shutdown_text, startup_text
 from .serial_link import SerialLink
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = BRIDGE
 
 
@@ -50,8 +49,8 @@ class BridgeNode(Node):
         services = ReentrantCallbackGroup()
         self.create_service(Trigger, 'fish/estop', self.on_estop, callback_group=services)
         self.create_service(Trigger, 'fish/estop_release', self.on_estop_release, callback_group=services)
-        self.create_timer(p['diagnostics_period'], self.publish_link_status,
-                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.updater = Updater(self, 'link', self.reports.hardware_id, self.link_status, p['diagnostics_period'],
+                               publisher=self.diag_pub, callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(startup_text(p))
         self.link.start()
 
@@ -87,7 +86,7 @@ class BridgeNode(Node):
     def on_port(self, event):
         if not self.closing:
             self.say(port_say(event))
-            self.publish_link_status()
+            self.updater.update()
 
     # --- safety -----------------------------------------------------------------------------
     def on_estop(self, request, response):
@@ -102,8 +101,8 @@ class BridgeNode(Node):
         return response
 
     # --- status -----------------------------------------------------------------------------
-    def publish_link_status(self):
-        self.publish_status(*self.reports.link(self.link.stats(), self.link.last_port_error))
+    def link_status(self):
+        return self.reports.link(self.link.stats(), self.link.last_port_error)[1:]
 
     def publish_status(self, name, level, message, values):
         self.diag_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds, name, self.reports.hardware_id,

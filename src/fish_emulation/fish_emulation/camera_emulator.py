@@ -16,23 +16,21 @@ for testing what the graph does when the tracker loses the robot.
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from fish_core.frames import world_state_to_body_twist
-from fish_ros.msg_conv import diagnostic_status, odometry_to_state
+from fish_ros.diagnostics import Since, Updater, level_of
+from fish_ros.msg_conv import odometry_to_state
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import run
+from fish_ros.ros_node import RELIABLE, run
 from fish_tracker.image_conv import array_to_image, single_threaded_opencv
 from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
 from .synthetic import CAMERA, SceneConfig, SyntheticCamera, camera_effects
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = CAMERA
 
 
@@ -47,14 +45,13 @@ class CameraEmulatorNode(Node):
         self.origin_ns = None       # capture time of the first frame: t = 0 of the camera's lighting/events
         self.hidden_until_ns = 0
         self.counts = {'frames': 0, 'skipped': 0, 'hidden': 0}
-        self.skipped_reported = 0   # counts['skipped'] at the last diagnostics
+        self.since = Since()        # skipped states since the last status
         self.render_ms = 0.0
         self.running = True
         self.image_pub = self.create_publisher(Image, 'image_raw', image_qos(p['image_reliability'], PUBLISHER_DEPTH))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_subscription(Odometry, 'fish/ground_truth', self.on_truth, RELIABLE)
         self.create_service(Trigger, '~/occlude', self.on_occlude)
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.updater = Updater(self, 'camera', 'synthetic', self.camera_status)
         self.thread = threading.Thread(target=self.render_loop, name='render', daemon=True)
         self.thread.start()
         effects = 'clean' if p['clean'] else f'occlusions {p["occlusion_rate"]}/s'
@@ -101,20 +98,12 @@ class CameraEmulatorNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def publish_diagnostics(self):
+    def camera_status(self):
         with self.lock:
             counts = dict(self.counts)
         values = {**counts, 'render_ms': f'{self.render_ms:.1f}',
                   'robot_hidden': self.hidden_until_ns > self.get_clock().now().nanoseconds}
-        recent = counts['skipped'] - self.skipped_reported
-        self.skipped_reported = counts['skipped']
-        level, message = DiagnosticStatus.OK, 'rendering'
-        if recent:
-            level, message = DiagnosticStatus.WARN, f'falling behind: {recent} state(s) skipped since the last report'
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [diagnostic_status('camera_emulator: camera', 'synthetic', level, message, values)]
-        self.diag_pub.publish(arr)
+        return (*level_of(overrun=self.since('skipped', counts['skipped']), ok='rendering'), values)
 
     def close(self):
         with self.lock:

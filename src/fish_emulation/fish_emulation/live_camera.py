@@ -14,21 +14,20 @@ import statistics
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from fish_ros.msg_conv import diagnostic_status, make_odometry, ns_to_stamp
+from fish_ros.diagnostics import Since, Updater, level_of
+from fish_ros.msg_conv import make_odometry
+from fish_ros.ros_node import RELIABLE
 from fish_tracker.image_conv import array_to_image
 from fish_tracker.image_qos import PUBLISHER_DEPTH, image_qos
 
 from .camera_run import frame_due
 from .synthetic import plant_samples, truth_row
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 WAIT_SUBSCRIBERS_S = 30.0
 
 
@@ -38,10 +37,9 @@ class LiveCameraNode(Node):
         self.args, self.camera = args, camera
         self.image_pub = self.create_publisher(Image, 'image_raw', image_qos('reliable', PUBLISHER_DEPTH))
         self.truth_pub = self.create_publisher(Odometry, 'fish/ground_truth', RELIABLE)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.lock = threading.Lock()
         self.counts = {'frames': 0, 'skipped': 0}
-        self.reported_skips = 0
+        self.since = Since()         # frames skipped since the last status
         self.render_ms = collections.deque(maxlen=100)
         self.lag_ms = 0.0            # publish time - capture time of the last frame
         self.rows = []               # ground_truth.csv rows of the published frames
@@ -49,7 +47,7 @@ class LiveCameraNode(Node):
         self.finished = False
         self.thread = threading.Thread(target=self.loop, name='render', daemon=True)
         self.thread.start()
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.updater = Updater(self, 'camera', 'synthetic', self.camera_status)
         self.create_timer(0.1, self.on_watch)
 
     def wait_for_subscribers(self):
@@ -113,27 +111,20 @@ class LiveCameraNode(Node):
                     f'{t:.3f} s ({self.counts["skipped"]} in all)', throttle_duration_sec=5.0)
             done = index
 
-    def publish_diagnostics(self):
+    def camera_status(self):
         with self.lock:
             counts = dict(self.counts)
             ms = statistics.median(self.render_ms) if self.render_ms else float('nan')
             lag = self.lag_ms
-        recent = counts['skipped'] - self.reported_skips
-        self.reported_skips = counts['skipped']
-        level, message = DiagnosticStatus.OK, 'rendering'
-        if recent:
-            level, message = DiagnosticStatus.WARN, f'falling behind: {recent} frame(s) skipped since the last report'
+        level, message = level_of(overrun=self.since('skipped', counts['skipped']), ok='rendering')
         if self.finished:
             message += '; end of the run'
         values = {**counts, 'render_ms_median': f'{ms:.1f}', 'lag_ms': f'{lag:.1f}', 'fps': f'{self.args.fps:g}'}
-        arr = DiagnosticArray()
-        arr.header.stamp = ns_to_stamp(self.get_clock().now().nanoseconds)
-        arr.status = [diagnostic_status('render_camera: camera', 'synthetic', level, message, values)]
-        self.diag_pub.publish(arr)
+        return level, message, values
 
     def on_watch(self):
         if self.finished:
-            self.publish_diagnostics()
+            self.updater.update()
             raise ExternalShutdownException()       # run() treats it as a clean shutdown
 
     def close(self):

@@ -19,20 +19,18 @@ timer reports the steps that ended and keeps the plant coasting up to the presen
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from fish_bridge import protocol
+from fish_ros.diagnostics import Updater
 from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, make_odometry
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import ConfigError, diagnostic_array, run
+from fish_ros.ros_node import RELIABLE, ConfigError, run
 
 from .emulator import DRIVER, EMULATOR, Firmware, RobotEmulator, faults, plant_driver
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 POLL_PERIOD_S = 0.002      # a step's end and a camera sample go out at most this late
 PARAMETERS = EMULATOR + DRIVER
 
@@ -53,7 +51,6 @@ class RobotEmulatorNode(Node):
         self.emulator = RobotEmulator(p['link_path'], fault_plan, firmware)
         self.odom_pub = self.create_publisher(Odometry, 'fish/odom', RELIABLE)
         self.truth_pub = self.create_publisher(Odometry, 'fish/ground_truth', RELIABLE)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.create_service(Trigger, '~/unplug', self.on_unplug)
         self.create_service(Trigger, '~/replug', self.on_replug)
         self.state_stamp_ns = self.get_clock().now().nanoseconds
@@ -61,7 +58,7 @@ class RobotEmulatorNode(Node):
         self.last_publish = 0.0
         if self.driver is not None:
             self.create_timer(POLL_PERIOD_S, self.on_poll)
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.updater = Updater(self, 'firmware', self.emulator.link_path, self.firmware_status)
         self.emulator.start()
         self.get_logger().info(f'robot emulator on {p["link_path"]}; faults drop {p["drop_rate"]}, corrupt '
                                f'{p["corrupt_rate"]}, delay {p["delay_rate"]}; plant '
@@ -128,12 +125,11 @@ class RobotEmulatorNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def publish_diagnostics(self):
+    def firmware_status(self):
         level, message, values = self.emulator.diagnostics()
         if self.driver is not None:
             values['steps'] = self.driver.steps
-        self.diag_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds, 'robot_emulator: firmware',
-                                               self.emulator.link_path, level, message, values))
+        return level, message, values
 
     def close(self):
         self.emulator.close()

@@ -18,18 +18,18 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.frames import BODY_FRAME, TANK_FRAME
+from fish_ros.diagnostics import Since, Updater, level_of
 from fish_ros.msg_conv import MessageError, coil_command_to_on_times, make_odometry, ns_to_stamp, quaternion_to_yaw
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import ConfigError, diagnostic_array, run
+from fish_ros.ros_node import RELIABLE, ConfigError, diagnostic_array, run
 
 from .simulator import SIM, Lockstep, check_on_times, coil_sent_values, make_robot, startup_text
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = SIM
 
 
@@ -46,7 +46,9 @@ class FdmSimNode(Node):
         self.odom_pub = self.create_publisher(Odometry, 'fish/odom', RELIABLE)
         self.truth_pub = self.create_publisher(Odometry, 'fish/ground_truth', RELIABLE)
         self.clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=1))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.rejected, self.since = 0, Since()
+        self.status = Updater(self, 'simulation', self.robot.kind, self.periodic_status,
+                              stamp_ns=lambda: self.sim.sim_ns)
         self.sent_pub = self.create_publisher(DiagnosticArray, 'fish/coil_sent', RELIABLE)
         self.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self.on_place, RELIABLE)
@@ -65,6 +67,7 @@ class FdmSimNode(Node):
         except (MessageError, ValueError) as e:
             text = f'rejected command: {e}'
             self.get_logger().error(text)
+            self.rejected += 1
             self.publish_diagnostics(text)
             return
         if not self.started:
@@ -129,8 +132,12 @@ class FdmSimNode(Node):
                                              child_frame_id=BODY_FRAME))
 
     def publish_diagnostics(self, error='', last_step_s=None):
-        self.diag_pub.publish(diagnostic_array(self.sim.sim_ns, 'fdm_sim_node: simulation', self.robot.kind,
-                                               *self.sim.status(error, last_step_s)))
+        self.status.publish(*self.sim.status(error, last_step_s))
+
+    def periodic_status(self):
+        level, message = level_of(rejected=self.since('rejected', self.rejected),
+                                  ok='stepping' if self.sim.busy else 'idle')
+        return level, message, {**self.sim.status()[2], 'rejected': self.rejected}
 
 
 def main(args=None):

@@ -6,15 +6,14 @@ in metres. Either is densified to `spacing`, each pose's yaw is the tangent head
 
 from nav_msgs.msg import Path
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from fish_core.path import PATH, PathError, path_from
+from fish_ros.diagnostics import OK, Updater
 from fish_ros.msg_conv import make_path
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import ConfigError, run
+from fish_ros.ros_node import LATCHED, ConfigError, run
 
 PARAMETERS = PATH
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class PathPublisher(Node):
@@ -28,6 +27,9 @@ class PathPublisher(Node):
         self.pub = self.create_publisher(Path, 'fish/path', LATCHED)
         self.pub.publish(make_path(points, self.get_clock().now().nanoseconds, p['frame_id']))
         source = p['path_file'] or 'the paper\'s Bezier turn'
+        values = {'points': len(points), 'source': source, 'frame_id': p['frame_id']}
+        self.status = Updater(self, 'path', source, lambda: (OK, 'published (latched)', {
+            **values, 'subscribers': self.pub.get_subscription_count()}))
         self.get_logger().info(f'published {len(points)} path points from {source} (latched)')
 
 

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
+from fish_ros.diagnostics import OK, Updater
 from fish_ros.msg_conv import ns_to_stamp
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import ConfigError, run
@@ -64,7 +65,9 @@ class PlayerNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10)) if self.clock else None
         self.clock_period = 1.0 / clock_rate
         self.published = {t: 0 for t in self.topics}
-        self.stop = threading.Event()
+        self.stop, self.state = threading.Event(), 'waiting for subscribers'
+        self.updater = Updater(self, 'playback', path, lambda: (OK, self.state, {
+            'topics': len(self.topics), 'published': sum(self.published.values())}))
         self.thread = threading.Thread(target=self.play, name='play', daemon=True)
         self.thread.start()
         self.get_logger().info(f'playing {path}: {", ".join(f"{t} ({infos[t].count})" for t in self.topics)} '
@@ -78,11 +81,12 @@ class PlayerNode(Node):
                     return
             if self.stop.wait(self.start_delay):
                 return
+            self.state = 'playing'
             while not self.stop.is_set():
                 self.play_once()
                 if not self.loop:
                     break
-            total = sum(self.published.values())
+            total, self.state = sum(self.published.values()), 'played'
             self.get_logger().info(f'played {total} messages: ' +
                                    ', '.join(f'{t} {n}' for t, n in self.published.items()))
         except BagError as e:

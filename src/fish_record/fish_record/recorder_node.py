@@ -20,6 +20,7 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from fish_ros.diagnostics import Updater, level_of
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import ConfigError, run
 
@@ -47,6 +48,7 @@ class RecorderNode(Node):
         self.subscriptions_by_topic = {}
         # discovery runs on the wall clock: with use_sim_time, ROS time stands still until /clock arrives
         self.create_timer(p['discovery_period'], self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.updater = Updater(self, 'bag', self.path, self.bag_status)
         self.discover()
         self.get_logger().info(f'recording {"all topics" if self.wanted is None else sorted(self.wanted)} '
                                f'into {self.path} ({storage})')
@@ -76,6 +78,14 @@ class RecorderNode(Node):
                 cls, topic, lambda data, t=topic: self.on_message(t, data),
                 matching_qos(offered, self.depth), raw=True)
             self.get_logger().info(f'subscribed to {topic} [{msgtype}]')
+
+    def bag_status(self):
+        with self.lock:
+            messages = sum(self.writer.counts.values()) if self.writer is not None else 0
+        failed = sorted(t for t, s in self.subscriptions_by_topic.items() if s is None)
+        level, message = level_of(degraded=f'cannot record {", ".join(failed)}' if failed else '', ok='recording')
+        return level, message, {'topics': len(self.subscriptions_by_topic) - len(failed), 'messages': messages,
+                                'unrecordable': len(failed)}
 
     def on_message(self, topic, data):
         stamp = self.get_clock().now().nanoseconds

@@ -11,18 +11,17 @@ start with `[fatal] ...` and status 2. Parameters: PARAMETERS (docs/interfaces.m
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from fish_core.frames import BODY_FRAME, TANK_FRAME
+from fish_ros.diagnostics import Updater
 from fish_ros.msg_conv import make_odometry, stamp_to_ns
 from fish_ros.params import declare_schema
-from fish_ros.ros_node import ConfigError, diagnostic_array, run
+from fish_ros.ros_node import RELIABLE, ConfigError, run
 
 from .image_conv import ImageError, image_to_array, single_threaded_opencv
 from .image_qos import image_qos
@@ -30,7 +29,6 @@ from .sources import SOURCE, FrameReader, SourceError, open_source
 from .track_status import STATUS, TrackStatus, event_text, incompatible_qos_text, startup_text
 from .tracking import TRACKER, FrameSizeError, tracker_from
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS = SOURCE + TRACKER + STATUS
 
 
@@ -44,7 +42,6 @@ class TrackerNode(Node):
             raise ConfigError(str(e)) from e
         cal = self.tracker.calibration
         self.odom_pub = self.create_publisher(Odometry, 'fish/odom', RELIABLE)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.exit_status, self.reader = 0, None      # 1 when the frame source failed; the FrameReader of a source
         if p['source'] == 'topic':
             name = f'topic {self.resolve_topic_name("image_raw")} ({p["image_reliability"]})'
@@ -62,9 +59,9 @@ class TrackerNode(Node):
                                       self.on_source_end, p['playback_rate'], p['stamp_origin'], p['camera_latency'],
                                       ready=lambda: self.odom_pub.get_subscription_count() >= p['min_subscribers'])
         self.status = TrackStatus(name)
+        self.updater = Updater(self, 'tracker', name, self.status.summary, period_s=p['diagnostics_period'])
         if self.reader is not None:
             self.reader.start()
-        self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         self.create_timer(0.1, self.on_watch)
         self.get_logger().info(startup_text(p, cal, name))
 
@@ -128,8 +125,7 @@ class TrackerNode(Node):
 
     # --- output -----------------------------------------------------------------------------
     def publish_diagnostics(self):
-        self.diag_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds, 'tracker_node: tracker',
-                                               self.status.source_name, *self.status.summary()))
+        self.updater.update()
 
     def on_watch(self):
         if self.status.finished and (self.p['exit_at_end'] or self.exit_status):

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 
 from fish_record.topics import matching_qos, message_class, offered_qos
+from fish_ros.diagnostics import Updater, level_of
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import ConfigError, run
 
@@ -36,6 +37,7 @@ class FoxgloveRelay(Node):
         except RelayError as e:
             raise ConfigError(str(e)) from e
         self.subscriptions_by_topic = {}
+        self.updater = Updater(self, 'relay', self.relay.url, self.relay_status)
         # discovery on the wall clock: with use_sim_time, ROS time stands still until /clock arrives
         self.create_timer(p['discovery_period'], self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'serving {len(self.wanted)} topics on {self.relay.url} '
@@ -63,6 +65,13 @@ class FoxgloveRelay(Node):
                 cls, topic, lambda data, t=topic: self.relay.log(t, data, self.get_clock().now().nanoseconds),
                 qos, raw=True)
             self.get_logger().info(f'relaying {topic} [{msgtype}]')
+
+    def relay_status(self):
+        failed = sorted(t for t, s in self.subscriptions_by_topic.items() if s is None)
+        level, message = level_of(degraded=f'cannot relay {", ".join(failed)}' if failed else '', ok='serving')
+        counts = dict(self.relay.counts) if self.relay is not None else {}
+        return level, message, {'relayed': len(self.subscriptions_by_topic) - len(failed), 'unrelayable': len(failed),
+                                'messages': sum(counts.values())}
 
     def close(self):
         relay, self.relay = self.relay, None

@@ -14,10 +14,10 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from fish_ros.diagnostics import OK, Updater
 from fish_ros.msg_conv import (
     MessageError,
     ns_to_stamp,
@@ -27,13 +27,11 @@ from fish_ros.msg_conv import (
     yaw_to_quaternion,
 )
 from fish_ros.params import checked_changes, declare_schema
-from fish_ros.ros_node import run
+from fish_ros.ros_node import LATCHED, RELIABLE, run
 
 from .markers import VIEW, LiveScene
 
 PARAMETERS = VIEW
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 KINDS = {'line_strip': Marker.LINE_STRIP, 'cube': Marker.CUBE, 'arrow': Marker.ARROW, 'sphere': Marker.SPHERE}
 
 
@@ -66,7 +64,9 @@ class LiveView(Node):
         p = declare_schema(self, PARAMETERS)
         self.scene = LiveScene(p)
         self.add_on_set_parameters_callback(checked_changes(self, PARAMETERS, self.scene.configure))
-        self.pub = self.create_publisher(MarkerArray, 'fish/markers', LATCHED)
+        self.pub, self.published = self.create_publisher(MarkerArray, 'fish/markers', LATCHED), 0
+        self.updater = Updater(self, 'scene', self.resolve_topic_name('fish/markers'), lambda: (OK, 'drawing', {
+            'published': self.published, 'subscribers': self.pub.get_subscription_count()}))
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
         self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         self.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE)
@@ -97,6 +97,7 @@ class LiveView(Node):
         shapes = self.scene.take()
         if shapes is not None:
             self.pub.publish(MarkerArray(markers=[to_marker(s) for s in shapes]))
+            self.published += 1
 
 
 def main(args=None):
