@@ -84,3 +84,44 @@ def test_a_bad_start_parameter_ends_fdm_sim_node_with_fatal(ros_env, tmp_path, a
     status, log = _ends_with_fatal(ros_env, tmp_path, 'fish_fdm_sim', 'fdm_sim_node', args)
     assert status == 2, log
     assert '[fatal]' in log and words in log and 'Traceback' not in log
+
+
+def test_the_generated_topic_and_diagnostics_tables_are_marked():
+    with open(DOC) as f:
+        text = f.read()
+    for name in interfaces_doc.GENERATED:
+        assert f'<!-- {name} -->' in text and f'<!-- /{name} -->' in text
+
+
+def test_a_changed_interface_changes_the_tables():
+    with open(DOC) as f:
+        text = f.read()
+    row = '| path_publisher | publishes | `fish/path` | nav_msgs/Path | reliable, transient local, depth 1 |'
+    key = '`points`, `source`, `frame_id`, `subscribers`'
+    assert row in text and key in text
+    edited = text.replace(row, row.replace('transient local', 'volatile')).replace(key, '`points`')
+    assert edited != text and interfaces_doc.render(edited) == text
+
+
+def test_the_topic_table_has_every_topic_the_nodes_declare_and_no_other():
+    with open(DOC) as f:
+        text = f.read()
+    documented, declared = interfaces_doc.documented_topics(text), interfaces_doc.declared_topics()
+    assert documented == declared, f'only in the docs: {documented - declared}; only declared: {declared - documented}'
+
+
+def test_the_service_table_has_every_service_the_nodes_serve_and_no_other():
+    with open(DOC) as f:
+        text = f.read()
+    documented, declared = interfaces_doc.documented_services(text), interfaces_doc.declared_services()
+    assert documented == declared, f'only in the docs: {documented - declared}; only declared: {declared - documented}'
+
+
+def test_every_diagnostics_key_of_the_table_is_a_declared_one():
+    with open(DOC) as f:
+        text = f.read()
+    body = text.split('<!-- diagnostics keys -->\n', 1)[1].split('<!-- /diagnostics keys -->', 1)[0]
+    names = {line.split('|')[1].strip(' `') for line in body.splitlines()[2:]}
+    from fish_bringup.interfaces import NODES
+    assert names == {s.name for itf in NODES.values() for s in itf.statuses}
+    assert all(any(s.periodic for s in itf.statuses) for itf in NODES.values()), 'a node without a periodic status'

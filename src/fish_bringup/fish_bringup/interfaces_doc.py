@@ -1,11 +1,15 @@
-"""The parameter tables of docs/interfaces.md, written from each node module's PARAMETERS (a fish_core Schema).
+"""The generated tables of docs/interfaces.md: each node's parameters from its module's PARAMETERS (a fish_core
+Schema); the topics by node and the /diagnostics statuses and keys from fish_bringup.interfaces.
 
     python -m fish_bringup.interfaces_doc --write docs/interfaces.md     # rewrite the tables in place
     python -m fish_bringup.interfaces_doc --check docs/interfaces.md     # status 1 when they differ
 
-Only the text between `<!-- parameters: NODE -->` and `<!-- /parameters -->` is rewritten; the prose
+Only the text between `<!-- parameters: NODE -->` and `<!-- /parameters -->`, `<!-- topics by node -->` and
+`<!-- /topics by node -->`, `<!-- diagnostics keys -->` and `<!-- /diagnostics keys -->` is rewritten; the prose
 around the tables is the document's own. tests/test_interfaces_doc.py checks that the document is what
-this writes, and that the params files agree with the same schemas.
+this writes, that the hand-written topic and service tables name the same topics, types and servers, and
+that the params files agree with the schemas; tests/test_node_interfaces.py that the running nodes have
+the interfaces written here.
 """
 
 import argparse
@@ -14,6 +18,8 @@ import re
 import sys
 
 from fish_core.schema import format_value
+
+from . import interfaces
 
 # node name -> the module whose PARAMETERS it declares
 NODES = {
@@ -61,9 +67,78 @@ def table(schema):
     return '\n'.join(rows) + '\n'
 
 
+def short_type(type_):
+    """nav_msgs/msg/Odometry -> nav_msgs/Odometry, as the docs write types."""
+    return type_.replace('/msg/', '/').replace('/srv/', '/')
+
+
+def qos_text(qos):
+    reliability, durability, depth = qos
+    return f'{reliability}, {durability.replace("_", " ")}, depth {depth}'
+
+
+def topics_table():
+    rows = ['| node | direction | topic | type | QoS |', '|---|---|---|---|---|']
+    for node, itf in interfaces.NODES.items():
+        for t in sorted(itf.topics, key=lambda t: (t.direction, t.name)):
+            rows.append(f'| {node} | {"publishes" if t.direction == "pub" else "subscribes"} | `{t.name}` | '
+                        f'{short_type(t.type)} | {qos_text(t.qos)} |')
+        for name, type_ in itf.services:
+            rows.append(f'| {node} | serves | `{name}` | {short_type(type_)} | service |')
+        if itf.dynamic:
+            rows.append(f'| {node} | also | - | - | {itf.dynamic} |')
+    return '\n'.join(rows) + '\n'
+
+
+def diagnostics_table():
+    rows = ['| status name | when | level idle, alone | keys |', '|---|---|---|---|']
+    for node, itf in interfaces.NODES.items():
+        for st in itf.statuses:
+            idle = ' / '.join(itf.levels) if st.periodic else '-'
+            rows.append(f'| `{st.name}` | {st.when} | {idle} | {", ".join(f"`{k}`" for k in st.keys)} |')
+    return '\n'.join(rows) + '\n'
+
+
+GENERATED = {'topics by node': topics_table, 'diagnostics keys': diagnostics_table}
+GENERATED_BLOCK = re.compile(r'(<!-- (topics by node|diagnostics keys) -->\n)(.*?)(<!-- /\2 -->)', re.S)
+
+
 def render(text):
-    """`text` with every marked parameter table rewritten; KeyError for a marker naming no known node."""
-    return BLOCK.sub(lambda m: m.group(1) + table(schema_of(m.group(2))) + m.group(4), text)
+    """`text` with every marked table rewritten; KeyError for a marker naming no known node."""
+    text = BLOCK.sub(lambda m: m.group(1) + table(schema_of(m.group(2))) + m.group(4), text)
+    return GENERATED_BLOCK.sub(lambda m: m.group(1) + GENERATED[m.group(2)]() + m.group(4), text)
+
+
+def section(text, heading):
+    """The rows of the first table under `## heading` (each a list of cells)."""
+    body = text.split(f'\n## {heading}\n', 1)[1].split('\n## ', 1)[0]
+    rows = [line for line in body.splitlines() if line.startswith('|')][2:]
+    out = []
+    for row in rows:
+        cells = re.split(r'(?<!\\)\|', row.strip())[1:-1]
+        out.append([c.strip() for c in cells])
+        if not body.split(row, 1)[1].lstrip(' ').startswith('\n|'):
+            break           # the first table only
+    return out
+
+
+def documented_topics(text):
+    """{(topic, type)} of the hand-written Topics table."""
+    return {(cells[0].strip('`'), cells[1]) for cells in section(text, 'Topics')}
+
+
+def declared_topics():
+    return {(t.name, short_type(t.type)) for itf in interfaces.NODES.values() for t in itf.topics}
+
+
+def documented_services(text):
+    """{(service, type, server)} of the hand-written Services table."""
+    return {(cells[0].strip('`'), cells[1], cells[2]) for cells in section(text, 'Services')}
+
+
+def declared_services():
+    return {(name.replace('~/', f'{node}/'), short_type(type_), node)
+            for node, itf in interfaces.NODES.items() for name, type_ in itf.services}
 
 
 def marked_nodes(text):
@@ -80,13 +155,14 @@ def main(argv=None):
     with open(a.doc) as f:
         text = f.read()
     missing = sorted(set(NODES) - set(marked_nodes(text)))
+    missing += [f'<!-- {name} -->' for name in GENERATED if f'<!-- {name} -->' not in text]
     if missing:
-        print(f'[fatal] {a.doc} has no parameter table marker for {", ".join(missing)}', file=sys.stderr)
+        print(f'[fatal] {a.doc} has no table marker for {", ".join(missing)}', file=sys.stderr)
         return 2
     new = render(text)
     if a.check:
         if new != text:
-            print(f'{a.doc}: parameter tables differ from the schemas; run with --write', file=sys.stderr)
+            print(f'{a.doc}: generated tables differ from the schemas and interfaces; run --write', file=sys.stderr)
             return 1
         return 0
     if new != text:
