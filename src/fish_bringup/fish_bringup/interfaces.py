@@ -62,7 +62,8 @@ def controller(name, step_keys, *topics, hold_keys=None, levels=('OK',)):
                 Status(f'{name}: controller', STEP_KEYS + step_keys, 'after every step', periodic=False)]
     if hold_keys:
         statuses.append(Status(f'{name}: controller', hold_keys, 'when it holds for a placement', periodic=False))
-    return Interface((pub('fish/coil_cmd', CMD), pub('fish/reference', POSE), DIAGNOSTICS,
+    follows_path = any(t.name == 'fish/path' for t in topics)     # a path follower publishes its reference
+    return Interface((pub('fish/coil_cmd', CMD), *((pub('fish/reference', POSE),) if follows_path else ()), DIAGNOSTICS,
                       sub('fish/odom', ODOM), *topics), statuses=tuple(statuses), levels=levels)
 
 

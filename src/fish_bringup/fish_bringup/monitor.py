@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, measure
 from fish_core.plot import plot_run
+from fish_ros.diagnostics import in_namespace
 from fish_ros.msg_conv import (
     MessageError,
     coil_sent_to_commands,
@@ -115,6 +116,8 @@ class EpisodeMonitor:
 
     def on_diagnostics(self, msg):
         for status in msg.status:
+            if not in_namespace(status.name, self.node.get_namespace()):
+                continue            # /diagnostics is global: another robot's controller
             values = {kv.key: kv.value for kv in status.values}
             if 'solve_ms' in values:
                 self.solve_ms.append(float(values['solve_ms']))

@@ -15,9 +15,9 @@ suggestion). After `steps` commands (0: no limit) it stops. Parameters: the shel
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 
-from fish_ros.controller_node import RELIABLE, ControllerNode
+from fish_ros.controller_node import ControllerNode
 from fish_ros.msg_conv import TANK_FRAME, ns_to_stamp, yaw_to_quaternion
-from fish_ros.ros_node import ConfigError, run
+from fish_ros.ros_node import RELIABLE, ConfigError, run
 
 from .excitation import EXCITATION, SHELL_PARAMETERS, ExcitationPolicy
 

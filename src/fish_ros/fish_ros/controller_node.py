@@ -17,16 +17,15 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.planning import HOLD, INFO, PLAN, WARNING, Moment, Planner
 
 from . import msg_conv
+from .diagnostics import status_name
 from .params import checked_changes, declare_schema
+from .ros_node import LATCHED, RELIABLE
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HOLD_POLL_S = 0.005        # how often odometry held for the clock is looked at again (wall s)
 
 
@@ -42,7 +41,7 @@ class ControllerNode(Node):
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self.running = None                     # the Future of the step being computed
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
-        self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
+        self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE) if self.follows_path else None
         self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE) if self.publishes_plan else None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -134,7 +133,7 @@ class ControllerNode(Node):
             decision = self.planner.commanded(step, plan, self.get_clock().now().nanoseconds, solve_ms, ahead_s,
                                               time.monotonic(), self.controller.done)
             self.cmd_pub.publish(msg_conv.make_coil_command(*step.action))
-            if step.reference is not None:
+            if step.reference is not None and self.ref_pub is not None:
                 self.ref_pub.publish(msg_conv.make_pose_stamped(plan[0], step.reference))
             if step.plan is not None and self.plan_pub is not None:
                 self.plan_pub.publish(msg_conv.make_path(step.plan, plan[0], msg_conv.TANK_FRAME))
@@ -147,8 +146,9 @@ class ControllerNode(Node):
         self.act(self.planner.error(text, time.monotonic()))
 
     def publish_diagnostics(self, level, message, values):
-        name, level = self.get_name(), bytes([level]) if isinstance(level, int) else level   # planning.OK.. or a byte
-        arr = DiagnosticArray(status=[msg_conv.diagnostic_status(f'{name}: controller', name, level, message, values)])
+        level = bytes([level]) if isinstance(level, int) else level   # planning.OK.. or a byte
+        status = msg_conv.diagnostic_status(status_name(self, 'controller'), self.get_name(), level, message, values)
+        arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(arr)
 

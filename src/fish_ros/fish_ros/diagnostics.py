@@ -5,8 +5,8 @@
 
 `status_now()` returns (level, message, values): the per-step values as key/values (rendered with str).
 The timer runs on the steady clock, so a node on `use_sim_time` reports while /clock stands still
-(an idle simulation); the header stamp is the node's clock. The name `<node>: <component>` and the
-hardware_id stay the same for the node's life.
+(an idle simulation); the header stamp is the node's clock. The name `<node>: <component>` (under a namespace
+`fish1/<node>: <component>`, status_name) and the hardware_id stay the same for the node's life.
 
 The levels mean the same in every node (`level_of`, first rule that applies):
 - ERROR: it cannot do its job now: the link is down, its source failed, an input was rejected since
@@ -55,13 +55,26 @@ class Since:
         return grown
 
 
+def status_name(node, component):
+    """'<node>: <component>', the node's namespace in front outside the root ('fish1/gmpc_node: controller'),
+    so two robots' statuses on the one global /diagnostics stay apart."""
+    namespace = node.get_namespace().strip('/')
+    return f'{namespace + "/" if namespace else ""}{node.get_name()}: {component}'
+
+
+def in_namespace(status_name_text, namespace):
+    """Whether a status named by status_name() comes from a node in `namespace` ('/' or '' for the root)."""
+    node = status_name_text.rsplit(': ', 1)[0]
+    return node.rpartition('/')[0] == namespace.strip('/')
+
+
 class Updater:
     """One status of a node on /diagnostics: every `period_s` (steady clock) from status_now(), and on
     demand (publish, update). `publisher`: a /diagnostics publisher the node has already (else one made)."""
 
     def __init__(self, node, component, hardware_id, status_now, period_s=PERIOD_S, stamp_ns=None, publisher=None,
                  callback_group=None):
-        self.name, self.hardware_id = f'{node.get_name()}: {component}', str(hardware_id)
+        self.name, self.hardware_id = status_name(node, component), str(hardware_id)
         self.status_now = status_now
         self.stamp_ns = stamp_ns or (lambda: node.get_clock().now().nanoseconds)
         self.pub = publisher or node.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)

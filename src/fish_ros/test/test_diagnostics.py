@@ -36,6 +36,9 @@ class FakeNode:
     def get_name(self):
         return self.name
 
+    def get_namespace(self):
+        return '/'
+
     def create_publisher(self, msg_type, topic, qos):
         self.publisher_args = (msg_type.__name__, topic, qos.reliability.name, qos.depth)
         return self.pub
@@ -72,3 +75,24 @@ def test_an_event_status_goes_out_under_the_same_name_with_its_own_level_and_sta
     assert (a.name, a.level, a.message, node.published[0].header.stamp.sec) == \
         ('bridge_node: link', DiagnosticStatus.ERROR, 'rejected command: NaN', 7)
     assert b.level == DiagnosticStatus.WARN and node.published[1].header.stamp.sec == 0
+
+
+class NamedNode:
+    def __init__(self, namespace, name):
+        self.namespace, self.name = namespace, name
+
+    def get_namespace(self):
+        return self.namespace
+
+    def get_name(self):
+        return self.name
+
+
+def test_status_names_keep_two_robots_apart():
+    from fish_ros.diagnostics import in_namespace, status_name
+    root, fish1 = status_name(NamedNode('/', 'gmpc_node'), 'controller'), status_name(
+        NamedNode('/fish1', 'gmpc_node'), 'controller')
+    assert root == 'gmpc_node: controller' and fish1 == 'fish1/gmpc_node: controller'
+    assert status_name(NamedNode('/lab/fish_3', 'bridge_node'), 'link') == 'lab/fish_3/bridge_node: link'
+    assert in_namespace(root, '/') and not in_namespace(fish1, '/')
+    assert in_namespace(fish1, '/fish1') and not in_namespace(root, '/fish1') and not in_namespace(fish1, '/fish2')
