@@ -125,17 +125,38 @@ def cut(commands, odom_ns, odom_states, settings=CutSettings()):
 
 
 # --- reading a bag --------------------------------------------------------------------------------
-def read_bag(path, odom_topic='fish/odom', command_source='auto'):
-    """(commands, odom_ns, odom_states, info) from one bag. command_source: auto | sent | cmd."""
-    odom_topic = '/' + odom_topic.lstrip('/')
+def bag_namespace(path, topics, namespace=None):
+    """The robot namespace the bag's fish/* topics are under ('' for the root, '/fish1' for a run with
+    --namespace /fish1): the one given, or the only one recorded; BagError when several are and none is
+    given."""
+    if namespace is not None:
+        return '/' + namespace.strip('/') if namespace.strip('/') else ''
+    found = sorted({t[:-len('/fish/odom')] for t in topics if t.endswith('/fish/odom')})
+    if len(found) > 1:
+        raise BagError(f'{path}: robots under {", ".join(n or "/" for n in found)} in one bag: '
+                       'give --namespace')
+    return found[0] if found else ''
+
+
+def resolve(name, namespace):
+    """A topic name as recorded: relative names (fish/odom) in the robot's namespace, /absolute ones as they are."""
+    return name if name.startswith('/') else f'{namespace}/{name}'
+
+
+def read_bag(path, odom_topic='fish/odom', command_source='auto', namespace=None):
+    """(commands, odom_ns, odom_states, info) from one bag. command_source: auto | sent | cmd; namespace:
+    the robot's (default: the only one in the bag)."""
     with BagReader(path) as bag:
         topics = bag.topics()
+        ns = bag_namespace(path, topics, namespace)
+        odom_topic = resolve(odom_topic, ns)
         if odom_topic not in topics:
             raise BagError(f'{path}: no {odom_topic} in the bag (it has {sorted(topics)})')
-        has_sent = topics.get('/fish/coil_sent', None) is not None and topics['/fish/coil_sent'].count > 0
+        sent_topic = resolve('fish/coil_sent', ns)
+        has_sent = topics.get(sent_topic, None) is not None and topics[sent_topic].count > 0
         if command_source == 'auto':
             command_source = 'sent' if has_sent else 'cmd'
-        command_topic = '/fish/coil_sent' if command_source == 'sent' else '/fish/coil_cmd'
+        command_topic = sent_topic if command_source == 'sent' else resolve('fish/coil_cmd', ns)
         if command_topic not in topics:
             raise BagError(f'{path}: no {command_topic} in the bag (it has {sorted(topics)})')
         odom, commands, bad = [], [], 0
@@ -159,16 +180,16 @@ def read_bag(path, odom_topic='fish/odom', command_source='auto'):
     odom_ns = np.array([odom[n][0] for n in order], dtype=np.int64)
     states = np.array([odom[n][1] for n in order], dtype=float).reshape(-1, 6)
     commands.sort(key=lambda c: c.sent_ns)
-    info = {'bag': os.path.abspath(path), 'command_topic': command_topic, 'odom_topic': odom_topic,
-            'odometry': len(odom_ns), 'undecodable': bad}
+    info = {'bag': os.path.abspath(path), 'namespace': ns or '/', 'command_topic': command_topic,
+            'odom_topic': odom_topic, 'odometry': len(odom_ns), 'undecodable': bad}
     return commands, odom_ns, states, info
 
 
-def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_source='auto'):
+def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_source='auto', namespace=None):
     """One data set from one or more bags (episodes numbered across them): (arrays, meta, report)."""
     parts, reports = [], []
     for path in paths:
-        commands, odom_ns, states, info = read_bag(path, odom_topic, command_source)
+        commands, odom_ns, states, info = read_bag(path, odom_topic, command_source, namespace)
         arrays, report = cut(commands, odom_ns, states, settings)
         reports.append(dict(info, **report))
         parts.append(arrays)
@@ -194,7 +215,8 @@ def main(argv=None):
     ap.add_argument('bags', nargs='+', help='rosbag2 directories (mcap or sqlite3)')
     ap.add_argument('--out', required=True, help='data set file to write (.npz)')
     ap.add_argument('--report', default=None, help='report JSON (default: <out>.report.json)')
-    ap.add_argument('--odom-topic', default='fish/odom')
+    ap.add_argument('--odom-topic', default='fish/odom', help='relative: in the robot\'s namespace')
+    ap.add_argument('--namespace', default=None, help='the robot\'s, for bags of several (default: the only one)')
     ap.add_argument('--commands', choices=('auto', 'sent', 'cmd'), default='auto',
                     help='fish/coil_sent (as sent, stamped) or fish/coil_cmd (as received); auto: sent if recorded')
     d = CutSettings()
@@ -207,7 +229,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     settings = CutSettings(**{k: getattr(args, k) for k in asdict(d) if hasattr(args, k)})
     try:
-        arrays, meta, summary = extract(args.bags, settings, args.odom_topic, args.commands)
+        arrays, meta, summary = extract(args.bags, settings, args.odom_topic, args.commands, args.namespace)
     except (BagError, ValueError) as e:
         print(f'bag_to_dataset: {e}', file=sys.stderr)
         return 2

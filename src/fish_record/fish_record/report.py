@@ -21,18 +21,20 @@ from fish_core.plot import plot_run
 from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
 from .bag import BagError, BagReader
-from .bag_dataset import read_bag
+from .bag_dataset import read_bag, resolve
 
 
 def run_report(bag_path, settle_time=SETTLE_TIME, goal_tolerance=GOAL_TOLERANCE, odom_topic='fish/odom',
-               tolerance=STEP_END_TOLERANCE):
+               tolerance=STEP_END_TOLERANCE, namespace=None):
     """(report dict, path (M, 3), trajectory (K+1, 6) incl. the start, references (R, 3)), all SI."""
-    commands, odom_ns, states, info = read_bag(bag_path, odom_topic)
+    commands, odom_ns, states, info = read_bag(bag_path, odom_topic, namespace=namespace)
     path, references = None, []
+    ns = '' if info['namespace'] == '/' else info['namespace']
+    path_topic, reference_topic = resolve('fish/path', ns), resolve('fish/reference', ns)
     with BagReader(bag_path) as bag:
-        topics = [t for t in ('/fish/path', '/fish/reference') if t in bag.topics()]
+        topics = [t for t in (path_topic, reference_topic) if t in bag.topics()]
         for m, msg in bag.decoded(topics):
-            if m.topic == '/fish/path':
+            if m.topic == path_topic:
                 try:
                     path = path_to_points(msg)   # the last valid path is the one followed
                 except MessageError:
@@ -65,12 +67,13 @@ def main(argv=None):
     ap.add_argument('--goal-tolerance', type=float, default=GOAL_TOLERANCE, help='path end reached within this (m)')
     ap.add_argument('--tolerance', type=float, default=STEP_END_TOLERANCE,
                     help='s an odometry may precede the step end (the controller\'s step_end_tolerance)')
-    ap.add_argument('--odom-topic', default='fish/odom')
+    ap.add_argument('--odom-topic', default='fish/odom', help='relative: in the robot\'s namespace')
+    ap.add_argument('--namespace', default=None, help='the robot\'s, for a bag of several (default: the only one)')
     ap.add_argument('--title', default=None)
     args = ap.parse_args(argv)
     try:
         report, path, trajectory, refs = run_report(args.bag, args.settle_time, args.goal_tolerance,
-                                                    args.odom_topic, args.tolerance)
+                                                    args.odom_topic, args.tolerance, args.namespace)
     except BagError as e:
         print(f'report_run: {e}', file=sys.stderr)
         return 2

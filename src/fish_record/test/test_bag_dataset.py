@@ -8,7 +8,7 @@ import pytest
 from fish_core.episode import measure
 from fish_core.frames import body_twist_to_world_state
 from fish_core.units import state_si_to_paper
-from fish_record.bag import BagWriter
+from fish_record.bag import BagError, BagWriter
 from fish_record.bag_dataset import Command, CutSettings, cut, extract, main
 from synthetic_bags import RELIABLE, command_cdr, odom_cdr, sent_cdr
 
@@ -93,29 +93,35 @@ def test_a_placement_starts_an_episode_and_drops_nothing():
 
 
 # --- the same from bag files --------------------------------------------------------------------
-def session_bag(path, commands, with_sent):
+def session_bag(path, commands, with_sent, namespaces=('',)):
+    """A recorded session; with several namespaces, the same session of each robot in one bag."""
     ns, states = straight_track()
     w = BagWriter(str(path))
-    w.add_topic('/fish/odom', 'nav_msgs/msg/Odometry', [RELIABLE])
-    w.add_topic('/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
+    for robot in namespaces:
+        write_session(w, robot, ns, states, commands, with_sent)
+    w.close()
+    return ns, states
+
+
+def write_session(w, robot, ns, states, commands, with_sent):
+    w.add_topic(f'{robot}/fish/odom', 'nav_msgs/msg/Odometry', [RELIABLE])
+    w.add_topic(f'{robot}/fish/coil_cmd', 'std_msgs/msg/Float64MultiArray', [RELIABLE])
     if with_sent:
-        w.add_topic('/fish/coil_sent', 'diagnostic_msgs/msg/DiagnosticArray', [RELIABLE])
+        w.add_topic(f'{robot}/fish/coil_sent', 'diagnostic_msgs/msg/DiagnosticArray', [RELIABLE])
     events = [(int(n) + 2_000_000, 'odom', (int(n), s)) for n, s in zip(ns, states)]   # received 2 ms late
     events += [(c.sent_ns + 1_000_000, 'cmd', c) for c in commands]
     for t, kind, item in sorted(events, key=lambda e: e[0]):
         if kind == 'odom':
-            w.write('/fish/odom', t, odom_cdr(*item))
+            w.write(f'{robot}/fish/odom', t, odom_cdr(*item))
             continue
-        w.write('/fish/coil_cmd', t, command_cdr(item.left_s, item.right_s))
+        w.write(f'{robot}/fish/coil_cmd', t, command_cdr(item.left_s, item.right_s))
         if with_sent:
-            w.write('/fish/coil_sent', t + 500_000, sent_cdr(item.sent_ns, {
+            w.write(f'{robot}/fish/coil_sent', t + 500_000, sent_cdr(item.sent_ns, {
                 'kind': 'command', 'result': item.result, 'sent_ns': item.sent_ns,
                 'left_on_time_s': item.left_s, 'right_on_time_s': item.right_s}))
     if with_sent:   # a stop is not a step
-        w.write('/fish/coil_sent', ns[-1] + 10**6, sent_cdr(ns[-1], {'kind': 'stop', 'result': 'acked',
+        w.write(f'{robot}/fish/coil_sent', ns[-1] + 10**6, sent_cdr(ns[-1], {'kind': 'stop', 'result': 'acked',
                                                                    'sent_ns': int(ns[-1])}))
-    w.close()
-    return ns, states
 
 
 def test_bag_with_coil_sent_gives_the_expected_tuples(tmp_path):
@@ -127,6 +133,20 @@ def test_bag_with_coil_sent_gives_the_expected_tuples(tmp_path):
     assert meta['command_topics'] == ['/fish/coil_sent']
     np.testing.assert_allclose(arrays['next_state'], expected['next_state'], atol=1e-9)
     np.testing.assert_allclose(arrays['state'], expected['state'], atol=1e-9)
+
+
+def test_a_robot_recorded_under_a_namespace_is_found_and_two_need_naming(tmp_path, capsys):
+    commands = [cmd(0.5 + 0.6 * k) for k in range(5)]
+    ns, states = session_bag(tmp_path / 'one', commands, with_sent=True, namespaces=('/fish1',))
+    arrays, meta, summary = extract([str(tmp_path / 'one')])
+    assert meta['command_topics'] == ['/fish1/fish/coil_sent'] and summary['tuples'] == 5
+    assert summary['bags'][0]['namespace'] == '/fish1'
+    session_bag(tmp_path / 'two', commands, with_sent=True, namespaces=('/fish1', '/fish2'))
+    with pytest.raises(BagError, match='robots under /fish1, /fish2.*--namespace'):
+        extract([str(tmp_path / 'two')])
+    arrays2, meta2, _ = extract([str(tmp_path / 'two')], namespace='fish2')
+    assert meta2['command_topics'] == ['/fish2/fish/coil_sent']
+    np.testing.assert_allclose(arrays2['next_state'], arrays['next_state'], atol=1e-12)
 
 
 def test_bag_without_coil_sent_uses_the_receive_time(tmp_path):
