@@ -37,8 +37,8 @@ def domain_id():
 
 @pytest.fixture
 def ros_env(colcon_install, domain_id):
-    from fish_bringup import launch as fish_launch
-    env = fish_launch.ros_env(colcon_install, domain_id)
+    from fish_bringup import runner
+    env = runner.ros_env(colcon_install, domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
 
@@ -47,13 +47,13 @@ def ros_env(colcon_install, domain_id):
 def lone_controller(tmp_path, ros_env, request):
     """A controller node alone, named by the test's mark controller(package, executable, params), and a
     ControllerProbe on its domain; both stopped afterwards."""
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from ros_probe import ControllerProbe
     package, executable, values = request.node.get_closest_marker('controller').args
     params = tmp_path / 'p.yaml'
     params.write_text(yaml.safe_dump({executable: {'ros__parameters': dict(values)}}))
     probe = ControllerProbe(ros_env)
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
         graph.start(package, executable)
         probe.wait_for_controller()
         yield probe, graph

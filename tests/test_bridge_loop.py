@@ -45,7 +45,7 @@ class LoopProbe(RosProbe):
 
 
 def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path, ros_env):
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     link = str(tmp_path / 'robot')
     params = load_params(BRIDGE_YAML)       # the shipped defaults, so the test also loads that file
     params['robot_emulator']['ros__parameters'].update(link_path=link, initial_pose=[0.10, 0.40, 0.0],
@@ -57,7 +57,7 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
     params_file.write_text(yaml.safe_dump(params))
     probe = LoopProbe(ros_env)
     try:
-        with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
+        with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
             graph.start('fish_emulation', 'robot_emulator')
             bridge = graph.start('fish_bridge', 'bridge_node')
             graph.start('fish_gmpc', 'path_publisher')

@@ -87,7 +87,7 @@ def bridge(tmp_path, ros_env):
     """start(faults=..., **params) -> (probe, emulator, node process); everything stopped afterwards."""
     import yaml
 
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     probe = Probe(ros_env)
     emulators, graphs = [], []
 
@@ -99,7 +99,7 @@ def bridge(tmp_path, ros_env):
         p = {**BASE, 'port': str(tmp_path / 'robot'), **params}
         path = tmp_path / 'bridge.yaml'
         path.write_text(yaml.safe_dump({'bridge_node': {'ros__parameters': p}}))
-        graph = fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(path))
+        graph = runner.Graph(ros_env, str(tmp_path / 'logs'), str(path))
         graphs.append(graph)
         node = graph.start('fish_bridge', 'bridge_node')
         probe.wait_for_bridge(connected=not p.get('dry_run', False))

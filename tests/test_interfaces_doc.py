@@ -55,8 +55,8 @@ def test_every_params_file_value_is_declared_and_valid(file, key, values):
 
 
 def _ends_with_fatal(ros_env, tmp_path, package, executable, ros_args):
-    from fish_bringup import launch as fish_launch
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs')) as graph:
+    from fish_bringup import runner
+    with runner.Graph(ros_env, str(tmp_path / 'logs')) as graph:
         node = graph.start(package, executable, ros_args=ros_args)
         deadline = time.monotonic() + 60
         while node.alive() and time.monotonic() < deadline:

@@ -12,7 +12,8 @@ import time
 import pytest
 import yaml
 
-from fish_bringup import launch as fish_launch
+from fish_bringup import runner
+from fish_bringup.graphs import CONTROLLERS
 from ros_probe import RosProbe, level, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.integration
 @pytest.fixture(scope='session')
 def emulated_calibration(tmp_path_factory, colcon_install):
     """The emulated camera calibrated once per session, as a lab would (lens, then corner markers)."""
-    fish_launch.use_env_here(fish_launch.ros_env(colcon_install))
+    runner.use_env_here(runner.ros_env(colcon_install))
     from fish_emulation.lens import emulated_calibration as calibrate
     path, info = calibrate(str(tmp_path_factory.mktemp('calibration')), seed=0)
     assert info['views_used'] >= 10 and info['rms_px'] < 0.5
@@ -44,7 +45,7 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
            '--set', 'gmpc_node.lookahead=0.02', '--out', str(out), '--install', colcon_install,
            '--domain-id', str(domain_id), '--timeout', '400', '--quiet']
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=500,
-                       env=fish_launch.ros_env(colcon_install))
+                       env=runner.ros_env(colcon_install))
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['graph'] == 'emulated' and summary['reached_end'], summary['end_reason']
@@ -116,12 +117,12 @@ def lab(tmp_path, ros_env, emulated_calibration):
         spec = lab_graph(controller, emulate=True, record=False)
         link = str(tmp_path / 'robot_link')
         params = run_real.merged_params(args, spec, emulated_calibration, link)
-        executable = fish_launch.CONTROLLERS[controller][1]
+        executable = CONTROLLERS[controller][1]
         params[executable]['ros__parameters']['min_command_subscribers'] = 2   # the bridge and the probe
         params_file = tmp_path / 'params.yaml'
         params_file.write_text(yaml.safe_dump(params))
         probe = LabProbe(ros_env)
-        graph = fish_launch.Graph.for_spec(spec, ros_env, str(tmp_path / 'logs'), str(params_file))
+        graph = runner.Graph.for_spec(spec, ros_env, str(tmp_path / 'logs'), str(params_file))
         started.append((probe, graph))
         assert graph.start_spec(spec, {'link': run_real.wait_for_file(link)}) is None
         return probe, graph

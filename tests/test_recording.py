@@ -25,7 +25,7 @@ pytestmark = pytest.mark.integration
 def run_script(name, colcon_install, domain_id, *args, timeout=240):
     cmd = [sys.executable, os.path.join(ROOT, 'ros2_ws', name), '--install', colcon_install,
            '--domain-id', str(domain_id), '--quiet', *args]
-    from fish_bringup.launch import ros_env
+    from fish_bringup.runner import ros_env
     env = ros_env(colcon_install)    # the script imports the packages of the install under test
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
@@ -93,10 +93,10 @@ def test_a_recorded_sim_run_reads_back(tmp_path, colcon_install, domain_id):
 
 
 def start_node(ros_env, tmp_path, package, executable, params):
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     params_file = tmp_path / f'{executable}.yaml'
     params_file.write_text(yaml.safe_dump({executable: {'ros__parameters': params}}))
-    return fish_launch.NodeProcess(package, executable, ros_env, str(params_file), log_dir=str(tmp_path))
+    return runner.NodeProcess(package, executable, ros_env, str(params_file), log_dir=str(tmp_path))
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
@@ -307,7 +307,7 @@ class SessionProbe(RosProbe):
 def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_path, ros_env):
     """The lab's collection path: excitation_node -> bridge_node -> pty -> robot_emulator (plant),
     recorded, then cut with what the bridge says it sent (fish/coil_sent)."""
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from fish_record.bag_dataset import extract
     steps = 6
     link = str(tmp_path / 'robot')
@@ -323,7 +323,7 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     params_file.write_text(yaml.safe_dump(params))
     probe = SessionProbe(ros_env)
     try:
-        with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
+        with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
             # the robot comes last: by its start state, the excitation's commands and the bridge's
             # fish/coil_sent are matched with the recorder, so the first step is recorded like the others
             excitation = graph.start('fish_record', 'excitation_node')

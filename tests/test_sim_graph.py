@@ -25,7 +25,7 @@ def run_sim(tmp_path, colcon_install, domain_id, *extra, timeout=300):
     out = tmp_path / 'run'
     cmd = [sys.executable, RUN_SIM, '--install', colcon_install, '--domain-id', str(domain_id),
            '--out', str(out), '--stall-timeout', '30', '--timeout', str(timeout - 30), '--quiet', *extra]
-    from fish_bringup.launch import ros_env
+    from fish_bringup.runner import ros_env
     env = ros_env(colcon_install)    # the script imports the packages of the install under test
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     return r, out

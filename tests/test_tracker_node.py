@@ -24,8 +24,8 @@ def exe(install, pkg, name):
 @pytest.fixture(scope='module')
 def rendered(colcon_install, tmp_path_factory):
     """A 3 s MJPEG video of the plant from render_camera, and calibrate_camera's calibration of it."""
-    from fish_bringup import launch as fish_launch
-    env = fish_launch.ros_env(colcon_install)
+    from fish_bringup import runner
+    env = runner.ros_env(colcon_install)
     out = tmp_path_factory.mktemp('tracker_run')
     r = subprocess.run([exe(colcon_install, 'fish_emulation', 'render_camera'), '--out', str(out), '--seconds', '3',
                         '--seed', '8', '--codec', 'MJPG', '--start', '0.3,0.3,2.0'],
@@ -89,13 +89,13 @@ def wrap(a):
 
 
 def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_path):
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from fish_emulation.synthetic import read_truth
     truth = read_truth(rendered / 'ground_truth.csv')
     params = params_file(tmp_path, source=str(rendered / 'video.avi'),
                          calibration_file=str(rendered / 'calibration.yaml'), stamp_origin=0.0, min_subscribers=1,
                          playback_rate=2.0)
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(60, lambda: not node.alive()), 'tracker_node did not end with the video'
         probe.spin(10, lambda: probe.diags and diag_values(probe.diags[-1]).get('end_of_stream') == 'True'
@@ -128,7 +128,7 @@ def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_pat
 
 def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ros_env, tmp_path):
     """Frames published as sensor_msgs/Image; the robot leaves the view for half a second and returns."""
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from fish_emulation.synthetic import EffectsConfig, SyntheticCamera, plant_trajectory
     from fish_tracker.image_conv import array_to_image
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'),
@@ -138,7 +138,7 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
     gone = (t >= 0.7) & (t < 1.2)                 # robot out of view: 15 frames
     frames = [cam.render(t[k], None if gone[k] else pose[k], twist[k])[0] for k in range(len(t))]
     base_ns = 1_700_000_000 * 10 ** 9
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(30, lambda: probe.image_pub.get_subscription_count() > 0 and probe.diags)
         wall0 = time.monotonic()
@@ -166,9 +166,9 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
 def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, colcon_install, tmp_path):
     """render_camera --topic (the later lab emulation): Image and ground truth live, tracked on the way,
     with tracker_node's default image QoS."""
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'))
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(30, lambda: probe.diags)
         r = subprocess.run([exe(colcon_install, 'fish_emulation', 'render_camera'), '--topic', '--seconds', '2',
@@ -192,7 +192,7 @@ def test_a_best_effort_camera_needs_a_best_effort_tracker(rendered, probe, ros_e
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from fish_emulation.synthetic import EffectsConfig, SyntheticCamera
     from fish_tracker.image_conv import array_to_image
     params = {} if reliability == 'reliable' else {'image_reliability': 'best_effort'}
@@ -200,7 +200,7 @@ def test_a_best_effort_camera_needs_a_best_effort_tracker(rendered, probe, ros_e
     image, _ = SyntheticCamera(effects=EffectsConfig().without_occlusions(), seed=8).render(0.5, (0.3, 0.3, 0.0))
     driver = probe.node.create_publisher(Image, 'image_raw',
                                          QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         assert probe.spin(60, lambda: probe.diags or not node.alive()), node.log_tail()
         deadline, k = time.monotonic() + 60.0, 0
@@ -242,14 +242,14 @@ def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ro
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     from fish_ros.msg_conv import make_odometry
     images = []
     probe.node.create_subscription(Image, 'image_raw', images.append,
                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     truth_pub = probe.node.create_publisher(Odometry, 'fish/ground_truth', probe.reliable)
     base_ns = 1_700_000_000 * 10 ** 9
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs')) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs')) as graph:
         node = graph.start('fish_emulation', 'camera_emulator')
         assert probe.spin(60, lambda: truth_pub.get_subscription_count() > 0 or not node.alive()), node.log_tail()
         sent, deadline = [], time.monotonic() + 60.0
@@ -272,11 +272,11 @@ def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ro
     ('camera:99', 'cannot be opened'),
 ])
 def test_bad_sources_end_the_node_cleanly(rendered, ros_env, tmp_path, source, message):
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     (tmp_path / 'corrupt.avi').write_bytes(np.random.default_rng(0).bytes(20000))
     params = params_file(tmp_path, source=source.format(tmp=tmp_path),
                          calibration_file=str(rendered / 'calibration.yaml'))
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         deadline = time.monotonic() + 30
         while node.alive() and time.monotonic() < deadline:
@@ -288,9 +288,9 @@ def test_bad_sources_end_the_node_cleanly(rendered, ros_env, tmp_path, source, m
 
 
 def test_missing_calibration_ends_the_node_cleanly(rendered, ros_env, tmp_path):
-    from fish_bringup import launch as fish_launch
+    from fish_bringup import runner
     params = params_file(tmp_path, source=str(rendered / 'video.avi'), calibration_file=str(tmp_path / 'none.yaml'))
-    with fish_launch.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
         deadline = time.monotonic() + 30
         while node.alive() and time.monotonic() < deadline:

@@ -2,7 +2,7 @@
 topics every controller graph has (fish/path, fish/odom, fish/coil_cmd, fish/coil_sent,
 fish/reference, /diagnostics), decides when the episode is over, and writes summary.json,
 trajectory.csv and the Fig.-6-style plot. Used by run_sim.py and run_real.py; imports the fish_*
-packages, so call fish_launch.use_env_here() first.
+packages, so call fish_bringup.runner.use_env_here() first.
 """
 
 import csv
