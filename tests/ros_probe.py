@@ -90,3 +90,16 @@ class ControllerProbe(RosProbe):
         from fish_ros.msg_conv import make_path
         self.path_pub.publish(Path() if points is not None and len(points) == 0
                               else make_path(bezier_path() if points is None else points))
+
+
+def exit_of_lone_node(ros_env, tmp_path, package, executable, ros_args, timeout_s=60.0):
+    """Start one node alone (e.g. with a bad parameter), wait until it exits; (exit status, its log tail).
+    Fails when it is still running after timeout_s."""
+    from fish_bringup.runner import Graph
+    with Graph(ros_env, str(tmp_path / 'logs')) as graph:
+        node = graph.start(package, executable, ros_args=ros_args)
+        deadline = time.monotonic() + timeout_s
+        while node.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not node.alive(), f'{executable} kept running with a bad parameter'
+    return node.proc.returncode, node.log_tail(50)

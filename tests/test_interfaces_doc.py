@@ -3,13 +3,13 @@ a bad parameter at start-up ends a node with [fatal] and status 2."""
 
 import glob
 import os
-import time
 
 import pytest
 import yaml
 
 from fish_bringup import interfaces_doc
 from fish_bringup.graphs import ANY_NAMESPACE, node_of
+from ros_probe import exit_of_lone_node
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC = os.path.join(ROOT, 'docs', 'interfaces.md')
@@ -54,23 +54,12 @@ def test_every_params_file_value_is_declared_and_valid(file, key, values):
     schema.check(given)            # raises ValueError with the reason
 
 
-def _ends_with_fatal(ros_env, tmp_path, package, executable, ros_args):
-    from fish_bringup import runner
-    with runner.Graph(ros_env, str(tmp_path / 'logs')) as graph:
-        node = graph.start(package, executable, ros_args=ros_args)
-        deadline = time.monotonic() + 60
-        while node.alive() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not node.alive(), 'the node kept running with a bad parameter'
-    return node.proc.returncode, node.log_tail(50)
-
-
 @pytest.mark.parametrize('args, words', [
     (['-p', 'spacing:=1.0'], 'spacing'),                 # out of range (descriptor: [0.0001, 0.05])
     (['-p', 'spacing:=dense'], 'spacing'),               # wrong type
 ])
 def test_a_bad_start_parameter_ends_path_publisher_with_fatal(ros_env, tmp_path, args, words):
-    status, log = _ends_with_fatal(ros_env, tmp_path, 'fish_gmpc', 'path_publisher', args)
+    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_gmpc', 'path_publisher', args)
     assert status == 2, log
     assert '[fatal]' in log and words in log and 'Traceback' not in log
 
@@ -81,7 +70,7 @@ def test_a_bad_start_parameter_ends_path_publisher_with_fatal(ros_env, tmp_path,
     (['-p', 'model:=mujoco'], 'must be one of fdm, plant'),
 ])
 def test_a_bad_start_parameter_ends_fdm_sim_node_with_fatal(ros_env, tmp_path, args, words):
-    status, log = _ends_with_fatal(ros_env, tmp_path, 'fish_fdm_sim', 'fdm_sim_node', args)
+    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_fdm_sim', 'fdm_sim_node', args)
     assert status == 2, log
     assert '[fatal]' in log and words in log and 'Traceback' not in log
 

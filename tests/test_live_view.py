@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from ros_probe import RosProbe, stamp_ns
+from ros_probe import RosProbe, exit_of_lone_node, stamp_ns
 
 pytestmark = pytest.mark.integration
 
@@ -166,24 +166,13 @@ def test_a_websocket_client_of_the_relay_receives_the_odometry_as_published(viz)
     assert 'Traceback' not in log and f'relaying {NS}/fish/odom [nav_msgs/msg/Odometry]' in log, log
 
 
-def _ends_with_fatal(ros_env, tmp_path, executable, ros_args):
-    from fish_bringup.runner import Graph
-    with Graph(ros_env, str(tmp_path / 'logs')) as graph:
-        node = graph.start('fish_viz', executable, ros_args=ros_args)
-        deadline = time.monotonic() + TIMEOUT
-        while node.alive() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not node.alive(), f'{executable} kept running with a bad parameter'
-    return node.proc.returncode, node.log_tail(50)
-
-
 @pytest.mark.parametrize('executable, args, words', [
     ('foxglove_relay', ['-p', 'port:=70000'], 'port'),
     ('live_view', ['-p', 'rate:=0.0'], 'rate'),
     ('live_view', ['-p', 'robot_length:=long'], 'robot_length'),
 ])
 def test_a_bad_start_parameter_ends_the_node_with_fatal(ros_env, tmp_path, executable, args, words):
-    status, log = _ends_with_fatal(ros_env, tmp_path, executable, args)
+    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_viz', executable, args, TIMEOUT)
     assert status == 2, log
     assert '[fatal]' in log and words in log and 'Traceback' not in log
 
@@ -192,6 +181,7 @@ def test_a_port_in_use_ends_the_relay_with_fatal(ros_env, tmp_path):
     with socket.socket() as taken:
         taken.bind(('127.0.0.1', 0))
         taken.listen()
-        status, log = _ends_with_fatal(ros_env, tmp_path, 'foxglove_relay', ['-p', f'port:={taken.getsockname()[1]}'])
+        status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_viz', 'foxglove_relay',
+                                        ['-p', f'port:={taken.getsockname()[1]}'], TIMEOUT)
     assert status == 2, log
     assert '[fatal]' in log and 'cannot serve' in log and 'Traceback' not in log

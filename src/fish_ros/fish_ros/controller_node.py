@@ -24,7 +24,7 @@ from fish_core.planning import HOLD, INFO, PLAN, WARNING, Moment, Planner
 from . import msg_conv
 from .diagnostics import status_name
 from .params import checked_changes, declare_schema
-from .ros_node import LATCHED, RELIABLE
+from .ros_node import LATCHED, RELIABLE, diagnostic_array
 
 HOLD_POLL_S = 0.005        # how often odometry held for the clock is looked at again (wall s)
 
@@ -147,10 +147,8 @@ class ControllerNode(Node):
 
     def publish_diagnostics(self, level, message, values):
         level = bytes([level]) if isinstance(level, int) else level   # planning.OK.. or a byte
-        status = msg_conv.diagnostic_status(status_name(self, 'controller'), self.get_name(), level, message, values)
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(arr)
+        self.diag_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds, status_name(self, 'controller'),
+                                               self.get_name(), level, message, values))
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
