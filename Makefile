@@ -43,11 +43,17 @@ bench: build
 	mkdir -p bench/results
 	set -e; for b in $$(ls bench/*.py | grep -v '/_'); do echo "== $$b"; $(PY) $$b --json bench/results/$$(basename $$b .py).json; done
 
-# Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it.
+# Regenerate the shipped data set (reference plant, Sec. 4.1) and the FDM trained on it; ROBOT=slow|fast
+# those of a robot variant (fish_fdm_sim.plant.ROBOTS, PLANT.md), named as fish_core.assets.for_robot names
+# them: transitions_slow.npz, fdm_slow.pt.
+ROBOT ?= default
+FDM_DATA := src/fish_core/fish_core/data
+ROBOT_SUFFIX := $(if $(filter default,$(ROBOT)),,_$(ROBOT))
 fdm: $(REQ_STAMP)
-	PYTHONPATH=src/fish_core:src/fish_fdm_sim $(PY) -m fish_fdm_sim.collect --out src/fish_core/fish_core/data/transitions.npz
-	PYTHONPATH=src/fish_core $(PY) -m fish_core.fdm_train --data src/fish_core/fish_core/data/transitions.npz \
-	  --out src/fish_core/fish_core/data/fdm.pt
+	PYTHONPATH=src/fish_core:src/fish_fdm_sim $(PY) -m fish_fdm_sim.collect --robot $(ROBOT) \
+	  --out $(FDM_DATA)/transitions$(ROBOT_SUFFIX).npz
+	PYTHONPATH=src/fish_core $(PY) -m fish_core.fdm_train --data $(FDM_DATA)/transitions$(ROBOT_SUFFIX).npz \
+	  --out $(FDM_DATA)/fdm$(ROBOT_SUFFIX).pt
 
 # Regenerate the ILC: G-MPC demonstrations (27 grid starts), BC (Table 3) and DAgger; ~15 min.
 ilc: $(REQ_STAMP)

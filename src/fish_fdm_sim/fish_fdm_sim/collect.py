@@ -5,7 +5,9 @@ wall (or an episode reaches its step cap) it is picked up and put back at a rand
 the walls, at rest. Every state is what the tracker measures (the plant's measurement noise), and
 tuples whose step touched a wall are dropped. Output: the data set format of fish_core.dataset.
 
-    collect_dataset --out dataset.npz --tuples 300 --on-time-range 0.2,0.9 --seed 0
+    collect_dataset --out dataset.npz --tuples 300 --on-time-range 0.2,0.9 --seed 0 [--robot slow]
+
+--robot picks the plant variant (fish_fdm_sim.plant.ROBOTS, PLANT.md); the data set's meta names it.
 """
 
 import argparse
@@ -19,7 +21,7 @@ from fish_core.frames import body_twist_to_world_state, relative_state, world_to
 from fish_core.tank import near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
-from .plant import Plant, PlantParams
+from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams
 
 
 def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08,
@@ -62,7 +64,8 @@ def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08
     meta = {'source': 'reference plant (fish_fdm_sim.plant)', 'seed': seed,
             'on_time_range_ms': [s_to_ms(lo), s_to_ms(hi)], 'wall_margin_m': wall_margin_m,
             'max_episode_steps': max_episode_steps, 'episodes': episode + 1,
-            'dropped_wall_contact': dropped, 'plant_params': params.as_dict()}
+            'dropped_wall_contact': dropped, 'plant_params': params.as_dict(),
+            'robot': next((name for name, p in ROBOTS.items() if p == params), None)}
     return arrays, meta
 
 
@@ -83,17 +86,19 @@ def main(argv=None):
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--wall-margin', type=float, default=0.08, help='restart closer than this to a wall (m)')
     ap.add_argument('--max-episode-steps', type=int, default=60)
+    ap.add_argument('--robot', choices=tuple(ROBOTS), default=DEFAULT_ROBOT,
+                    help='plant variant (PLANT.md, Robot variants; default: the reference plant)')
     args = ap.parse_args(argv)
     if args.tuples < 1:
         ap.error('--tuples must be at least 1')
     try:
         arrays, meta = collect(args.tuples, args.on_time_range, args.seed, args.wall_margin,
-                               args.max_episode_steps)
+                               args.max_episode_steps, ROBOTS[args.robot])
     except ValueError as e:
         ap.error(str(e))
     dataset.save(args.out, arrays, meta)
-    print(f'wrote {len(arrays["state"])} tuples from {meta["episodes"]} episodes to {args.out} '
-          f'(sha256 {dataset.file_sha256(args.out)[:12]}, {meta["dropped_wall_contact"]} dropped at walls)')
+    print(f'wrote {len(arrays["state"])} tuples of the {args.robot} robot from {meta["episodes"]} episodes to '
+          f'{args.out} (sha256 {dataset.file_sha256(args.out)[:12]}, {meta["dropped_wall_contact"]} dropped at walls)')
     return 0
 
 

@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from fish_core.assets import DEFAULT_ROBOT
+
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -60,6 +62,38 @@ class PlantParams:
 
     def as_dict(self):
         return asdict(self)
+
+
+# The robot variants (PLANT.md, "Robot variants"): the reference plant and two robots whose fin
+# pushes harder or softer. One parameter differs, the thrust gain k_T, scaled so that the steady speed
+# under a repeated (550, 550) ms action is about 0.5x and 2x the reference plant's (measured with
+# steady_step; drag is partly quadratic, so the speed does not scale with k_T one to one).
+THRUST_SCALE = {DEFAULT_ROBOT: 1.0, 'slow': 0.4, 'fast': 2.75}
+ROBOTS = {name: replace(PlantParams(), thrust_gain=PlantParams.thrust_gain * scale)
+          for name, scale in THRUST_SCALE.items()}
+
+
+def robot_params(name):
+    """The PlantParams of the robot variant `name` (ROBOTS); ValueError naming the variants for another."""
+    try:
+        return ROBOTS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f'unknown robot {name!r}: one of {", ".join(ROBOTS)}') from None
+
+
+def steady_step(params, left_on_time_s, right_on_time_s, steps=30, settle=10):
+    """(travel per step in m, speed in m/s, turn per step in rad) of the noise-free plant `params`
+    repeating one action from rest, far from any wall, averaged over the steps after the first `settle`."""
+    plant = Plant(replace(params.noiseless(), tank_size_m=100.0))
+    plant.reset((50.0, 50.0, 0.0))
+    poses, durations = [], []
+    for _ in range(steps):
+        r = plant.step(left_on_time_s, right_on_time_s)
+        poses.append(r.pose.copy())
+        durations.append(r.duration_s)
+    poses = np.array(poses[settle:])
+    travel = float(np.mean(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)))
+    return travel, travel / float(np.mean(durations[settle + 1:])), float(np.mean(np.diff(poses[:, 2])))
 
 
 @dataclass

@@ -17,13 +17,16 @@ from fish_core.frames import body_twist_to_world_state, world_state_to_body_twis
 from fish_core.schema import Param, Schema
 from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
 
-from .plant import Plant, PlantParams
+from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams, robot_params
 
 SIM = Schema('fdm_sim', [
     Param('model', 'fdm', "robot to simulate: 'fdm' (the learned FDM, the paper's simulation) or 'plant' (the "
           "reference plant)", choices=('fdm', 'plant'), read_only=True),
-    Param('fdm_file', '', 'FDM model file for model fdm; empty: the one shipped in fish_core', unit='path',
-          read_only=True),
+    Param('robot', DEFAULT_ROBOT, 'robot variant (fish_fdm_sim.plant.ROBOTS, PLANT.md): the plant of model plant, '
+          "and for model fdm the FDM learned on it (fdm_<robot>.pt; 'default': fdm.pt) unless fdm_file is given",
+          choices=tuple(ROBOTS), read_only=True),
+    Param('fdm_file', '', "FDM model file for model fdm; empty: the one shipped in fish_core for the robot",
+          unit='path', read_only=True),
     Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
     Param('initial_pose', [0.10, 0.45, 0.0], 'start pose x, y, yaw in the tank frame (inside the tank)',
           unit='m, m, rad', read_only=True),
@@ -49,8 +52,8 @@ def make_robot(values):
     for an FDM file that cannot be loaded."""
     validate_start(values['initial_pose'], values['initial_twist'])
     if values['model'] == 'fdm':
-        return FdmRobot(fdm_model.load(values['fdm_file'] or assets.shipped(assets.FDM)))
-    return PlantRobot(seed=values['seed'])
+        return FdmRobot(fdm_model.load(values['fdm_file'] or assets.shipped(assets.fdm_for(values['robot']))))
+    return PlantRobot(seed=values['seed'], params=robot_params(values['robot']))
 
 
 @dataclass
