@@ -14,6 +14,9 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 import os
 import sys
 
+from fish_core import assets
+from fish_fdm_sim.plant import DEFAULT_ROBOT, ROBOTS
+
 from . import cli
 from .graphs import CONTROLLERS, graph_params, load_params, put_param, sim_graph
 from .paths import params_file
@@ -26,6 +29,10 @@ def build_parser():
                             'three starts)', timeout=3600.0, stall_timeout=120.0)
     ap.add_argument('--model', choices=('fdm', 'plant'), default='fdm',
                     help='robot stand-in: the learned FDM (paper) or the reference plant')
+    ap.add_argument('--robot', choices=tuple(ROBOTS), default=None,
+                    help='robot variant (src/fish_fdm_sim/PLANT.md): the simulation runs its plant or its FDM and '
+                         "gmpc_node plans with its FDM (the ILC has none); default: the params file's "
+                         f'({DEFAULT_ROBOT})')
     ap.add_argument('--seed', type=int, default=None, help='plant noise seed (default: params file)')
     ap.add_argument('--real-time-factor', type=float, default=None, help='0: fast as possible; 1: live')
     cli.add_graph_options(ap, 'out/sim', 'gmpc_node.iterations=100')
@@ -39,6 +46,9 @@ def merged_params(args, spec):
         put_param(params, node, name, value)
 
     put('fdm_sim_node', 'model', args.model)
+    if args.robot is not None:
+        put('fdm_sim_node', 'robot', args.robot)
+        put('gmpc_node', 'fdm_file', robot_fdm_file(args.robot))
     # on fish/odom and fish/coil_cmd: the controller or the simulation, this script's monitor, the recorder
     listeners = 2 + bool(args.record)
     put('fdm_sim_node', 'min_subscribers', listeners)
@@ -55,10 +65,16 @@ def merged_params(args, spec):
     return graph_params(spec, params, args.set)
 
 
+def robot_fdm_file(robot):
+    """gmpc_node's fdm_file for a robot variant: '' (the shipped default) or the variant's shipped FDM."""
+    return '' if robot == DEFAULT_ROBOT else assets.shipped(assets.fdm_for(robot))
+
+
 def run(args):
     cli.check_files('run_sim.py', path=args.path)
     spec = sim_graph(args.controller, args.record)
-    info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
+    info = {'controller': args.controller, 'model': args.model, 'robot': args.robot or DEFAULT_ROBOT,
+            'start': list(args.start),
             'path': args.path or 'paper_bezier'}
     return run_episode('run_sim.py', args, spec, merged_params(args, spec), info,
                        f'{args.controller} on {args.model}, start {tuple(args.start)}', args.out)

@@ -5,7 +5,8 @@
 /**/fdm_sim_node:
   ros__parameters:
     model: fdm                 # fdm: the learned FDM (the paper's simulation); plant: the reference plant
-    fdm_file: ''               # empty: the FDM shipped in fish_core
+    robot: default             # default | slow | fast (PLANT.md, Robot variants); run_sim.py --robot
+    fdm_file: ''               # empty: the FDM shipped in fish_core for the robot
     initial_pose: [0.10, 0.45, 0.0]
     initial_twist: [0.0, 0.0, 0.0]
     seed: 0
