@@ -16,7 +16,7 @@ from fish_core.control import PathController, Step
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
 
-from .gmpc import GmpcConfig, GmpcSolver
+from .gmpc import COSTS, GmpcConfig, GmpcSolver
 from .solvers import MODES, make_solver
 
 GMPC = Schema('gmpc', [
@@ -29,6 +29,12 @@ GMPC = Schema('gmpc', [
     Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
     Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
     Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2)'),
+    Param('cost', 'lookahead', "objective: 'lookahead' (Algorithm 1: Cost against GetRef's point L ahead) or "
+          "'contouring' (contour, heading, progress and action-rate terms at each predicted state's own path "
+          'parameter; docs/method.md)', choices=COSTS),
+    Param('contouring_weights', [1.0, 2500.0, 2.0, 0.0], 'contouring: weights on the contour error (per mm^2), the '
+          'heading error (per rad^2), the progress reward (per mm) and the action rate (per normalised '
+          'on-time^2); derived once, docs/method.md', lo=0.0),
     Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
     Param('on_time_max', 0.9, 'longest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
     Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step', unit='s'),
@@ -51,7 +57,8 @@ def gmpc_config(values=None):
                           cost_weights=tuple(p['cost_weights']), on_time_min_ms=s_to_ms(p['on_time_min']),
                           on_time_max_ms=s_to_ms(p['on_time_max']),
                           initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
-                          tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'])
+                          tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'],
+                          cost=p['cost'], contouring_weights=tuple(p['contouring_weights']))
     except TypeError as e:
         raise ValueError(str(e)) from e
 

@@ -1,5 +1,9 @@
 """Gradient-based MPC (G-MPC), Algorithm 1 of the paper, through the learned FDM. No ROS here.
 
+Two objectives: `lookahead` is Algorithm 1's Cost against GetRef's point (the paper), `contouring`
+the contour, heading, progress and action-rate terms of fish_gmpc.contouring. The optimiser, the
+rollout and the projection of the actions are the same for both.
+
 Units inside are the paper's: positions mm, angles rad, on-times ms (fish_core.units converts).
 The optimiser works on normalised actions a' = (a - 200) / 700, so Table 2's learning rate
 0.005 is a step in that scale; after every update the actions are projected back into the
@@ -15,6 +19,10 @@ import torch
 from fish_core.fdm import denormalize_action, normalize_action
 from fish_core.frames import wrap_angle
 from fish_core.path import get_ref, validate_path
+
+from .contouring import PathGeometry
+
+COSTS = ('lookahead', 'contouring')
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,8 @@ class GmpcConfig:
     tolerance: float             # stop when the cost falls by less than this share over
     patience: int                # `patience` iterations; 0 runs all N (Algorithm 1)
     cold_restart: bool           # fast mode: also solve from the cold start, keep the lower cost
+    cost: str                    # 'lookahead' (Algorithm 1) or 'contouring' (fish_gmpc.contouring)
+    contouring_weights: tuple    # (w_c per mm^2, w_theta per rad^2, w_p per mm, w_r per normalised action^2)
 
     def __post_init__(self):
         if self.horizon < 1 or self.iterations < 0:
@@ -45,6 +55,10 @@ class GmpcConfig:
             raise ValueError('lookahead and learning rate must be positive')
         if len(self.cost_weights) != 3 or len(self.initial_on_time_ms) != 2:
             raise ValueError('cost_weights needs 3 values, initial_on_time_ms 2')
+        if self.cost not in COSTS:
+            raise ValueError(f'cost must be one of {COSTS}, got {self.cost!r}')
+        if len(self.contouring_weights) != 4 or min(self.contouring_weights) < 0:
+            raise ValueError('contouring_weights needs 4 values >= 0 (contour, heading, progress, action rate)')
 
 
 @dataclass
@@ -86,6 +100,8 @@ class GmpcSolver:
     def _rollout(self, state, a_norm, path_np, path_t):
         """Horizon loop of Algorithm 1: J, predicted states and reference indices."""
         c = self.config
+        if c.cost == 'contouring':
+            return self._rollout_contouring(state, a_norm, path_np)
         s = state
         cost = state.new_zeros(())
         states, ref_idx = [s], []
@@ -98,6 +114,47 @@ class GmpcSolver:
             cost = cost + torch.sum(self._w * err * err)
             states.append(s)
             ref_idx.append(i_ref)
+        return cost, states, ref_idx
+
+    def _geometry(self, path_np):
+        key = (id(path_np), path_np.shape)
+        if getattr(self, '_geometry_key', None) != key or not np.array_equal(self._geometry_of.path, path_np):
+            g = PathGeometry(path_np)
+            self._geometry_key, self._geometry_of = key, g
+            self._geometry_t = tuple(torch.as_tensor(v, dtype=self._dtype)
+                                     for v in (g.start, g.tangent, g.length, g.arc, g.theta))
+        return self._geometry_of, self._geometry_t
+
+    def _rollout_contouring(self, state, a_norm, path_np):
+        """The contouring objective (fish_gmpc.contouring): J, predicted states and, per predicted state,
+        the path point nearest its projection. The segment of each state is chosen on detached values
+        (a discrete choice, as GetRef's); e_c, the arc length and the path heading are differentiable."""
+        c = self.config
+        w_c, w_h, w_p, w_r = c.contouring_weights
+        geo, (start, tangent, length, arc, theta) = self._geometry(path_np)
+        s = state
+        pose = s.detach().numpy()
+        k, _ = geo.first_segment(pose[:3], c.heading_weight)
+        sigma0 = float(geo.measure(k, float(pose[0]), float(pose[1]))[1])
+        cost = state.new_zeros(())
+        states, ref_idx = [s], []
+        sigma = None
+        for j in range(c.horizon):
+            s = self.fdm.step_world(s, a_norm[j])
+            x, y = float(s[0].detach()), float(s[1].detach())
+            k = geo.walk(k, x, y)
+            dx, dy = s[0] - start[k, 0], s[1] - start[k, 1]
+            f = (dx * tangent[k, 0] + dy * tangent[k, 1]) / length[k]
+            e_c = tangent[k, 0] * dy - tangent[k, 1] * dx
+            fc = torch.clamp(f, 0.0, 1.0)
+            e_h = wrap_angle(s[2] - (theta[k] + fc * (theta[k + 1] - theta[k])))
+            cost = cost + w_c * e_c * e_c + w_h * e_h * e_h
+            sigma = arc[k] + f * length[k]
+            states.append(s)
+            ref_idx.append(geo.point_index(k, x, y))
+        cost = cost - w_p * (sigma - sigma0)
+        if w_r > 0 and c.horizon > 1:
+            cost = cost + w_r * torch.sum((a_norm[1:] - a_norm[:-1]) ** 2)
         return cost, states, ref_idx
 
     def solve(self, state_world, path, initial_actions_ms=None):
@@ -135,7 +192,10 @@ class GmpcSolver:
             init_cost = history[0] if history else float(cost)
         actions_ms = denormalize_action(a.detach().numpy().astype(float))
         actions_ms = self.clip_actions(actions_ms)
-        i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)
+        if c.cost == 'contouring':     # the reference: the path point at the first predicted state
+            i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)[0], ref_idx[0]
+        else:
+            i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=init_cost,
                           iterations=iterations, plan=torch.stack(states).numpy().astype(float),
                           references=path[ref_idx], nearest_index=i_near, reference_index=i_ref)

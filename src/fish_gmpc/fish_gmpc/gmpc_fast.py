@@ -28,7 +28,8 @@ from numba import njit
 from fish_core.fdm import ACTION_OFFSET_MS, ACTION_SCALE_MS, normalize_action
 from fish_core.path import validate_path
 
-from .gmpc import GmpcResult, GmpcSolver
+from .contouring import PathGeometry
+from .gmpc import COSTS, GmpcResult, GmpcSolver
 
 BLOCK = 16
 TWO_PI = 2.0 * math.pi
@@ -103,71 +104,144 @@ def _reference(path, bcx, bcy, brad, px, py, i0, lookahead, hint):
 
 @njit(cache=True)
 def _workspace(H, nh):
-    """Scratch arrays of one rollout, allocated once per solve."""
+    """Scratch arrays of one rollout, allocated once per solve: per step the FDM's input, layers and
+    output, the path errors (3) and their cost gradient on (x, y, theta) (3), cos/sin of the heading,
+    the segment (contouring); then the backward pass's vectors."""
     return (np.empty((H, 8)), np.empty((H, nh)), np.empty((H, nh)), np.empty((H, nh)), np.empty((H, nh)),
             np.empty((H, 6)), np.empty((H, 3)), np.empty((H, 2)), np.empty(nh), np.empty(nh), np.empty(8),
-            np.empty(6))
+            np.empty(6), np.empty((H, 3)), np.empty(H, dtype=np.int64))
+
+
+@njit(cache=True)
+def _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs):
+    """states[j + 1] = FDM step from states[j] with the normalised action a[j] (keeps what backward needs)."""
+    nh = w1.shape[0]
+    x, y, th, vx, vy, om = (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4], states[j, 5])
+    c = math.cos(th)
+    sn = math.sin(th)
+    cs[j, 0] = c
+    cs[j, 1] = sn
+    u = c * vx + sn * vy
+    v = -sn * vx + c * vy
+    zin[j, 0] = (0.0 - smu[0]) / ssd[0]
+    zin[j, 1] = (0.0 - smu[1]) / ssd[1]
+    zin[j, 2] = (0.0 - smu[2]) / ssd[2]
+    zin[j, 3] = (u - smu[3]) / ssd[3]
+    zin[j, 4] = (v - smu[4]) / ssd[4]
+    zin[j, 5] = (om - smu[5]) / ssd[5]
+    zin[j, 6] = a[j, 0]
+    zin[j, 7] = a[j, 1]
+    for r in range(nh):
+        acc = b1[r]
+        for q in range(8):
+            acc += w1[r, q] * zin[j, q]
+        pre1[j, r] = acc
+        h1[j, r] = acc if acc > 0.0 else 0.0
+    for r in range(nh):
+        acc = b2[r]
+        for q in range(nh):
+            acc += w2[r, q] * h1[j, q]
+        pre2[j, r] = acc
+        h2[j, r] = acc if acc > 0.0 else 0.0
+    for r in range(6):
+        acc = b3[r]
+        for q in range(nh):
+            acc += w3[r, q] * h2[j, q]
+        nxt[j, r] = acc * nsd[r] + nmu[r]
+    n0, n1, n2, n3, n4, n5 = nxt[j, 0], nxt[j, 1], nxt[j, 2], nxt[j, 3], nxt[j, 4], nxt[j, 5]
+    states[j + 1, 0] = x + c * n0 - sn * n1
+    states[j + 1, 1] = y + sn * n0 + c * n1
+    states[j + 1, 2] = th + n2
+    states[j + 1, 3] = c * n3 - sn * n4
+    states[j + 1, 4] = sn * n3 + c * n4
+    states[j + 1, 5] = n5
+
+
+@njit(cache=True)
+def _fdm_backward(j, g, grad, states, w1, w2, w3, ssd, nsd, pre1, pre2, nxt, cs, gpre2, gpre1, gz):
+    """Reverse mode through step j: g = dJ/ds_{j+1} in, dJ/ds_j (through the dynamics) out; grad[j] = dJ/da_j."""
+    nh = w1.shape[0]
+    c, sn = cs[j, 0], cs[j, 1]
+    n0, n1, n3, n4 = nxt[j, 0], nxt[j, 1], nxt[j, 3], nxt[j, 4]
+    # compose: s_{j+1} = f(s_j, n)
+    gn0 = g[0] * c + g[1] * sn
+    gn1 = -g[0] * sn + g[1] * c
+    gn2 = g[2]
+    gn3 = g[3] * c + g[4] * sn
+    gn4 = -g[3] * sn + g[4] * c
+    gn5 = g[5]
+    gth = (g[0] * (-sn * n0 - c * n1) + g[1] * (c * n0 - sn * n1) + g[2]
+           + g[3] * (-sn * n3 - c * n4) + g[4] * (c * n3 - sn * n4))
+    gx = g[0]
+    gy = g[1]
+    go0, go1, go2 = gn0 * nsd[0], gn1 * nsd[1], gn2 * nsd[2]
+    go3, go4, go5 = gn3 * nsd[3], gn4 * nsd[4], gn5 * nsd[5]
+    for q in range(nh):
+        acc = (w3[0, q] * go0 + w3[1, q] * go1 + w3[2, q] * go2 + w3[3, q] * go3 + w3[4, q] * go4
+               + w3[5, q] * go5)
+        gpre2[q] = acc if pre2[j, q] > 0.0 else 0.0
+    for q in range(nh):
+        acc = 0.0
+        for r in range(nh):
+            acc += w2[r, q] * gpre2[r]
+        gpre1[q] = acc if pre1[j, q] > 0.0 else 0.0
+    for q in range(8):
+        acc = 0.0
+        for r in range(nh):
+            acc += w1[r, q] * gpre1[r]
+        gz[q] = acc
+    grad[j, 0] = gz[6]
+    grad[j, 1] = gz[7]
+    gu = gz[3] / ssd[3]
+    gv = gz[4] / ssd[4]
+    vx, vy = states[j, 3], states[j, 4]
+    g[0] = gx
+    g[1] = gy
+    g[2] = gth + gu * (-sn * vx + c * vy) + gv * (-c * vx - sn * vy)
+    g[3] = gu * c - gv * sn
+    g[4] = gu * sn + gv * c
+    g[5] = gz[5] / ssd[5]
+
+
+@njit(cache=True)
+def _fraction(gstart, gtan, glen, k, x, y):
+    return ((x - gstart[k, 0]) * gtan[k, 0] + (y - gstart[k, 1]) * gtan[k, 1]) / glen[k]
+
+
+@njit(cache=True)
+def _walk(gstart, gtan, glen, k, x, y):
+    """fish_gmpc.contouring.PathGeometry.walk: the segment (x, y) projects onto, walking from segment k."""
+    n = glen.shape[0]
+    k = min(max(k, 0), n - 1)
+    k0 = k
+    while k < n - 1 and _fraction(gstart, gtan, glen, k, x, y) > 1.0:
+        k += 1
+    if k == k0:
+        while k > 0 and _fraction(gstart, gtan, glen, k, x, y) < 0.0:
+            k -= 1
+    return k
 
 
 @njit(cache=True)
 def _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
              lookahead, wh, cw, want_grad, grad, refs, states, work):
-    """J of the action sequence a (H, 2, normalised) from world state s0; fills refs (H,),
+    """Algorithm 1's J of the action sequence a (H, 2, normalised) from world state s0; fills refs (H,),
     states (H + 1, 6) and, when want_grad, grad (H, 2) = dJ/da by reverse mode."""
     H = a.shape[0]
-    nh = w1.shape[0]
-    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g = work
+    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, gstage, _ = work
     for d in range(6):
         states[0, d] = s0[d]
     cost = 0.0
     hint_n = 0
     hint_r = 0
     for j in range(H):
-        x, y, th, vx, vy, om = (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4],
-                                states[j, 5])
+        x, y, th = states[j, 0], states[j, 1], states[j, 2]
         i_near = _nearest(path, bcx, bcy, brad, x, y, th, wh, hint_n)
         i_ref = _reference(path, bcx, bcy, brad, x, y, i_near, lookahead, hint_r + i_near - hint_n)
         hint_n = i_near
         hint_r = i_ref
         refs[j] = i_ref
-        c = math.cos(th)
-        sn = math.sin(th)
-        cs[j, 0] = c
-        cs[j, 1] = sn
-        u = c * vx + sn * vy
-        v = -sn * vx + c * vy
-        zin[j, 0] = (0.0 - smu[0]) / ssd[0]
-        zin[j, 1] = (0.0 - smu[1]) / ssd[1]
-        zin[j, 2] = (0.0 - smu[2]) / ssd[2]
-        zin[j, 3] = (u - smu[3]) / ssd[3]
-        zin[j, 4] = (v - smu[4]) / ssd[4]
-        zin[j, 5] = (om - smu[5]) / ssd[5]
-        zin[j, 6] = a[j, 0]
-        zin[j, 7] = a[j, 1]
-        for r in range(nh):
-            acc = b1[r]
-            for q in range(8):
-                acc += w1[r, q] * zin[j, q]
-            pre1[j, r] = acc
-            h1[j, r] = acc if acc > 0.0 else 0.0
-        for r in range(nh):
-            acc = b2[r]
-            for q in range(nh):
-                acc += w2[r, q] * h1[j, q]
-            pre2[j, r] = acc
-            h2[j, r] = acc if acc > 0.0 else 0.0
-        for r in range(6):
-            acc = b3[r]
-            for q in range(nh):
-                acc += w3[r, q] * h2[j, q]
-            nxt[j, r] = acc * nsd[r] + nmu[r]
-        n0, n1, n2, n3, n4, n5 = nxt[j, 0], nxt[j, 1], nxt[j, 2], nxt[j, 3], nxt[j, 4], nxt[j, 5]
-        states[j + 1, 0] = x + c * n0 - sn * n1
-        states[j + 1, 1] = y + sn * n0 + c * n1
-        states[j + 1, 2] = th + n2
-        states[j + 1, 3] = c * n3 - sn * n4
-        states[j + 1, 4] = sn * n3 + c * n4
-        states[j + 1, 5] = n5
+        _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs)
         e0 = states[j + 1, 0] - path[i_ref, 0]
         e1 = states[j + 1, 1] - path[i_ref, 1]
         e2 = _wrap(states[j + 1, 2] - path[i_ref, 2])
@@ -177,58 +251,108 @@ def _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu,
         cost += cw[0] * e0 * e0 + cw[1] * e1 * e1 + cw[2] * e2 * e2
     if not want_grad:
         return cost
-    g[:] = 0.0               # dJ/ds_{j+1} from the steps after j
-    for j in range(H - 1, -1, -1):
-        g[0] += 2.0 * cw[0] * err[j, 0]
-        g[1] += 2.0 * cw[1] * err[j, 1]
-        g[2] += 2.0 * cw[2] * err[j, 2]
-        c, sn = cs[j, 0], cs[j, 1]
-        n0, n1, n3, n4 = nxt[j, 0], nxt[j, 1], nxt[j, 3], nxt[j, 4]
-        # compose: s_{j+1} = f(s_j, n)
-        gn0 = g[0] * c + g[1] * sn
-        gn1 = -g[0] * sn + g[1] * c
-        gn2 = g[2]
-        gn3 = g[3] * c + g[4] * sn
-        gn4 = -g[3] * sn + g[4] * c
-        gn5 = g[5]
-        gth = (g[0] * (-sn * n0 - c * n1) + g[1] * (c * n0 - sn * n1) + g[2]
-               + g[3] * (-sn * n3 - c * n4) + g[4] * (c * n3 - sn * n4))
-        gx = g[0]
-        gy = g[1]
-        go0, go1, go2 = gn0 * nsd[0], gn1 * nsd[1], gn2 * nsd[2]
-        go3, go4, go5 = gn3 * nsd[3], gn4 * nsd[4], gn5 * nsd[5]
-        for q in range(nh):
-            acc = (w3[0, q] * go0 + w3[1, q] * go1 + w3[2, q] * go2 + w3[3, q] * go3 + w3[4, q] * go4
-                   + w3[5, q] * go5)
-            gpre2[q] = acc if pre2[j, q] > 0.0 else 0.0
-        for q in range(nh):
-            acc = 0.0
-            for r in range(nh):
-                acc += w2[r, q] * gpre2[r]
-            gpre1[q] = acc if pre1[j, q] > 0.0 else 0.0
-        for q in range(8):
-            acc = 0.0
-            for r in range(nh):
-                acc += w1[r, q] * gpre1[r]
-            gz[q] = acc
-        grad[j, 0] = gz[6]
-        grad[j, 1] = gz[7]
-        gu = gz[3] / ssd[3]
-        gv = gz[4] / ssd[4]
-        vx, vy = states[j, 3], states[j, 4]
-        g[0] = gx
-        g[1] = gy
-        g[2] = gth + gu * (-sn * vx + c * vy) + gv * (-c * vx - sn * vy)
-        g[3] = gu * c - gv * sn
-        g[4] = gu * sn + gv * c
-        g[5] = gz[5] / ssd[5]
+    for j in range(H):
+        gstage[j, 0] = 2.0 * cw[0] * err[j, 0]
+        gstage[j, 1] = 2.0 * cw[1] * err[j, 1]
+        gstage[j, 2] = 2.0 * cw[2] * err[j, 2]
+    _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work)
     return cost
 
 
 @njit(cache=True)
-def _optimise(s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-              lookahead, wh, cw, iterations, lr, wd, lo, hi, tolerance, patience):
-    """AdamW (PyTorch's update: betas 0.9/0.999, eps 1e-8, decoupled weight decay) with clipping.
+def _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work):
+    """dJ/da (H, 2) into grad, from each predicted state's cost gradient on its (x, y, theta), gstage (H, 3)."""
+    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, _, _ = work
+    g[:] = 0.0               # dJ/ds_{j+1} from the steps after j
+    for j in range(a.shape[0] - 1, -1, -1):
+        g[0] += gstage[j, 0]
+        g[1] += gstage[j, 1]
+        g[2] += gstage[j, 2]
+        _fdm_backward(j, g, grad, states, w1, w2, w3, ssd, nsd, pre1, pre2, nxt, cs, gpre2, gpre1, gz)
+
+
+@njit(cache=True)
+def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
+                        gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work):
+    """The contouring J (fish_gmpc.contouring) of a (H, 2, normalised) from s0, whose segment is k0 and arc
+    length sigma0; fills refs (H,) with the path point nearest each predicted state's projection, states
+    (H + 1, 6) and, when want_grad, grad (H, 2) = dJ/da by reverse mode."""
+    H = a.shape[0]
+    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, gstage, seg = work
+    wc, wth, wp, wr = ccw[0], ccw[1], ccw[2], ccw[3]
+    m = path.shape[0]
+    for d in range(6):
+        states[0, d] = s0[d]
+    cost = 0.0
+    k = k0
+    sigma = sigma0
+    for j in range(H):
+        _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs)
+        x, y = states[j + 1, 0], states[j + 1, 1]
+        k = _walk(gstart, gtan, glen, k, x, y)
+        seg[j] = k
+        tx, ty = gtan[k, 0], gtan[k, 1]
+        dx = x - gstart[k, 0]
+        dy = y - gstart[k, 1]
+        f = (dx * tx + dy * ty) / glen[k]
+        ec = tx * dy - ty * dx
+        dth = path[k + 1, 2] - path[k, 2]
+        fc = min(max(f, 0.0), 1.0)
+        eh = _wrap(states[j + 1, 2] - (path[k, 2] + fc * dth))
+        err[j, 0] = ec
+        err[j, 1] = eh
+        err[j, 2] = f
+        cost += wc * ec * ec + wth * eh * eh
+        sigma = garc[k] + f * glen[k]
+        refs[j] = min(max(k + (1 if f >= 0.5 else 0), 0), m - 1)
+    cost -= wp * (sigma - sigma0)
+    for j in range(1, H):
+        da0 = a[j, 0] - a[j - 1, 0]
+        da1 = a[j, 1] - a[j - 1, 1]
+        cost += wr * (da0 * da0 + da1 * da1)
+    if not want_grad:
+        return cost
+    for j in range(H):
+        k = seg[j]
+        tx, ty = gtan[k, 0], gtan[k, 1]
+        ec, eh, f = err[j, 0], err[j, 1], err[j, 2]
+        # d e_c / dp = (-t_y, t_x); d theta_path / dp = dtheta / len * t inside the segment
+        dthp = (path[k + 1, 2] - path[k, 2]) / glen[k] if 0.0 < f < 1.0 else 0.0
+        gstage[j, 0] = 2.0 * wc * ec * (-ty) - 2.0 * wth * eh * dthp * tx
+        gstage[j, 1] = 2.0 * wc * ec * tx - 2.0 * wth * eh * dthp * ty
+        gstage[j, 2] = 2.0 * wth * eh
+    k = seg[H - 1]                      # the progress reward: d sigma_H / dp_H = t
+    gstage[H - 1, 0] -= wp * gtan[k, 0]
+    gstage[H - 1, 1] -= wp * gtan[k, 1]
+    _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work)
+    for j in range(H):                  # the action rate
+        for d in range(2):
+            r = 0.0
+            if j > 0:
+                r += 2.0 * wr * (a[j, d] - a[j - 1, d])
+            if j < H - 1:
+                r -= 2.0 * wr * (a[j + 1, d] - a[j, d])
+            grad[j, d] += r
+    return cost
+
+
+@njit(cache=True)
+def _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh, cw,
+          gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work):
+    """kind 0: Algorithm 1's look-ahead cost (_rollout); 1: the contouring cost (_rollout_contouring)."""
+    if kind == 0:
+        return _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
+                        lookahead, wh, cw, want_grad, grad, refs, states, work)
+    return _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
+                               gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work)
+
+
+@njit(cache=True)
+def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
+              lookahead, wh, cw, gstart, gtan, glen, garc, k0, sigma0, ccw, iterations, lr, wd, lo, hi,
+              tolerance, patience):
+    """AdamW (PyTorch's update: betas 0.9/0.999, eps 1e-8, decoupled weight decay) with clipping, on the
+    cost `kind` (_cost).
 
     Returns (the lowest-cost sequence evaluated, its cost, iterations run). Stops early when the
     best cost fell by less than `tolerance` (relative) over the last `patience` iterations.
@@ -247,8 +371,8 @@ def _optimise(s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nm
     b1m, b2m, eps = 0.9, 0.999, 1e-8
     it = 0
     for t in range(1, iterations + 1):
-        cost = _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-                        lookahead, wh, cw, True, grad, refs, states, work)
+        cost = _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh,
+                     cw, gstart, gtan, glen, garc, k0, sigma0, ccw, True, grad, refs, states, work)
         if cost < best:
             best = cost
             best_a[:, :] = a
@@ -268,8 +392,8 @@ def _optimise(s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nm
             if before - best <= tolerance * abs(before):
                 break
     if iterations == 0 or it == iterations:
-        cost = _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-                        lookahead, wh, cw, False, grad, refs, states, work)
+        cost = _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh,
+                     cw, gstart, gtan, glen, garc, k0, sigma0, ccw, False, grad, refs, states, work)
         if cost < best:
             best = cost
             best_a[:, :] = a
@@ -317,25 +441,46 @@ class FastGmpcSolver(GmpcSolver):
                      f64(net[4].weight), f64(net[4].bias), f64(fdm.state_mean), f64(fdm.state_std),
                      f64(fdm.next_mean), f64(fdm.next_std))
         self._cw = np.asarray(self.config.cost_weights, dtype=np.float64)
+        self._ccw = np.asarray(self.config.contouring_weights, dtype=np.float64)
+        self._kind = COSTS.index(self.config.cost)
         self._path_key = None
 
     def _blocks(self, path):
+        self._path_data(path)
+        return self._block_data
+
+    def _path_data(self, path):
+        """The path's GetRef blocks and its contouring geometry (start, tangent, length, arc), once per path."""
         key = hash(path.tobytes())  # ~2 us for a 600-point path; recomputing the blocks costs ~100 us
         if key != self._path_key:
+            g = PathGeometry(path)
             self._path_key, self._block_data = key, path_blocks(path)
-        return self._block_data
+            self._geometry_data = (g.start, g.tangent, g.length, g.arc)
+        return self._block_data, self._geometry_data
+
+    def _start(self, state_world, path, blocks, geometry):
+        """(i', the current state's segment, its arc length): GetRef's nearest point, then the walk."""
+        c = self.config
+        x, y = float(state_world[0]), float(state_world[1])
+        i_near = _nearest(path, *blocks, x, y, float(state_world[2]), c.heading_weight, 0)
+        start, tangent, length, arc = geometry
+        k0 = _walk(start, tangent, length, min(i_near, len(length) - 1), x, y)
+        return i_near, k0, float(arc[k0] + _fraction(start, tangent, length, k0, x, y) * length[k0])
 
     def rollout(self, state_world, path, actions_ms, want_grad=True):
         """(J, dJ/da' for normalised actions (H, 2), reference indices, states): for tests and tools."""
         path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
+        state_world = np.asarray(state_world, dtype=np.float64)
         a = np.ascontiguousarray(normalize_action(np.asarray(actions_ms, dtype=np.float64)))
         grad = np.zeros_like(a)
         refs = np.empty(len(a), dtype=np.int64)
         states = np.empty((len(a) + 1, 6))
         c = self.config
-        cost = _rollout(np.asarray(state_world, dtype=np.float64), a, path, *self._blocks(path), *self._net,
-                        c.lookahead_mm, c.heading_weight, self._cw, want_grad, grad, refs, states,
-                        _workspace(len(a), self._net[0].shape[0]))
+        blocks, geometry = self._path_data(path)
+        _, k0, sigma0 = self._start(state_world, path, blocks, geometry)
+        cost = _cost(self._kind, state_world, a, path, *blocks, *self._net, c.lookahead_mm, c.heading_weight,
+                     self._cw, *geometry, k0, sigma0, self._ccw, want_grad, grad, refs, states,
+                     _workspace(len(a), self._net[0].shape[0]))
         return cost, grad, refs, states
 
     def solve(self, state_world, path, initial_actions_ms=None):
@@ -352,7 +497,8 @@ class FastGmpcSolver(GmpcSolver):
             starts.append(init)
         if initial_actions_ms is None or c.cold_restart:
             starts.append(self.initial_actions())
-        blocks = self._blocks(path)
+        blocks, geometry = self._path_data(path)
+        i_near, k0, sigma0 = self._start(state_world, path, blocks, geometry)
         best = None
         total = 0
         initial_cost = None
@@ -360,47 +506,56 @@ class FastGmpcSolver(GmpcSolver):
             a0 = np.ascontiguousarray(normalize_action(self.clip_actions(init)), dtype=np.float64)
             if initial_cost is None:
                 initial_cost = self.rollout(state_world, path, self.clip_actions(init), want_grad=False)[0]
-            a, _, it = _optimise(state_world, a0, path, *blocks, *self._net, c.lookahead_mm, c.heading_weight,
-                                 self._cw, c.iterations, c.learning_rate, c.weight_decay, self._lo, self._hi,
-                                 c.tolerance, c.patience)
+            a, _, it = _optimise(self._kind, state_world, a0, path, *blocks, *self._net, c.lookahead_mm,
+                                 c.heading_weight, self._cw, *geometry, k0, sigma0, self._ccw, c.iterations,
+                                 c.learning_rate, c.weight_decay, self._lo, self._hi, c.tolerance, c.patience)
             total += it
             actions_ms = self.clip_actions(a * ACTION_SCALE_MS + ACTION_OFFSET_MS)
             cost, _, refs, states = self.rollout(state_world, path, actions_ms, want_grad=False)
             if best is None or cost < best[0]:
                 best = (cost, actions_ms, refs, states)
         cost, actions_ms, refs, states = best
-        i_near = _nearest(path, *blocks, state_world[0], state_world[1], state_world[2], c.heading_weight, 0)
-        i_ref = _reference(path, *blocks, state_world[0], state_world[1], i_near, c.lookahead_mm, i_near)
+        if self._kind == 0:
+            i_ref = _reference(path, *blocks, state_world[0], state_world[1], i_near, c.lookahead_mm, i_near)
+        else:                           # the path point at the first predicted state's projection
+            i_ref = refs[0]
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=float(initial_cost),
                           iterations=total, plan=states, references=path[refs], nearest_index=int(i_near),
                           reference_index=int(i_ref), extra={'starts': len(starts)})
 
 
+KERNELS = (_optimise, _cost, _nearest, _reference, _walk, _fraction, _workspace)   # the ones called from Python
+
+
 def kernel_cache():
     """(cached, folder): whether Numba's on-disk cache holds every kernel warm_up() prepares (None: cannot
     tell), and where that cache is. For the start-up message: loading takes ~1 s, compiling tens of s."""
-    kernels = (_optimise, _rollout, _nearest, _reference, _workspace)
     try:
-        files = [f._cache._cache_file._index_path for f in kernels]
+        files = [f._cache._cache_file._index_path for f in KERNELS]
         return all(os.path.exists(p) for p in files), os.path.dirname(files[0])
     except AttributeError:      # Numba's cache internals moved: say nothing we do not know
         return None, ''
 
 
 def warm_up():
-    """Compile the kernels, or load them from Numba's on-disk cache, for every entry solve() uses;
-    returns (seconds, compiled)."""
+    """Compile the kernels, or load them from Numba's on-disk cache, for every entry solve() uses, with both
+    costs; returns (seconds, compiled)."""
     t0 = time.perf_counter()
     path = np.column_stack([np.arange(40.0), np.zeros(40), np.zeros(40)])
     blocks = (np.array([7.5, 23.5, 36.0]), np.zeros(3), np.array([7.6, 7.6, 4.1]))
+    g = PathGeometry(path)
+    geometry = (g.start, g.tangent, g.length, g.arc)
     net = (np.zeros((8, 8)), np.zeros(8), np.zeros((8, 8)), np.zeros(8), np.zeros((6, 8)), np.zeros(6),
            np.zeros(6), np.ones(6), np.zeros(6), np.ones(6))
     s0, a0 = np.zeros(6), np.zeros((2, 2))
-    _optimise(s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), 2, 0.005, 0.01, 0.0, 1.0, 1e-4, 1)
-    _rollout(s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), False, np.zeros((2, 2)),
-             np.empty(2, dtype=np.int64), np.empty((3, 6)), _workspace(2, 8))
+    for kind in range(len(COSTS)):
+        _optimise(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(4), 2,
+                  0.005, 0.01, 0.0, 1.0, 1e-4, 1)
+        _cost(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(4), False,
+              np.zeros((2, 2)), np.empty(2, dtype=np.int64), np.empty((3, 6)), _workspace(2, 8))
     i = _nearest(path, *blocks, 0.0, 0.0, 0.0, 1.0, 0)
     _reference(path, *blocks, 0.0, 0.0, i, 5.0, i)
-    kernels = (_optimise, _rollout, _nearest, _reference, _workspace)
-    compiled = any(sum(f.stats.cache_misses.values()) for f in kernels)
+    _walk(*geometry[:3], 0, 0.0, 0.0)
+    _fraction(*geometry[:3], 0, 0.0, 0.0)
+    compiled = any(sum(f.stats.cache_misses.values()) for f in KERNELS)
     return time.perf_counter() - t0, compiled
