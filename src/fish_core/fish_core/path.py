@@ -6,6 +6,7 @@ unit (metres on topics, millimetres inside G-MPC).
 """
 
 import csv
+import math
 
 import numpy as np
 
@@ -14,6 +15,12 @@ from .schema import Param, Schema
 
 # The paper's target (Sec. 4.2): a cubic Bezier 90-degree right turn, in metres.
 PAPER_BEZIER_M = ((0.05, 0.40), (0.35, 0.40), (0.50, 0.35), (0.50, 0.10))
+# Paths of our own that differ from the paper's turn (docs/results.md, Three robots), cubic Beziers too:
+# an S-bend (a left turn to +72 degrees, then right back to 0; tightest radius ~137 mm) and a tighter
+# 90-degree right turn (both inner control points at the corner: tightest radius ~86 mm, the paper's ~197 mm).
+S_BEND_M = ((0.05, 0.15), (0.45, 0.15), (0.15, 0.45), (0.55, 0.45))
+TIGHT_TURN_M = ((0.05, 0.40), (0.40, 0.40), (0.40, 0.40), (0.40, 0.10))
+NAMED_PATHS = {'paper': PAPER_BEZIER_M, 's_bend': S_BEND_M, 'tight_turn': TIGHT_TURN_M}
 DEFAULT_SPACING_M = 0.001
 
 
@@ -43,6 +50,32 @@ def bezier_path(control_points=PAPER_BEZIER_M, spacing=DEFAULT_SPACING_M):
     point, tangent = bezier(control_points, t)
     theta = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
     return np.column_stack([point, theta])
+
+
+def named_path(name, spacing=DEFAULT_SPACING_M):
+    """The (M, 3) path of one of NAMED_PATHS ('paper', 's_bend', 'tight_turn'); PathError for another name."""
+    if name not in NAMED_PATHS:
+        raise PathError(f'unknown path {name!r}: one of {", ".join(NAMED_PATHS)}')
+    return bezier_path(NAMED_PATHS[name], spacing)
+
+
+def min_radius(path):
+    """The tightest radius of curvature along a path with headings (M, 3), in its length unit."""
+    s = arc_length(path)
+    curvature = np.abs(np.diff(path[:, 2])) / np.maximum(np.diff(s), 1e-12)
+    return float(1.0 / max(float(np.max(curvature)), 1e-12))
+
+
+def offset_starts(path, along=0.05, offset=0.05):
+    """Three start poses like the paper's: `along` down the path from its first point, on it and `offset`
+    to its left and right, heading along the tangent there. {'left', 'on', 'right'} -> (x, y, yaw); on the
+    paper's turn left is the paper's 'above' and right its 'below'."""
+    s = arc_length(path)
+    i = int(np.searchsorted(s, along))
+    x, y, theta = (float(v) for v in path[min(i, len(path) - 1)])
+    nx, ny = -math.sin(theta), math.cos(theta)
+    return {name: (x + k * offset * nx, y + k * offset * ny, theta)
+            for name, k in (('left', 1.0), ('on', 0.0), ('right', -1.0))}
 
 
 def polyline_path(waypoints, spacing=DEFAULT_SPACING_M):

@@ -4,13 +4,18 @@ import numpy as np
 import pytest
 
 from fish_core.path import (
+    NAMED_PATHS,
     PAPER_BEZIER_M,
     PathError,
+    arc_length,
     bezier,
     bezier_path,
     cross_track_distance,
     get_ref,
     load_waypoints_csv,
+    min_radius,
+    named_path,
+    offset_starts,
     polyline_path,
     progress,
     validate_path,
@@ -99,3 +104,43 @@ def test_bad_paths_are_rejected(tmp_path):
         load_waypoints_csv(str(tmp_path / 'missing.csv'))
     f.write_text('# comment\nx,y\n0.1,0.1\n0.2,0.3\n')
     np.testing.assert_allclose(load_waypoints_csv(str(f)), [(0.1, 0.1), (0.2, 0.3)])
+
+
+# name -> (tightest radius mm lo, hi, net heading change deg, heading range deg)
+OWN_PATHS = {'paper': (190, 205, -90, (-90, 0)), 's_bend': (130, 145, 0, (0, 72)),
+             'tight_turn': (80, 92, -90, (-90, 0))}
+
+
+@pytest.mark.parametrize('name', sorted(OWN_PATHS))
+def test_named_paths_differ_from_the_papers_turn_as_documented(name):
+    lo, hi, change, (h_lo, h_hi) = OWN_PATHS[name]
+    path = named_path(name)
+    assert lo <= 1000 * min_radius(path) <= hi
+    assert math.degrees(path[-1, 2] - path[0, 2]) == pytest.approx(change, abs=0.5)
+    assert math.degrees(path[:, 2].min()) == pytest.approx(h_lo, abs=1.0)
+    assert math.degrees(path[:, 2].max()) == pytest.approx(h_hi, abs=1.0)
+    assert np.all((path[:, :2] >= 0.05 - 1e-9) & (path[:, :2] <= 0.55 + 1e-9))   # 50 mm clear of the walls
+    assert set(NAMED_PATHS) == set(OWN_PATHS)
+
+
+def test_a_circle_has_its_radius():
+    t = np.linspace(0.0, math.pi, 2001)
+    circle = np.column_stack([0.1 * np.cos(t), 0.1 * np.sin(t), t + math.pi / 2])
+    assert min_radius(circle) == pytest.approx(0.1, rel=1e-3)
+
+
+def test_offset_starts_on_the_papers_turn_are_the_papers_starts():
+    starts = offset_starts(named_path('paper'))
+    for name, y in (('left', 0.45), ('on', 0.40), ('right', 0.35)):     # the paper's above, on, below
+        assert starts[name][:2] == pytest.approx((0.10, y), abs=2e-3)
+    s_bend = named_path('s_bend')
+    for name, start in offset_starts(s_bend).items():
+        distance = cross_track_distance(s_bend, np.array([start[:2]]))[0]
+        assert distance == pytest.approx(0.0 if name == 'on' else 0.05, abs=1e-3)
+        assert progress(s_bend, np.array([start[:2]]))[0] == pytest.approx(0.05, abs=2e-3)
+    assert arc_length(s_bend)[-1] > 0.6
+
+
+def test_unknown_path_name_is_refused():
+    with pytest.raises(PathError, match="unknown path 'zigzag'"):
+        named_path('zigzag')
