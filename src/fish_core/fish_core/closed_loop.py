@@ -3,7 +3,7 @@
 For benchmarks and data generation that need many episodes fast. The node graph does the same
 through topics (ros2_ws/run_sim.py); on the deterministic FDM both give the same trajectory.
 The robot is any object with reset(pose, twist) -> (pose, twist) and step(b_s, d_s) -> a result
-with .pose and .twist (fish_fdm_sim.simulator.FdmRobot or PlantRobot). The controller is the
+with .pose, .twist and .duration_s (fish_fdm_sim.simulator.FdmRobot or PlantRobot). The controller is the
 object the nodes run (fish_core.control: GmpcController, IlcController), called as
 controller.step(state_world_si, path_m) -> Step, exactly as the controller shell calls it.
 """
@@ -24,6 +24,13 @@ class Episode:
     actions: list = field(default_factory=list)    # (b, d) in s, one per step
     steps: list = field(default_factory=list)      # the controller's fish_core.control.Step per step
     reached_end: bool = False
+    durations: list = field(default_factory=list)  # s, how long each step lasted on the robot
+
+    @property
+    def sim_s(self):
+        """The robot's time from the first command to the last step end (s): the summary's sim_s of a
+        lockstep graph run (fdm_sim_node's sim time advances only while a step runs)."""
+        return float(sum(self.durations))
 
     def positions_after_steps(self):
         return np.array([s[:2] for s in self.states[1:]]).reshape(-1, 2)
@@ -60,6 +67,7 @@ def run_episode(controller, robot, path_m, start_pose, max_steps=MAX_STEPS,
         episode.actions.append(step.action)
         episode.steps.append(step)
         episode.states.append(state)
+        episode.durations.append(float(moved.duration_s))
     else:
         episode.reached_end = reached_end(path_m, state[:2], goal_tolerance)
     return episode

@@ -117,3 +117,32 @@ def test_closed_loop_summary_is_the_measure_of_the_same_steps():
     assert ep.summary(PATH) == pytest.approx({'rmse_mm': r.rmse_mm, 'max_error_mm': r.max_error_mm, 'steps': 11,
                                               'reached_end': False})
     assert score(PATH, np.array(states[1:]))[1] == r.rmse_mm
+
+
+def test_closed_loop_sim_time_is_the_sum_of_the_robots_step_durations():
+    """run_episode keeps each step's duration as the robot ran it (link delay included), not b + d."""
+    from types import SimpleNamespace
+
+    from fish_core.closed_loop import run_episode
+    from fish_core.control import Step
+
+    class Robot:
+        def reset(self, pose, twist):
+            self.x = pose[0]
+            return np.array(pose), np.zeros(3)
+
+        def step(self, b, d):
+            self.x += 0.05
+            return SimpleNamespace(pose=np.array([self.x, 0.3, 0.0]), twist=np.zeros(3), duration_s=b + d + 0.02)
+
+    class Controller:
+        def reset(self):
+            pass
+
+        def step(self, state, path):
+            return Step(action=(0.3, 0.4))
+
+    ep = run_episode(Controller(), Robot(), PATH, (0.1, 0.3, 0.0), max_steps=10)
+    assert ep.reached_end and len(ep.actions) == len(ep.durations) == 8      # 0.1 m + 8 x 0.05 m = 0.5 m
+    assert ep.durations == pytest.approx([0.72] * 8) and ep.sim_s == pytest.approx(8 * 0.72)
+    assert Episode().sim_s == 0.0
