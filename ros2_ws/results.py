@@ -3,4 +3,5 @@
 
 from _entry import main
 
-raise SystemExit(main('fish_bringup.results'))
+if __name__ == '__main__':      # the robots section's worker processes (spawn) import this file again
+    raise SystemExit(main('fish_bringup.results'))

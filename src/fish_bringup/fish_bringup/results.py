@@ -11,6 +11,10 @@
 - real: the lab graph (run_real.py) against the emulated robot and camera, G-MPC (fast, L = 20 mm)
   and the ILC from the paper's three starts, next to the same controllers on the plant simulation
   (run_sim.py --model plant); real time, one episode at a time (~6 min).
+- robots: three robots (default, slow, fast; PLANT.md) x {FDM sim, plant} x G-MPC with L = 50 mm, L = 20 mm and
+  contouring (fish_bringup.three_robots): the paper's three starts through the ROS graph (fast mode; faithful
+  contouring on the default robot), and without ROS the same starts, the 27-start grid and two paths of our own
+  (~40 min; `--sections robots-loop` reruns only the ROS-free part, ~5 min, keeping the graph runs).
 - live: the latency and soak figures of the lab graph, from bench/latency.py and bench/lab_soak.py's last
   JSON in bench/results/ (the benches are not rerun here; run them first, bench/README.md).
 A section not asked for keeps its last results (out/results/results.json).
@@ -20,6 +24,7 @@ import argparse
 import concurrent.futures
 import json
 import os
+import queue
 import shutil
 import subprocess
 import sys
@@ -30,7 +35,7 @@ from tqdm import tqdm
 
 from fish_ilc.assets import shipped as ilc_file
 
-from . import verdicts
+from . import three_robots, verdicts
 from .runner import ros_env, use_env_here
 
 RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
@@ -53,6 +58,8 @@ def graph_cases(sections):
                     yield (f'gmpc_{look}_{model}_{start}', 'gmpc',
                            ['--controller', 'gmpc', '--model', model, '--start', start,
                             '--set', 'gmpc_node.mode=faithful', '--set', f'gmpc_node.lookahead={lookahead}'])
+    if 'robots' in sections:
+        yield from three_robots.graph_cases()
     if 'ilc' in sections:
         for method, model_file in (('bc', 'ilc_bc.pt'), ('dagger', 'ilc_dagger.pt')):
             for model in MODELS:
@@ -375,8 +382,8 @@ def previous_sections(doc):
     out, current = {}, None
     for line in open(doc).read().splitlines():
         if line.startswith('## '):
-            current = next((p for p in ('## G-MPC', '## ILC', '## The lab graph', '## Live') if line.startswith(p)),
-                           None)
+            current = next((p for p in ('## G-MPC', '## Three robots', '## ILC', '## The lab graph', '## Live')
+                            if line.startswith(p)), None)
             if current:
                 out[current] = []
         if current:
@@ -396,6 +403,10 @@ def render(results, doc, header, sections, bench_dir):
         lines += gmpc_section(results['graph'], 'results')
     else:
         lines += kept.get('## G-MPC', [])
+    if results.get('robots') or any(k.startswith(three_robots.PREFIX) for k in results['graph']):
+        lines += three_robots.section(results['graph'], results.get('robots'), 'results')
+    else:
+        lines += kept.get('## Three robots', [])
     if results.get('ilc'):
         lines += ilc_section(results['graph'], results['ilc'], 'results')
     else:
@@ -417,11 +428,13 @@ def previous_header(doc):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--sections', default='gmpc,ilc,real,live', help='comma-separated: gmpc, ilc, real, live')
+    ap.add_argument('--sections', default='gmpc,robots,ilc,real,live',
+                    help='comma-separated: gmpc, robots (robots-loop: its ROS-free part only), ilc, real, live')
     ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
     ap.add_argument('--out', default=os.path.join('out', 'results'))
     ap.add_argument('--doc', default=os.path.join('docs', 'results.md'))
-    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text')
+    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text (and robots loop '
+                    "episodes whose key robot|model|objective|path|start does, e.g. 'slow|plant|')")
     ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     ap.add_argument('--no-run', action='store_true',
@@ -429,11 +442,11 @@ def main(argv=None):
                          'its verdicts, from the data as it is)')
     args = ap.parse_args(argv)
     sections = [x.strip() for x in args.sections.split(',') if x.strip()]
-    unknown = set(sections) - {'gmpc', 'ilc', 'real', 'live'}
+    unknown = set(sections) - {'gmpc', 'robots', 'robots-loop', 'ilc', 'real', 'live'}
     if unknown:
         ap.error(f'unknown sections {sorted(unknown)}')
     results_file = os.path.join(args.out, 'results.json')
-    results = {'graph': {}, 'ilc': None}
+    results = {'graph': {}, 'ilc': None, 'robots': None}
     if os.path.exists(results_file):
         with open(results_file) as f:
             old = json.load(f)             # sections not rerun keep their last results
@@ -454,9 +467,19 @@ def main(argv=None):
     todo = [c for c in graph_cases(sections) if args.only in c[0]]
     extra = [x for s in args.set for x in ('--set', s)]
     t0 = time.monotonic()
+    domains = queue.Queue()             # one ROS domain per running episode: domain_base .. domain_base + jobs - 1
+    for i in range(args.jobs):
+        domains.put(args.domain_base + i)
+
+    def run_in_a_free_domain(name, arguments):
+        domain = domains.get()
+        try:
+            return run_case(name, arguments, args.out, domain, extra)
+        finally:
+            domains.put(domain)
+
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_case, name, arguments, args.out, args.domain_base + i, extra)
-                   for i, (name, _, arguments) in enumerate(todo)]
+        futures = [pool.submit(run_in_a_free_domain, name, arguments) for name, _, arguments in todo]
         for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
             name, summary = fut.result()
             results['graph'][name] = summary
@@ -472,11 +495,23 @@ def main(argv=None):
             tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
                        f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
         todo += todo_real
+    if 'robots' in sections or 'robots-loop' in sections:
+        loop = three_robots.run_loop(args.jobs, args.only)
+        if args.only and results.get('robots'):          # a part rerun: the other episodes keep their results
+            for k in ('summaries', 'trajectories'):
+                loop[k] = {**results['robots'][k], **loop[k]}
+        results['robots'] = dict(loop, speed_ratios=three_robots.speed_ratios())
+        three_robots.write_csv(results['robots']['summaries'],
+                               os.path.join(fig_dir, f'{three_robots.PREFIX}per_start.csv'))
     if 'ilc' in sections:
         results['ilc'] = ilc_in_process(fig_dir)
     with open(results_file, 'w') as f:
         json.dump(results, f, indent=2)
+    if results.get('robots'):
+        three_robots.plots(args.out, results['robots'], fig_dir)
     for name in results['graph']:
+        if name.startswith(three_robots.PREFIX):
+            continue        # the section draws its objectives together (three_robots.plots)
         png = os.path.join(args.out, name, 'trajectory.png')
         if os.path.exists(png):
             shutil.copy(png, os.path.join(fig_dir, f'{name}.png'))
