@@ -152,7 +152,8 @@ class GmpcSolver:
             sigma = arc[k] + f * length[k]
             states.append(s)
             ref_idx.append(geo.point_index(k, x, y))
-        cost = cost - w_p * (sigma - sigma0)
+        duration = torch.sum(denormalize_action(a_norm))          # sum of b_j + d_j over the horizon, ms
+        cost = cost - w_p * (sigma - sigma0) * (c.horizon * (c.on_time_min_ms + c.on_time_max_ms) / duration)
         if w_r > 0 and c.horizon > 1:
             cost = cost + w_r * torch.sum((a_norm[1:] - a_norm[:-1]) ** 2)
         return cost, states, ref_idx

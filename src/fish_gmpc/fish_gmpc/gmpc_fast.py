@@ -275,11 +275,12 @@ def _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work):
 def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
                         gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work):
     """The contouring J (fish_gmpc.contouring) of a (H, 2, normalised) from s0, whose segment is k0 and arc
-    length sigma0; fills refs (H,) with the path point nearest each predicted state's projection, states
-    (H + 1, 6) and, when want_grad, grad (H, 2) = dJ/da by reverse mode."""
+    length sigma0, with ccw = (w_c, w_theta, w_p, w_r, nominal step duration b + d in ms); fills refs (H,)
+    with the path point nearest each predicted state's projection, states (H + 1, 6) and, when want_grad,
+    grad (H, 2) = dJ/da by reverse mode."""
     H = a.shape[0]
     zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, gstage, seg = work
-    wc, wth, wp, wr = ccw[0], ccw[1], ccw[2], ccw[3]
+    wc, wth, wp, wr, t_mid = ccw[0], ccw[1], ccw[2], ccw[3], ccw[4]
     m = path.shape[0]
     for d in range(6):
         states[0, d] = s0[d]
@@ -305,7 +306,11 @@ def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu
         cost += wc * ec * ec + wth * eh * eh
         sigma = garc[k] + f * glen[k]
         refs[j] = min(max(k + (1 if f >= 0.5 else 0), 0), m - 1)
-    cost -= wp * (sigma - sigma0)
+    duration = 0.0                      # the horizon's duration, sum of b_j + d_j (ms)
+    for j in range(H):
+        duration += (a[j, 0] + a[j, 1]) * ACTION_SCALE_MS + 2.0 * ACTION_OFFSET_MS
+    scale = H * t_mid / duration        # progress per time, as progress in H nominal steps
+    cost -= wp * (sigma - sigma0) * scale
     for j in range(1, H):
         da0 = a[j, 0] - a[j - 1, 0]
         da1 = a[j, 1] - a[j - 1, 1]
@@ -322,9 +327,13 @@ def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu
         gstage[j, 1] = 2.0 * wc * ec * tx - 2.0 * wth * eh * dthp * ty
         gstage[j, 2] = 2.0 * wth * eh
     k = seg[H - 1]                      # the progress reward: d sigma_H / dp_H = t
-    gstage[H - 1, 0] -= wp * gtan[k, 0]
-    gstage[H - 1, 1] -= wp * gtan[k, 1]
+    gstage[H - 1, 0] -= wp * scale * gtan[k, 0]
+    gstage[H - 1, 1] -= wp * scale * gtan[k, 1]
     _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work)
+    dt = wp * (sigma - sigma0) * scale / duration * ACTION_SCALE_MS    # the progress term through the duration
+    for j in range(H):
+        grad[j, 0] += dt
+        grad[j, 1] += dt
     for j in range(H):                  # the action rate
         for d in range(2):
             r = 0.0
@@ -441,7 +450,8 @@ class FastGmpcSolver(GmpcSolver):
                      f64(net[4].weight), f64(net[4].bias), f64(fdm.state_mean), f64(fdm.state_std),
                      f64(fdm.next_mean), f64(fdm.next_std))
         self._cw = np.asarray(self.config.cost_weights, dtype=np.float64)
-        self._ccw = np.asarray(self.config.contouring_weights, dtype=np.float64)
+        c = self.config
+        self._ccw = np.array([*c.contouring_weights, c.on_time_min_ms + c.on_time_max_ms], dtype=np.float64)
         self._kind = COSTS.index(self.config.cost)
         self._path_key = None
 
@@ -549,9 +559,9 @@ def warm_up():
            np.zeros(6), np.ones(6), np.zeros(6), np.ones(6))
     s0, a0 = np.zeros(6), np.zeros((2, 2))
     for kind in range(len(COSTS)):
-        _optimise(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(4), 2,
+        _optimise(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), 2,
                   0.005, 0.01, 0.0, 1.0, 1e-4, 1)
-        _cost(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(4), False,
+        _cost(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), False,
               np.zeros((2, 2)), np.empty(2, dtype=np.int64), np.empty((3, 6)), _workspace(2, 8))
     i = _nearest(path, *blocks, 0.0, 0.0, 0.0, 1.0, 0)
     _reference(path, *blocks, 0.0, 0.0, i, 5.0, i)
