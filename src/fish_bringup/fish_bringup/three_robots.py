@@ -161,7 +161,10 @@ def _triple(cases, field, digits=2):
 
 
 def _reached(cases):
-    return f"{sum(bool(c.get('reached_end')) for c in cases)}/{len(cases)}"
+    """'reached/run' over the cases that ran ('-': none did)."""
+    ran = [c for c in cases if c]
+    return f"{sum(bool(c.get('reached_end')) for c in ran)}/{len(ran)}" if ran else '-'
+
 
 
 def _seconds(c):
@@ -173,6 +176,10 @@ def paper_start_rows(graph, robot, mode='fast'):
     for objective in OBJECTIVES:
         for model in MODELS:
             cases = [graph.get(case_name(robot, objective, model, s, mode), {}) for s in STARTS]
+            if mode == 'faithful' and objective != 'contouring' and not any(cases):
+                rows.append(f'| {LABELS[objective]} | {MODEL_LABELS[model]} | in the G-MPC section (its runs are '
+                            'not in this results.json) | | | | |')
+                continue
             rows.append(f"| {LABELS[objective]} | {MODEL_LABELS[model]} | {_triple(cases, 'rmse_mm')} "
                         f"| {_triple(cases, 'max_error_mm')} | {_triple(cases, 'steps')} "
                         f"| {' / '.join(fmt(_seconds(c), 1) for c in cases)} | {_reached(cases)} |")
@@ -329,8 +336,9 @@ def section(graph, loop, fig_rel):
     from fish_core.path import min_radius, named_path
     summaries = (loop or {}).get('summaries', {})
     ratios = (loop or {}).get('speed_ratios') or speed_ratios()
-    robots_text = ', '.join(f"{r} (k_T × {THRUST_SCALE[r]:g}: {ratios[r]:.2f}× the default's steady speed)"
-                            for r in ROBOTS)
+    robots_text = ', '.join(f'{r} (the reference plant)' if r == DEFAULT_ROBOT else
+                            f"{r} (k_T × {THRUST_SCALE[r]:g}: {ratios[r]:.2f}× the default's steady speed at a "
+                            'repeated (550, 550) ms action)' for r in ROBOTS)
     radii = ', '.join(f'{n.replace("_", " ")} {1000 * min_radius(named_path(n)):.0f} mm' for n in ('paper', *OWN_PATHS))
     head = '| objective | model | RMSE above / on / below (mm) | max error (mm) | steps | seconds | reached |'
     lines = ['## Three robots (issue 14)', '',

@@ -109,6 +109,6 @@ def test_section_renders_without_contouring_or_loop_runs():
              for s in STARTS}
     text = '\n'.join(section(graph, None, 'results'))
     assert text.startswith('## Three robots') and '- no contouring runs yet.' in text
-    assert text.count('| contouring | FDM sim | - / - / - |') == 3 + 1     # a slot per robot and the faithful table
+    assert text.count('| contouring | FDM sim | - / - / - | - / - / - | - / - / - | - / - / - | - |') == 3 + 1   # slots
     assert '27-start grid' not in text                                     # no loop results yet
     assert set(OBJECTIVES) == {'L50', 'L20', 'contouring'} and three_robots.PREFIX == 'robots_'
