@@ -26,9 +26,10 @@ point i' (E(i) with w_h); each next one walks from its predecessor's segment, so
 comes back near itself the parameter follows the horizon and does not jump across. The path
 continues straight beyond its two ends (the first and last segment are lines: f unbounded there;
 the heading stays the end heading), so progress does not stop and no cost appears at the end of
-the path. Inside, f lies in [0, 1] except in the thin outer wedge of a vertex, where the state is
-past one segment's end and before the next one's start; there f is slightly negative and e_c the
-line distance (on a 1 mm polyline the difference to the vertex distance is ~1e-5 mm).
+the path. The walk stops at the first segment that holds the projection: inside a bend two
+neighbouring segments may both hold it, and in the thin outer wedge of a vertex neither does (there f
+is slightly negative and e_c the line distance). Either way |e_c| differs from the distance to the
+polyline by less than 1e-3 mm on the 1 mm paths used here (the tests check it).
 
 The gradient: d e_c / d p = n (the segment's left normal), d sigma / d p = t (its tangent),
 d theta_path / d p = (theta_{k+1} - theta_k) / len_k * t inside the segment, 0 beyond the path's ends.
