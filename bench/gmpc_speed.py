@@ -19,6 +19,12 @@ episodes from the three starts on the FDM simulation (their RMSE, and their stat
 each with the warm start it has in the loop), and the faithful controller cold on QUICK_STATES of
 those states, spread over the three episodes. Time and cost side by side on exactly those states.
 
+Both runs then compare the fast mode's two objectives (`cost`: lookahead, Algorithm 1's, against
+contouring, fish_gmpc.contouring), fast mode only: closed-loop episodes of each from the three starts on
+the FDM simulation (time per step in its own loop), and the contouring controller along the look-ahead
+episodes' states (the same states, in order, warm-starting as in a loop); `contouring` in the JSON, the
+ratio of the median times is the figure (target <= 2).
+
 Single thread (torch.set_num_threads(1); the Numba kernels are serial). Time per control step is
 wall time of step(); the first step of each mode is a warm-up and not counted; Numba's compile
 (or cache load) time is reported separately as compile_s.
@@ -119,6 +125,35 @@ def quick(model, path_m):
     return faithful.records, fast_records, rmse
 
 
+def objectives(model, path_m):
+    """The fast mode's two objectives side by side (module docstring): their records and the time ratios."""
+    runs = {'lookahead': [], 'contouring': [], 'contouring_on_lookahead_states': []}
+    rmse = {'lookahead': {}, 'contouring': {}}
+    for start_name, start in STARTS.items():
+        for cost in ('lookahead', 'contouring'):
+            timed = Timed(GmpcController(model, {'cost': cost}))
+            rmse[cost][start_name] = run_episode(timed, FdmRobot(model), path_m, start).summary(path_m)['rmse_mm']
+            runs[cost] += timed.records
+            if cost == 'lookahead':
+                states = [r['state'] for r in timed.records]
+        along = Timed(GmpcController(model, {'cost': 'contouring'}))
+        for state in states:
+            along.step(state, path_m)
+        runs['contouring_on_lookahead_states'] += along.records
+    out = {name: stats(records) for name, records in runs.items()}
+    out['rmse_mm'] = rmse
+    out['ratio_median'] = out['contouring']['median_ms'] / out['lookahead']['median_ms']
+    out['ratio_median_same_states'] = out['contouring_on_lookahead_states']['median_ms'] / out['lookahead']['median_ms']
+    print('\nfast mode, objective by objective (FDM sim, the three starts):')
+    print(f'{"objective":31s} {"median ms":>10s} {"p95 ms":>9s} {"iterations":>11s} {"solves":>7s}')
+    for name in runs:
+        o = out[name]
+        print(f'{name:31s} {o["median_ms"]:10.2f} {o["p95_ms"]:9.2f} {o["iterations_median"]:11.0f} {o["solves"]:7d}')
+    print(f'contouring / lookahead median time: {out["ratio_median"]:.2f} in their own loops, '
+          f'{out["ratio_median_same_states"]:.2f} on the look-ahead states (target <= 2)')
+    return out
+
+
 def parser():
     return _bench.parser(__doc__, f'faithful N = 1000 on {QUICK_STATES} states of the fast episodes (FDM sim), '
                          'side by side with fast on the same states; ~2-3 min')
@@ -135,8 +170,8 @@ def main(argv=None):
     compile_s, compiled = warm_up()
     print(f'numba kernels {"compiled" if compiled else "loaded from cache"} in {compile_s:.2f} s')
     s0 = np.array([0.1, 0.45, 0, 0, 0, 0])
-    for mode in ('faithful', 'fast'):          # warm-up steps, not counted
-        GmpcController(model, {'mode': mode}).step(s0, path_m)
+    for values in ({'mode': 'faithful'}, {'mode': 'fast'}, {'cost': 'contouring'}):   # warm-up steps, not counted
+        GmpcController(model, values).step(s0, path_m)
     faithful_records, fast_records, rmse = quick(model, path_m) if args.quick else full(model, path_m, args.seed)
     ratios = [f['cost'] / r['cost'] for f, r in zip(fast_records, faithful_records)]
 
@@ -157,6 +192,7 @@ def main(argv=None):
           f'{out["cost_ratio"]:.4f}, p95 {out["cost_ratio_p95"]:.4f} over {out["states"]} states')
     print('closed-loop RMSE (mm):', ', '.join(f'{k}: ' + ' / '.join(f'{mode} {rmse[mode][k]:.2f}' for mode in rmse
                                                                     if k in rmse[mode]) for k in rmse['fast']))
+    out['contouring'] = objectives(model, path_m)
     session.write(args.json, out)
     return 0
 

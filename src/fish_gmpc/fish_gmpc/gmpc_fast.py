@@ -359,12 +359,14 @@ def _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, n
 @njit(cache=True)
 def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
               lookahead, wh, cw, gstart, gtan, glen, garc, k0, sigma0, ccw, iterations, lr, wd, lo, hi,
-              tolerance, patience):
+              tolerance, patience, behind):
     """AdamW (PyTorch's update: betas 0.9/0.999, eps 1e-8, decoupled weight decay) with clipping, on the
     cost `kind` (_cost).
 
     Returns (the lowest-cost sequence evaluated, its cost, iterations run). Stops early when the
-    best cost fell by less than `tolerance` (relative) over the last `patience` iterations.
+    best cost fell by less than `tolerance` (relative) over the last `patience` iterations, or (with
+    tolerance > 0) when after `patience` iterations its best cost is still above `behind` (a restart
+    that has not caught up with an earlier start; inf: never).
     """
     H = a0.shape[0]
     a = a0.copy()
@@ -396,6 +398,8 @@ def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, s
                 a[j, d] = min(max(a[j, d], lo), hi)
         it = t
         history[t % (patience + 1)] = best
+        if tolerance > 0.0 and t == patience and best > behind:
+            break
         if tolerance > 0.0 and t > patience:
             before = history[(t + 1) % (patience + 1)]   # best cost `patience` iterations ago
             if before - best <= tolerance * abs(before):
@@ -516,9 +520,12 @@ class FastGmpcSolver(GmpcSolver):
             a0 = np.ascontiguousarray(normalize_action(self.clip_actions(init)), dtype=np.float64)
             if initial_cost is None:
                 initial_cost = self.rollout(state_world, path, self.clip_actions(init), want_grad=False)[0]
+            # contouring: a restart still behind the warm start's result after `patience` iterations stops
+            behind = best[0] if best is not None and self._kind == 1 else np.inf
             a, _, it = _optimise(self._kind, state_world, a0, path, *blocks, *self._net, c.lookahead_mm,
                                  c.heading_weight, self._cw, *geometry, k0, sigma0, self._ccw, c.iterations,
-                                 c.learning_rate, c.weight_decay, self._lo, self._hi, c.tolerance, c.patience)
+                                 c.learning_rate, c.weight_decay, self._lo, self._hi, c.tolerance, c.patience,
+                                 behind)
             total += it
             actions_ms = self.clip_actions(a * ACTION_SCALE_MS + ACTION_OFFSET_MS)
             cost, _, refs, states = self.rollout(state_world, path, actions_ms, want_grad=False)
@@ -560,7 +567,7 @@ def warm_up():
     s0, a0 = np.zeros(6), np.zeros((2, 2))
     for kind in range(len(COSTS)):
         _optimise(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), 2,
-                  0.005, 0.01, 0.0, 1.0, 1e-4, 1)
+                  0.005, 0.01, 0.0, 1.0, 1e-4, 1, np.inf)
         _cost(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), False,
               np.zeros((2, 2)), np.empty(2, dtype=np.int64), np.empty((3, 6)), _workspace(2, 8))
     i = _nearest(path, *blocks, 0.0, 0.0, 0.0, 1.0, 0)

@@ -159,3 +159,20 @@ def test_closed_loop_on_path_follows_within_the_target(model):
     summary = ep.summary(PATH_M)
     assert summary['reached_end'] and summary['steps'] == 30
     assert summary['rmse_mm'] == pytest.approx(0.23, abs=0.01)
+
+
+def test_a_cold_restart_still_behind_after_patience_iterations_stops(model):
+    """Contouring's cost has no reference jumps, so a warm start is rarely beaten by the cold one: the cold
+    restart stops once it is still behind the warm result after `patience` iterations (lookahead's does not)."""
+    values = {**CONTOURING, 'patience': 50}
+    solver = FastGmpcSolver(model, gmpc_config(values))
+    warm_only = FastGmpcSolver(model, gmpc_config({**values, 'cold_restart': False}))
+    s = np.array([100.0, 400.0, 0.0, 0.0, 0.0, 0.0])
+    first = solver.solve(s, PATH_MM)
+    nxt = first.plan[1].copy()
+    alone = warm_only.solve(nxt, PATH_MM, GmpcSolver.shift(first.actions_ms))
+    both = solver.solve(nxt, PATH_MM, GmpcSolver.shift(first.actions_ms))
+    cold = warm_only.solve(nxt, PATH_MM)
+    assert cold.iterations > 2 * 50 and cold.cost > alone.cost       # a full cold solve is long, and behind
+    assert both.extra['starts'] == 2 and both.iterations == alone.iterations + 50
+    assert both.cost == alone.cost
