@@ -19,7 +19,8 @@ and what it implies for the RMSE of an episode of N steps: at best sqrt(SSE_min 
 after the first 12 were exactly on the path.
 --figures DIR draws the bound against the steps, and the per-step errors of the three objectives.
 
---quick: the three starts only, fast mode, the default robot, no bound (~1 min).
+--quick: the three starts only, fast mode, the default robot, no bound (~1 min). --replot JSON --figures DIR
+redraws the figures of an earlier run.
 """
 
 import concurrent.futures
@@ -142,7 +143,8 @@ def figures(folder, episodes, bounds, robots):
         default = episodes.get(f'default/L20/fast/{start}')
         if default:
             ax.axvline(default['steps'] * 1.1, color='k', ls='-.', lw=0.8)
-            ax.text(default['steps'] * 1.1 + 1, 16.5, 'default: L = 20 mm steps x 1.1', rotation=90, fontsize=8)
+            ax.text(default['steps'] * 1.1 + 1, 5.5, 'default: L = 20 mm steps x 1.1', rotation=90, fontsize=8,
+                    va='bottom')
         ax.set_xlabel('steps in the episode, N')
         ax.set_ylabel('RMSE (mm)')
         ax.set_ylim(5, 26)
@@ -181,7 +183,14 @@ def main(argv=None):
                     "starts on the default robot) or both, comma-separated")
     ap.add_argument('--figures', metavar='DIR', help='write contouring_bound.png and contouring_errors.png here')
     ap.add_argument('--workers', type=int, default=1, help='episodes in parallel (processes)')
+    ap.add_argument('--replot', metavar='JSON', help='only draw the --figures of an earlier run\'s JSON')
     args = ap.parse_args(argv)
+    if args.replot:
+        import json
+        with open(args.replot) as f:
+            data = json.load(f)['figures']
+        figures(args.figures, data['episodes'], data['bounds'], args.robots.split(','))
+        return 0
     session = _bench.Session('gmpc_costs', args, argv)
     from fish_ilc.demonstrations import grid_starts
     robots = ['default'] if args.quick else args.robots.split(',')

@@ -39,7 +39,8 @@ GMPC = Schema('gmpc', [
     Param('on_time_max', 0.9, 'longest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
     Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step', unit='s'),
     Param('warm_start', True, 'fast mode: start from the previous solution shifted by one step'),
-    Param('cold_restart', True, 'fast mode: also solve from the cold start and keep the lower cost'),
+    Param('cold_restart', True, 'fast mode: also solve from the cold start and keep the lower cost (contouring: '
+          'the cold solve stops when still behind the warm one after `patience` iterations)'),
     Param('tolerance', 1e-4, 'fast mode: early stop when the best cost falls by less than this share over '
           '`patience` iterations; 0 runs all N', lo=0.0, hi=1.0),
     Param('patience', 50, 'fast mode: window of the early stop', unit='iterations', lo=1, hi=10000),
