@@ -433,8 +433,9 @@ def main(argv=None):
     ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
     ap.add_argument('--out', default=os.path.join('out', 'results'))
     ap.add_argument('--doc', default=os.path.join('docs', 'results.md'))
-    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text (and robots loop '
-                    "episodes whose key robot|model|objective|path|start does, e.g. 'slow|plant|')")
+    ap.add_argument('--only', default='', help='run only graph cases whose name contains this text or one of these '
+                    "comma-separated texts (and robots loop episodes whose key robot|model|objective|path|start does, "
+                    "e.g. 'slow|plant|')")
     ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     ap.add_argument('--no-run', action='store_true',
@@ -464,7 +465,13 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
     os.makedirs(fig_dir, exist_ok=True)
-    todo = [c for c in graph_cases(sections) if args.only in c[0]]
+    only = args.only.split(',')
+    todo = [c for c in graph_cases(sections) if any(o in c[0] for o in only)]
+    if todo:
+        # the fast G-MPC kernels into Numba's cache of this install now, not by two gmpc_nodes at once in their
+        # first episodes (on a fresh install that can take longer than an episode's start-up allows)
+        from fish_gmpc.gmpc_fast import warm_up
+        warm_up()
     extra = [x for s in args.set for x in ('--set', s)]
     t0 = time.monotonic()
     domains = queue.Queue()             # one ROS domain per running episode: domain_base .. domain_base + jobs - 1
@@ -488,7 +495,7 @@ def main(argv=None):
     if 'real' in sections:
         from fish_emulation.lens import emulated_calibration
         calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
-        todo_real = [c for c in real_cases(calibration) if args.only in c[0]]
+        todo_real = [c for c in real_cases(calibration) if any(o in c[0] for o in only)]
         for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
             name, summary = run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script)
             results['graph'][name] = summary
@@ -496,7 +503,7 @@ def main(argv=None):
                        f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
         todo += todo_real
     if 'robots' in sections or 'robots-loop' in sections:
-        loop = three_robots.run_loop(args.jobs, args.only)
+        loop = three_robots.run_loop(args.jobs, only)
         if args.only and results.get('robots'):          # a part rerun: the other episodes keep their results
             for k in ('summaries', 'trajectories'):
                 loop[k] = {**results['robots'][k], **loop[k]}

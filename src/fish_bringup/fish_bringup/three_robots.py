@@ -131,9 +131,10 @@ def loop_episode(item):
     return key, summary, [[float(s[0]), float(s[1])] for s in ep.states]
 
 
-def run_loop(workers=2, only=''):
-    """{key: summary} of every loop episode and {key: trajectory} of those not on the grid."""
-    items = [it for it in loop_items() if only in it[0]]
+def run_loop(workers=2, only=('',)):
+    """{key: summary} of every loop episode (whose key contains one of the texts `only`) and {key: trajectory}
+    of those not on the grid."""
+    items = [it for it in loop_items() if any(o in it[0] for o in only)]
     summaries, trajectories = {}, {}
     ctx = multiprocessing.get_context('spawn')
     with concurrent.futures.ProcessPoolExecutor(max(1, workers), mp_context=ctx, initializer=_init_worker) as pool:
@@ -283,7 +284,7 @@ def trajectory_csv(out_root, name):
         return None
     with open(path) as f:
         rows = list(csv.DictReader(f))
-    return np.array([[float(r['x_m']), float(r['y_m'])] for r in rows]).reshape(-1, 2)
+    return np.array([[float(r['x_m']), float(r['y_m'])] for r in rows]).reshape(-1, 2) if rows else None
 
 
 def plots(graph_out, loop, fig_dir):
@@ -299,9 +300,9 @@ def plots(graph_out, loop, fig_dir):
                 trajs = {}
                 for objective in OBJECTIVES:
                     t = trajectory_csv(graph_out, case_name(robot, objective, model, start))
-                    if t is None:
+                    if t is None:          # (an episode that failed to start has no trajectory)
                         t = loop['trajectories'].get(loop_key(robot, model, objective, 'paper', start))
-                    if t is not None:
+                    if t is not None and len(t):
                         trajs[LABELS[objective]] = t
                 if trajs:
                     name = f'{PREFIX}{robot}_{model}_{start}.png'
