@@ -191,7 +191,7 @@ def grid_rows(summaries, robot):
     rows = []
     for objective in OBJECTIVES:
         for model in MODELS:
-            cases = [summaries[k] for k in sorted(summaries) if k.startswith(f'{robot}|{model}|{objective}|paper|g')]
+            cases = grid_cases(summaries, robot, model, objective)
             if not cases:
                 continue
             rmse = np.array([c['rmse_mm'] for c in cases])
@@ -274,6 +274,27 @@ def target_lines(graph, summaries):
         lines.append(f"- slow and fast robots on the plant within {t['plant_factor']}× of the FDM sim's RMSE (paper's "
                      f"starts): {met(within == len(ratios))} ({within}/{len(ratios)}; worst {worst[0]:.2f}×, the "
                      f"{worst[1]} robot from {worst[2]}).")
+    return lines
+
+
+def grid_cases(summaries, robot, model, objective):
+    return [summaries[k] for k in sorted(summaries) if k.startswith(f'{robot}|{model}|{objective}|paper|g')]
+
+
+def reading_lines(summaries, model='fdm'):
+    """Contouring against L = 20 mm on the grid, robot by robot: the RMSE verdict, the steps and the seconds."""
+    lines = []
+    for robot in ROBOTS:
+        c, r = grid_cases(summaries, robot, model, 'contouring'), grid_cases(summaries, robot, model, 'L20')
+        if not c or len(c) != len(r):
+            continue
+        med = {k: [float(np.median([x[k] for x in cases])) for cases in (c, r)] for k in ('rmse_mm', 'steps', 'sim_s')}
+        lines.append(f"- {robot} robot: contouring against L = 20 mm on the grid, {MODEL_LABELS[model]}: "
+                     f"{verdicts.compare([x['rmse_mm'] for x in c], [x['rmse_mm'] for x in r])} (median RMSE "
+                     f"{fmt(med['rmse_mm'][0])} against {fmt(med['rmse_mm'][1])} mm), "
+                     f"{med['steps'][0] / med['steps'][1]:.2f}× the steps (median {med['steps'][0]:.0f} against "
+                     f"{med['steps'][1]:.0f}) and {med['sim_s'][0] / med['sim_s'][1]:.2f}× the seconds "
+                     f"({fmt(med['sim_s'][0], 1)} against {fmt(med['sim_s'][1], 1)} s).")
     return lines
 
 
@@ -379,6 +400,11 @@ def section(graph, loop, fig_rel):
                       'ROS-free loop', '',
                       '| robot | objective | model | RMSE left / on / right (mm) | max error (mm) | steps | seconds '
                       '| reached |', '|---|---|---|---|---|---|---|---|', *own_path_rows(summaries, path_name), '']
+    if summaries:
+        lines += ['### Reading the tables', '', *reading_lines(summaries, 'fdm'), *reading_lines(summaries, 'plant'),
+                  '', 'Steps and seconds part where the steps\' lengths differ: a step lasts b + d (+ the link delay '
+                  'on the plant), so an objective that picks shorter on-times takes more steps for the same time.',
+                  '']
     lines += ['### Against the targets (contouring)', '', *target_lines(graph, summaries), '',
               '### Plots', '', 'The three objectives from each of the paper\'s starts (ROS graph, fast mode):', '']
     for robot in ROBOTS:

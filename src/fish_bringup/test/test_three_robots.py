@@ -112,3 +112,13 @@ def test_section_renders_without_contouring_or_loop_runs():
     assert text.count('| contouring | FDM sim | - / - / - | - / - / - | - / - / - | - / - / - | - |') == 3 + 1   # slots
     assert '27-start grid' not in text                                     # no loop results yet
     assert set(OBJECTIVES) == {'L50', 'L20', 'contouring'} and three_robots.PREFIX == 'robots_'
+
+
+def test_the_reading_compares_contouring_with_l20_on_the_grid():
+    grid = {}
+    for i in range(27):
+        grid[loop_key('slow', 'fdm', 'contouring', 'paper', f'g{i:02d}')] = result(5.0, steps=90, sim_s=60.0)
+        grid[loop_key('slow', 'fdm', 'L20', 'paper', f'g{i:02d}')] = result(10.0, steps=45, sim_s=80.0)
+    (line,) = three_robots.reading_lines(grid)
+    assert line.startswith('- slow robot: contouring against L = 20 mm on the grid, FDM sim: better (median RMSE '
+                           '5.00 against 10.00 mm), 2.00× the steps (median 90 against 45) and 0.75× the seconds')
