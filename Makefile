@@ -34,7 +34,9 @@ test: build
 	$(VENV)/bin/ruff check --quiet .
 	$(PY) -m pytest
 
-# Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores).
+# Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores, plus 1-2.5 h
+# for the three-robot section: `$(PY) ros2_ws/results.py --sections robots` alone, `--sections robots-loop`
+# for its ROS-free part, ~10 min).
 results: build
 	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md
 
