@@ -109,7 +109,7 @@ NODES = {
     'camera_emulator': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), DIAGNOSTICS, sub('fish/ground_truth', ODOM)),
         services=(('~/occlude', TRIGGER),),
-        statuses=(Status('camera_emulator: camera', ('frames', 'skipped', 'hidden', 'render_ms', 'robot_hidden')),)),
+        statuses=(Status('camera_emulator: camera', ('frames', 'skipped', 'hidden', 'rejected', 'render_ms', 'robot_hidden')),)),
     'render_camera': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), pub('fish/ground_truth', ODOM), DIAGNOSTICS),
         statuses=(Status('render_camera: camera', ('frames', 'skipped', 'render_ms_median', 'lag_ms', 'fps')),)),
@@ -127,7 +127,7 @@ NODES = {
     'live_view': Interface(
         (pub('fish/markers', 'visualization_msgs/msg/MarkerArray', LATCHED), DIAGNOSTICS, sub('fish/odom', ODOM),
          sub('fish/path', PATH, LATCHED), sub('fish/reference', POSE), sub('fish/plan', PATH)),
-        statuses=(Status('live_view: scene', ('published', 'subscribers')),)),
+        statuses=(Status('live_view: scene', ('published', 'subscribers', 'rejected')),)),
     'foxglove_relay': Interface(
         (DIAGNOSTICS,), statuses=(Status('foxglove_relay: relay', ('relayed', 'unrelayable', 'messages')),),
         dynamic='subscribes (raw) to each topic of `topics` once it has a publisher, with the QoS they offer'),

@@ -35,6 +35,7 @@ from typing import NamedTuple
 from .episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, ends_step, step_end_ns
 from .path import reached_end
 from .schema import Param, Schema
+from .validation import INPUT_RULES
 
 READY, EARLY, STALE, AHEAD = 'ready', 'early', 'stale', 'ahead'         # StepGate.classify
 PLAN, HOLD, DROP, WAIT, END = 'plan', 'hold', 'drop', 'wait', 'end'      # Decision.kind for odometry
@@ -44,7 +45,8 @@ OK, WARN, FAULT = 0, 1, 2           # /diagnostics levels (diagnostic_msgs/Diagn
 STALE_HINT_S = 5.0                  # odometry older than this on arrival: ask about use_sim_time (WARN)
 
 
-# The controller shell's own parameters (fish_ros.controller_node), declared by every controller node.
+# The controller shell's own parameters (fish_ros.controller_node), declared by every controller node,
+# with the rules it checks odometry and paths by (fish_core.validation).
 SHELL = Schema('controller_shell', [
     Param('goal_tolerance', GOAL_TOLERANCE, 'stop commanding once within this distance of the path end; 0 never stops',
           unit='m', lo=0.0, hi=1.0, read_only=True),
@@ -65,6 +67,7 @@ SHELL = Schema('controller_shell', [
     Param('min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
           'simulation or the bridge, plus any recorder or monitor that must not miss a step)', lo=1, hi=100,
           read_only=True),
+    *INPUT_RULES,
 ])
 
 

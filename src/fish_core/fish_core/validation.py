@@ -21,6 +21,7 @@ Path (nav_msgs/Path, poses in world_frame):
   frame          header.frame_id == world_frame
   size           2 <= poses <= max_path_poses
   finite         every coordinate is a finite number (orientation too)
+  orientation    every pose's quaternion of norm 1 within quaternion_tolerance
   position       every pose inside the tank widened by tank_margin; values that are 10-1000x too
                  large for the tank get the hint that they look like millimetres (topics are in m)
   spacing        consecutive poses at most max_path_spacing apart; a path at least
@@ -38,7 +39,11 @@ from .tank import TANK_SIZE_M
 MIN_PATH_LENGTH_M = 1e-3        # a path shorter than this has no direction to follow
 
 
-class Refusal(ValueError):
+class MessageError(ValueError):
+    """A message whose content cannot be used (NaN, wrong length, empty, refused by a rule)."""
+
+
+class Refusal(MessageError):
     """An input refused by a rule: `field` (as the message names it), the offending `value` and why."""
 
     def __init__(self, field, value, reason):
@@ -59,11 +64,13 @@ _WORLD = Param('world_frame', TANK_FRAME, 'header.frame_id odometry and paths mu
 _MARGIN = Param('tank_margin', 0.05, f'positions up to this far outside the {TANK_SIZE_M} m tank are accepted '
                 '(tracker noise at a wall); farther ones are refused', unit='m', lo=0.0, hi=1.0, read_only=True)
 
+_QTOL = Param('quaternion_tolerance', 0.01, 'refuse an orientation whose quaternion norm differs from 1 by more',
+              lo=0.0, hi=0.5, read_only=True)
+
 ODOMETRY_RULES = Schema('odometry_rules', [
     _WORLD,
     Param('body_frame', BODY_FRAME, 'child_frame_id odometry must have (the frame of its twist)', read_only=True),
-    Param('quaternion_tolerance', 0.01, 'refuse an orientation whose quaternion norm differs from 1 by more',
-          lo=0.0, hi=0.5, read_only=True),
+    _QTOL,
     Param('max_tilt', 0.2, 'refuse an orientation tilted more than this out of the horizontal plane', unit='rad',
           lo=0.0, hi=math.pi, read_only=True),
     _MARGIN,
@@ -75,6 +82,7 @@ ODOMETRY_RULES = Schema('odometry_rules', [
 
 PATH_RULES = Schema('path_rules', [
     _WORLD,
+    _QTOL,
     _MARGIN,
     Param('max_path_poses', 5000, 'refuse a path of more poses (5 m at the default 1 mm spacing)', lo=2,
           hi=1_000_000, read_only=True),
@@ -102,10 +110,7 @@ def check_odometry(rules, frame_id, child_frame_id, position, quaternion, twist)
     check_frame('header.frame_id', frame_id, rules['world_frame'])
     check_frame('child_frame_id', child_frame_id, rules['body_frame'])
     qx, qy, qz, qw = quaternion
-    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if abs(norm - 1.0) > rules['quaternion_tolerance']:
-        raise Refusal('pose.orientation', tuple(quaternion),
-                      f'quaternion norm {norm:.4g} is not 1 (tolerance {rules["quaternion_tolerance"]:g})')
+    norm = check_quaternion_norm(rules, 'pose.orientation', quaternion)
     tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy) / norm))
     if tilt > rules['max_tilt']:
         raise Refusal('pose.orientation', tuple(quaternion),
@@ -119,6 +124,16 @@ def check_odometry(rules, frame_id, child_frame_id, position, quaternion, twist)
         raise Refusal('twist.angular.z', twist[2], f'above max_turn_rate {rules["max_turn_rate"]:g} rad/s')
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
     return (float(position[0]), float(position[1]), yaw), tuple(float(v) for v in twist)
+
+
+def check_quaternion_norm(rules, field, quaternion):
+    """The quaternion's norm, or Refusal when it is not 1 within quaternion_tolerance (a zero quaternion
+    has no heading)."""
+    norm = math.sqrt(sum(float(v) * float(v) for v in quaternion))
+    if not abs(norm - 1.0) <= rules['quaternion_tolerance']:
+        raise Refusal(field, tuple(quaternion),
+                      f'quaternion norm {norm:.4g} is not 1 (tolerance {rules["quaternion_tolerance"]:g})')
+    return norm
 
 
 def check_path_size(rules, count):

@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from fish_core.frames import world_state_to_body_twist
 from fish_ros.diagnostics import Since, Updater, level_of
-from fish_ros.msg_conv import odometry_to_state
+from fish_ros.msg_conv import MessageError, odometry_to_state
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import RELIABLE, run
 from fish_tracker.image_conv import array_to_image, single_threaded_opencv
@@ -44,7 +44,7 @@ class CameraEmulatorNode(Node):
         self.latest = None          # (stamp ns, pose, twist) waiting to be rendered
         self.origin_ns = None       # capture time of the first frame: t = 0 of the camera's lighting/events
         self.hidden_until_ns = 0
-        self.counts = {'frames': 0, 'skipped': 0, 'hidden': 0}
+        self.counts = {'frames': 0, 'skipped': 0, 'hidden': 0, 'rejected': 0}
         self.since = Since()        # skipped states since the last status
         self.render_ms = 0.0
         self.running = True
@@ -59,7 +59,13 @@ class CameraEmulatorNode(Node):
                                f'{p["seed"]}, {effects}; rendering fish/ground_truth')
 
     def on_truth(self, msg):
-        stamp_ns, state = odometry_to_state(msg)
+        try:
+            stamp_ns, state = odometry_to_state(msg)      # fish_core.validation's default rules
+        except MessageError as e:
+            with self.lock:
+                self.counts['rejected'] += 1
+            self.get_logger().error(f'rejected fish/ground_truth: {e}; not rendered', throttle_duration_sec=1.0)
+            return
         pose, twist = world_state_to_body_twist(state)
         with self.lock:
             skipped = self.latest is not None
@@ -103,7 +109,8 @@ class CameraEmulatorNode(Node):
             counts = dict(self.counts)
         values = {**counts, 'render_ms': f'{self.render_ms:.1f}',
                   'robot_hidden': self.hidden_until_ns > self.get_clock().now().nanoseconds}
-        return (*level_of(overrun=self.since('skipped', counts['skipped']), ok='rendering'), values)
+        return (*level_of(rejected=self.since('rejected', counts['rejected']),
+                          overrun=self.since('skipped', counts['skipped']), ok='rendering'), values)
 
     def close(self):
         with self.lock:

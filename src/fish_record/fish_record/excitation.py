@@ -9,7 +9,7 @@ resumes once the state shows the robot moved placement_move from where the hold 
 the walls and at rest. After `steps` commands (0: no limit) it is done.
 
 EXCITATION is the schema of its parameters; SHELL_PARAMETERS the controller shell's as
-excitation_node declares them (no path: no goal_tolerance; a tighter max_state_age).
+excitation_node declares them (no path: no goal_tolerance, no path rules; a tighter max_state_age).
 """
 
 import dataclasses
@@ -18,13 +18,17 @@ import time
 import numpy as np
 
 from fish_core.control import Step
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, check_on_time_range
 from fish_core.planning import SHELL
 from fish_core.schema import Param, Schema
 from fish_core.tank import TANK_SIZE_M, near_wall, random_pose_away_from_walls
+from fish_core.validation import ODOMETRY_RULES, PATH_RULES
 
 EXCITATION = Schema('excitation', [
-    Param('on_time_min', 0.2, 'shortest on-time drawn', unit='s', lo=0.0, hi=2.0, read_only=True),
-    Param('on_time_max', 0.9, 'longest on-time drawn', unit='s', lo=0.0, hi=2.0, read_only=True),
+    Param('on_time_min', 0.2, 'shortest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
+          read_only=True),
+    Param('on_time_max', 0.9, 'longest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
+          read_only=True),
     Param('seed', 0, 'seed of the on-times and of the suggested placements', lo=0, hi=2**31 - 1, read_only=True),
     Param('steps', 0, 'stop after this many commands; 0: no limit', lo=0, hi=10**7, read_only=True),
     Param('wall_margin', 0.08, 'hold and ask for a placement closer than this to a wall', unit='m', lo=0.0,
@@ -42,7 +46,7 @@ EXCITATION = Schema('excitation', [
 # the bag cut (bag_to_dataset) drops a step whose start state is older than 0.1 s at the command
 SHELL_PARAMETERS = Schema('excitation_shell', [
     dataclasses.replace(p, default=0.1) if p.name == 'max_state_age' else p
-    for p in SHELL if p.name != 'goal_tolerance'])
+    for p in SHELL if p.name != 'goal_tolerance' and (p.name in ODOMETRY_RULES or p.name not in PATH_RULES)])
 
 
 class ExcitationPolicy:
@@ -65,9 +69,7 @@ class ExcitationPolicy:
 
     def check(self, values):
         full = EXCITATION.check({**getattr(self, 'values', {}), **values})
-        if not 0.0 < full['on_time_min'] <= full['on_time_max']:
-            raise ValueError(f'need 0 < on_time_min <= on_time_max, got {full["on_time_min"]}, '
-                             f'{full["on_time_max"]}')
+        check_on_time_range(full['on_time_min'], full['on_time_max'])       # ValueError says why
         return full
 
     def configure(self, values):

@@ -20,6 +20,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.planning import HOLD, INFO, PLAN, WARNING, Moment, Planner
+from fish_core.validation import ODOMETRY_RULES, PATH_RULES
 
 from . import msg_conv
 from .diagnostics import status_name
@@ -36,6 +37,8 @@ class ControllerNode(Node):
     def __init__(self, name, parameters):
         super().__init__(name)
         self.params = declare_schema(self, parameters)      # ConfigError: [fatal], exit 2
+        self.odometry_rules = {n: self.params[n] for n in ODOMETRY_RULES.names()}
+        self.path_rules = {n: self.params[n] for n in PATH_RULES.names()} if self.follows_path else None
         self.planner = Planner(self.params, time.monotonic(), self.follows_path)
         self.accepted = {}                      # run-time changes accepted so far (queued or applied)
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
@@ -86,7 +89,7 @@ class ControllerNode(Node):
 
     def on_path(self, msg):
         try:
-            points = msg_conv.path_to_points(msg)
+            points = msg_conv.path_to_points(msg, self.path_rules)
         except msg_conv.MessageError as e:
             keep = 'keeping the previous path' if self.planner.path is not None else 'no command until a valid path'
             self.report_error(f'rejected path: {e}; {keep}')
@@ -98,7 +101,7 @@ class ControllerNode(Node):
     def on_odom(self, msg):
         self.planner.received()
         try:
-            stamp_ns, state = msg_conv.odometry_to_state(msg)
+            stamp_ns, state = msg_conv.odometry_to_state(msg, self.odometry_rules)
         except msg_conv.MessageError as e:
             self.report_error(f'rejected odometry: {e}; no command')
             return

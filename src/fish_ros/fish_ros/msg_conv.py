@@ -13,14 +13,14 @@ from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from fish_core import validation
 from fish_core.episode import Command
 from fish_core.frames import BODY_FRAME, TANK_FRAME, body_twist_to_world_state
+from fish_core.validation import MessageError  # noqa: F401  (re-exported: the nodes catch it from here)
 
 COIL_CMD_LABEL = 'on_time_s:left,right'
-
-
-class MessageError(ValueError):
-    """A message whose content cannot be used (NaN, wrong length, empty)."""
+_ODOMETRY_DEFAULTS = validation.ODOMETRY_RULES.defaults()
+_PATH_DEFAULTS = validation.PATH_RULES.defaults()
 
 
 def stamp_to_ns(stamp):
@@ -70,15 +70,15 @@ def _diag6(values):
     return cov
 
 
-def odometry_to_state(msg):
-    """Odometry -> (stamp ns, world state s^W in SI: x, y, theta, v_x^W, v_y^W, omega)."""
+def odometry_to_state(msg, rules=None):
+    """Odometry -> (stamp ns, world state s^W in SI: x, y, theta, v_x^W, v_y^W, omega), checked by
+    fish_core.validation.check_odometry with `rules` (ODOMETRY_RULES values; None: the defaults).
+    validation.Refusal (a MessageError) names the field and value of a refused message."""
     p, t = msg.pose.pose, msg.twist.twist
-    pose = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
-    twist = (t.linear.x, t.linear.y, t.angular.z)
-    values = np.array(pose + twist, dtype=float)
     q = p.orientation
-    if not np.all(np.isfinite(values)) or not all(math.isfinite(v) for v in (q.x, q.y, q.z, q.w)):
-        raise MessageError(f'odometry has NaN or infinite values: pose {pose}, twist {twist}')
+    pose, twist = validation.check_odometry(
+        rules or _ODOMETRY_DEFAULTS, msg.header.frame_id, msg.child_frame_id, (p.position.x, p.position.y),
+        (q.x, q.y, q.z, q.w), (t.linear.x, t.linear.y, t.angular.z))
     return stamp_to_ns(msg.header.stamp), body_twist_to_world_state(pose, twist)
 
 
@@ -96,14 +96,19 @@ def make_path(points, stamp_ns=0, frame_id=TANK_FRAME):
     return msg
 
 
-def path_to_points(msg):
-    """nav_msgs/Path -> (M, 3) array of (x, y, theta) in metres; theta unwrapped along the path."""
-    if len(msg.poses) < 2:
-        raise MessageError(f'path has {len(msg.poses)} pose(s); at least 2 are needed')
+def path_to_points(msg, rules=None):
+    """nav_msgs/Path -> (M, 3) array of (x, y, theta) in metres; theta unwrapped along the path. Checked by
+    fish_core.validation.check_path with `rules` (PATH_RULES values; None: the defaults): the frame and the
+    pose count before any pose is converted. validation.Refusal (a MessageError) names field and value."""
+    rules = rules or _PATH_DEFAULTS
+    validation.check_frame('header.frame_id', msg.header.frame_id, rules['world_frame'])
+    validation.check_path_size(rules, len(msg.poses))
+    for i, ps in enumerate(msg.poses):
+        q = ps.pose.orientation
+        validation.check_quaternion_norm(rules, f'poses[{i}].pose.orientation', (q.x, q.y, q.z, q.w))
     pts = np.array([(ps.pose.position.x, ps.pose.position.y, quaternion_to_yaw(ps.pose.orientation))
                     for ps in msg.poses], dtype=float)
-    if not np.all(np.isfinite(pts)):
-        raise MessageError('path has NaN or infinite coordinates')
+    validation.check_path(rules, pts)
     pts[:, 2] = np.unwrap(pts[:, 2])
     return pts
 

@@ -17,7 +17,8 @@ from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from fish_ros.diagnostics import OK, Updater
+from fish_core.validation import PATH_RULES
+from fish_ros.diagnostics import Since, Updater, level_of
 from fish_ros.msg_conv import (
     MessageError,
     ns_to_stamp,
@@ -50,12 +51,9 @@ def to_marker(shape):
     return m
 
 
-def points_of(msg):
-    """The (x, y, yaw) points of a nav_msgs/Path; none for an empty or unusable one (nothing to draw)."""
-    try:
-        return path_to_points(msg)
-    except MessageError:
-        return []
+# fish/plan is the controller's prediction: drawn as it is, wherever it goes (its steps may be long)
+PLAN_RULES = {**PATH_RULES.defaults(), 'tank_margin': PATH_RULES['tank_margin'].hi,
+              'max_path_spacing': PATH_RULES['max_path_spacing'].hi}
 
 
 class LiveView(Node):
@@ -65,8 +63,10 @@ class LiveView(Node):
         self.scene = LiveScene(p)
         self.add_on_set_parameters_callback(checked_changes(self, PARAMETERS, self.scene.configure))
         self.pub, self.published = self.create_publisher(MarkerArray, 'fish/markers', LATCHED), 0
-        self.updater = Updater(self, 'scene', self.resolve_topic_name('fish/markers'), lambda: (OK, 'drawing', {
-            'published': self.published, 'subscribers': self.pub.get_subscription_count()}))
+        self.rejected, self.since = 0, Since()
+        self.updater = Updater(self, 'scene', self.resolve_topic_name('fish/markers'), lambda: (
+            *level_of(rejected=self.since('rejected', self.rejected), ok='drawing'),
+            {'published': self.published, 'subscribers': self.pub.get_subscription_count(), 'rejected': self.rejected}))
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
         self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
         self.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE)
@@ -76,22 +76,30 @@ class LiveView(Node):
         self.get_logger().info(f'drawing fish/odom, fish/path, fish/reference, fish/plan on '
                                f'{self.resolve_topic_name("fish/markers")} (frame tank, at most {p["rate"]:g} Hz)')
 
-    def on_odom(self, msg):
+    def checked(self, topic, convert, msg, *rules):
+        """convert(msg, *rules), or None after an ERROR log (throttled) and a count (the status turns ERROR)."""
         try:
-            stamp, state = odometry_to_state(msg)
+            return convert(msg, *rules)
         except MessageError as e:
-            self.get_logger().warning(f'fish/odom not drawn: {e}', throttle_duration_sec=5.0)
-            return
-        self.scene.on_odom(stamp, state[:3])
+            self.rejected += 1
+            self.get_logger().error(f'rejected {topic}: {e}; not drawn', throttle_duration_sec=1.0)
+            return None
+
+    def on_odom(self, msg):
+        checked = self.checked('fish/odom', odometry_to_state, msg)
+        if checked is not None:
+            self.scene.on_odom(checked[0], checked[1][:3])
 
     def on_path(self, msg):
-        self.scene.on_path(stamp_to_ns(msg.header.stamp), points_of(msg))
+        points = self.checked('fish/path', path_to_points, msg)
+        self.scene.on_path(stamp_to_ns(msg.header.stamp), [] if points is None else points)
 
     def on_reference(self, msg):
         self.scene.on_reference(stamp_to_ns(msg.header.stamp), (msg.pose.position.x, msg.pose.position.y))
 
     def on_plan(self, msg):
-        self.scene.on_plan(stamp_to_ns(msg.header.stamp), points_of(msg))
+        points = self.checked('fish/plan', path_to_points, msg, PLAN_RULES) if msg.poses else None
+        self.scene.on_plan(stamp_to_ns(msg.header.stamp), [] if points is None else points)
 
     def publish(self):
         shapes = self.scene.take()
