@@ -20,6 +20,7 @@ import collections
 import math
 from dataclasses import dataclass, replace
 
+from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
 from fish_core.schema import Param, Schema
 
 from . import protocol
@@ -49,10 +50,12 @@ BRIDGE = Schema('bridge', [
           "thread wake-up delays", unit='s', lo=0.0, hi=1.0, read_only=True),
     Param('reconnect_period', 0.5, 'try to reopen a lost port this often', unit='s', lo=0.01, hi=60.0,
           read_only=True),
-    Param('on_time_min', 0.0, 'shortest on-time forwarded; commands outside the range are rejected (ERROR '
-          'diagnostic, never sent)', unit='s', lo=0.0, hi=60.0, read_only=True),
-    Param('on_time_max', 1.5, "longest on-time forwarded; the firmware refuses more than 1.5 s", unit='s',
-          lo=0.0, hi=60.0, read_only=True),
+    Param('on_time_min', FIRMWARE_ON_TIME_MIN_S, 'shortest on-time forwarded; commands outside the range are '
+          'rejected (ERROR diagnostic, never sent)', unit='s', lo=FIRMWARE_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
+          read_only=True),
+    Param('on_time_max', FIRMWARE_ON_TIME_MAX_S, f'longest on-time forwarded; the firmware refuses more than '
+          f'{FIRMWARE_ON_TIME_MAX_S} s', unit='s', lo=FIRMWARE_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
+          read_only=True),
     Param('clamp_to_range', False, 'clamp out-of-range on-times into [on_time_min, on_time_max] (with a warning) '
           'instead of rejecting them; NaN, infinite and wrong-length commands are always rejected', read_only=True),
     Param('diagnostics_period', 1.0, 'publish the link status (bridge_node: link) on /diagnostics this often',
@@ -66,8 +69,7 @@ def check_bridge(values):
     if v['watchdog_lead'] >= v['watchdog_period']:
         raise ValueError(f'watchdog_lead {v["watchdog_lead"]} s must be shorter than watchdog_period '
                          f'{v["watchdog_period"]} s')
-    if v['on_time_min'] > v['on_time_max']:
-        raise ValueError(f'on_time_min {v["on_time_min"]} s > on_time_max {v["on_time_max"]} s')
+    check_on_time_range(v['on_time_min'], v['on_time_max'], controller=False)
     if not v['dry_run'] and not v['port']:
         raise ValueError('port is empty: give the dongle (e.g. /dev/ttyUSB0) or set dry_run: true')
     return v

@@ -24,6 +24,8 @@ import os
 import sys
 import time
 
+from fish_core.limits import check_on_time_range
+
 from . import cli
 from .graphs import collect_graph, graph_params, put_param
 from .runner import Graph, LaunchError, ros_env, use_env_here
@@ -35,9 +37,10 @@ def on_time_range(text):
         lo, hi = (float(v) for v in text.split(','))
     except ValueError:
         raise argparse.ArgumentTypeError(f'--on-time-range needs MIN,MAX in s, got {text!r}') from None
-    if not 0.0 < lo <= hi <= 2.0:
-        raise argparse.ArgumentTypeError(f'--on-time-range needs 0 < MIN <= MAX <= 2 s, got {text!r}')
-    return lo, hi
+    try:
+        return check_on_time_range(lo, hi, names=('MIN', 'MAX'))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f'--on-time-range {text!r}: {e}') from None
 
 
 def build_parser():

@@ -32,16 +32,15 @@ from dataclasses import dataclass
 
 from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, Command, Stop
+from fish_core.limits import FIRMWARE_ON_TIME_MAX_MS, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
-
-FIRMWARE_MAX_ON_TIME_MS = 1500
 
 # robot_emulator's parameters: the firmware and its link, then the plant it swims (PlantDriver)
 EMULATOR = Schema('robot emulator', [
     Param('link_path', '/tmp/fish_robot', 'path of the pty symlink bridge_node opens as its port (created here, '
           'removed on exit); give bridge_node this as port', unit='path', read_only=True),
-    Param('max_on_time', FIRMWARE_MAX_ON_TIME_MS / 1000.0, 'firmware limit: longer on-times get ACK OUT_OF_RANGE',
-          unit='s', lo=0.0, hi=60.0, read_only=True),
+    Param('max_on_time', FIRMWARE_ON_TIME_MAX_S, 'firmware limit: longer on-times get ACK OUT_OF_RANGE (lower it to '
+          'emulate a stricter robot)', unit='s', lo=0.0, hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
     Param('drop_rate', 0.0, 'probability that a frame is lost, each frame, each direction', lo=0.0, hi=1.0,
           read_only=True),
     Param('corrupt_rate', 0.0, 'probability that a frame gets one bit flipped, each frame, each direction',
@@ -102,7 +101,7 @@ class Firmware:
     robot's reaction (e.g. a plant simulation) never holds up an ACK.
     """
 
-    def __init__(self, max_on_time_ms=FIRMWARE_MAX_ON_TIME_MS, on_command=None, on_stop=None):
+    def __init__(self, max_on_time_ms=FIRMWARE_ON_TIME_MAX_MS, on_command=None, on_stop=None):
         self.max_on_time_ms = int(max_on_time_ms)
         self.on_command = on_command
         self.on_stop = on_stop

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from fish_core import dataset
 from fish_core.frames import body_twist_to_world_state, relative_state, world_to_robot
+from fish_core.limits import check_on_time_range
 from fish_core.tank import near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
@@ -25,9 +26,7 @@ from .plant import Plant, PlantParams
 def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08,
             max_episode_steps=60, params=None, progress=True):
     """Run the plant with random actions; return (arrays for fish_core.dataset.save, meta)."""
-    lo, hi = on_time_range_s
-    if not 0.0 < lo <= hi:
-        raise ValueError(f'on-time range must satisfy 0 < min <= max, got {on_time_range_s}')
+    lo, hi = check_on_time_range(*on_time_range_s, names=('on-time min', 'on-time max'))
     params = params or PlantParams()
     if hi > params.max_on_time_s:
         raise ValueError(f'on-time max {hi} s exceeds the plant limit {params.max_on_time_s} s')

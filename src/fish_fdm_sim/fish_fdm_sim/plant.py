@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S
+
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -38,7 +40,7 @@ class PlantParams:
     link_delay_s: float = 0.02         # radio + firmware before the coils start (robot coasts)
     link_jitter_s: float = 0.01        # uniform extra delay in [0, jitter]
     dt_s: float = 0.001                # integration step inside a control step
-    max_on_time_s: float = 1.5         # the firmware refuses longer on-times
+    max_on_time_s: float = FIRMWARE_ON_TIME_MAX_S   # the firmware refuses longer on-times
     # --- process noise ---------------------------------------------------------------------
     thrust_noise: float = 0.10         # relative std of each stroke's thrust gain
     yaw_disturbance_std: float = 1.5e-7  # N m, Ornstein-Uhlenbeck disturbance torque (stationary std)
@@ -133,8 +135,8 @@ class Plant:
             raise ValueError(f'sample_period_s must be a positive number of seconds, got {sample_period_s!r}')
         trace = None if sample_period_s is None else [(0.0, *self.state.pose(), *self.state.twist())]
         for name, t in (('left', left_on_time_s), ('right', right_on_time_s)):
-            if not (math.isfinite(t) and 0.0 <= t <= p.max_on_time_s):
-                raise ValueError(f'{name} on-time {t!r} s is outside [0, {p.max_on_time_s}] s')
+            if not (math.isfinite(t) and FIRMWARE_ON_TIME_MIN_S <= t <= p.max_on_time_s):
+                raise ValueError(f'{name} on-time {t!r} s is outside [{FIRMWARE_ON_TIME_MIN_S}, {p.max_on_time_s}] s')
         delay = p.link_delay_s + p.link_jitter_s * self.rng.random()
         self.state.wall_contact = False
         self._phase(delay, coil=0.0, trace=trace)

@@ -14,6 +14,7 @@ from fish_core import assets
 from fish_core import fdm as fdm_model
 from fish_core.fdm import normalize_action
 from fish_core.frames import body_twist_to_world_state, world_state_to_body_twist
+from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
 from fish_core.schema import Param, Schema
 from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
 
@@ -33,9 +34,10 @@ SIM = Schema('fdm_sim', [
           lo=0.0, hi=100.0, read_only=True),
     Param('clock_rate', 50.0, 'wall rate of /clock ticks inside a paced step', unit='Hz', lo=1.0, hi=1000.0,
           read_only=True),
-    Param('on_time_min', 0.0, 'shortest on-time accepted; commands outside are rejected (ERROR diagnostic, no step)',
-          unit='s', lo=0.0, hi=2.0, read_only=True),
-    Param('on_time_max', 1.5, 'longest on-time accepted', unit='s', lo=0.0, hi=2.0, read_only=True),
+    Param('on_time_min', FIRMWARE_ON_TIME_MIN_S, 'shortest on-time accepted; commands outside are rejected (ERROR '
+          'diagnostic, no step)', unit='s', lo=FIRMWARE_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
+    Param('on_time_max', FIRMWARE_ON_TIME_MAX_S, "longest on-time accepted (the firmware's limit)", unit='s',
+          lo=FIRMWARE_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
     Param('idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry (same stamp) this often, so '
           'a late or restarted controller gets a state', unit='wall s', lo=0.05, hi=60.0, read_only=True),
     Param('min_subscribers', 1, 'publish the first state only once this many subscribers listen on fish/odom (so '
@@ -47,6 +49,7 @@ SIM = Schema('fdm_sim', [
 def make_robot(values):
     """The robot of checked SIM values; ValueError for a start state outside the tank, fish_core.fdm.ModelError
     for an FDM file that cannot be loaded."""
+    check_on_time_range(values['on_time_min'], values['on_time_max'], controller=False)
     validate_start(values['initial_pose'], values['initial_twist'])
     if values['model'] == 'fdm':
         return FdmRobot(fdm_model.load(values['fdm_file'] or assets.shipped(assets.FDM)))

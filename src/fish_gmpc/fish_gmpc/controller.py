@@ -13,6 +13,7 @@ for the same parameters.
 import numpy as np
 
 from fish_core.control import PathController, Step
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
 
@@ -29,9 +30,12 @@ GMPC = Schema('gmpc', [
     Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
     Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
     Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2)'),
-    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
-    Param('on_time_max', 0.9, 'longest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
-    Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step', unit='s'),
+    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=CONTROL_ON_TIME_MIN_S,
+          hi=FIRMWARE_ON_TIME_MAX_S),
+    Param('on_time_max', 0.9, "longest on-time the solver may choose (at most the firmware's limit)", unit='s',
+          lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
+    Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step, clipped to '
+          '[on_time_min, on_time_max]', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
     Param('warm_start', True, 'fast mode: start from the previous solution shifted by one step'),
     Param('cold_restart', True, 'fast mode: also solve from the cold start and keep the lower cost'),
     Param('tolerance', 1e-4, 'fast mode: early stop when the best cost falls by less than this share over '

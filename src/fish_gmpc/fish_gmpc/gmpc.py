@@ -14,7 +14,9 @@ import torch
 
 from fish_core.fdm import denormalize_action, normalize_action
 from fish_core.frames import wrap_angle
+from fish_core.limits import check_on_time_range
 from fish_core.path import get_ref, validate_path
+from fish_core.units import ms_to_s
 
 
 @dataclass(frozen=True)
@@ -39,8 +41,7 @@ class GmpcConfig:
     def __post_init__(self):
         if self.horizon < 1 or self.iterations < 0:
             raise ValueError('horizon must be >= 1 and iterations >= 0')
-        if not 0 < self.on_time_min_ms <= self.on_time_max_ms:
-            raise ValueError(f'on-time range [{self.on_time_min_ms}, {self.on_time_max_ms}] ms is empty')
+        check_on_time_range(ms_to_s(self.on_time_min_ms), ms_to_s(self.on_time_max_ms))   # ValueError: why
         if self.lookahead_mm <= 0 or self.learning_rate <= 0:
             raise ValueError('lookahead and learning rate must be positive')
         if len(self.cost_weights) != 3 or len(self.initial_on_time_ms) != 2:

@@ -6,6 +6,7 @@ closed_loop, the evaluation and DAgger's rollouts all use IlcController.
 """
 
 from fish_core.control import PathController, Step
+from fish_core.limits import check_on_time_range
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
 from fish_gmpc.controller import GMPC
@@ -34,6 +35,9 @@ class IlcController(PathController):
     def __init__(self, policy, values=None):
         super().__init__()
         self.policy = policy
+        # the trained range is the range of every action: inside the firmware's limits, or no controller
+        check_on_time_range(ms_to_s(policy.lo), ms_to_s(policy.hi), names=("the ILC model's on-time min",
+                                                                       "the ILC model's on-time max"))
         self.method = policy.meta.get('method', 'unknown')
         self.getref = None
         self.configure(values or {})
