@@ -1,0 +1,112 @@
+"""Topic level, for every controller node: each kind of bad odometry or path in, no command out, an ERROR
+status naming the field; then a good message in and a command out (the node recovered by itself).
+
+The rules themselves, on both sides of each threshold, are src/fish_core/test/test_validation.py's; here
+every node shows that it applies them. One node per controller, the cases in a row against it.
+"""
+
+import math
+
+import pytest
+
+from fish_core.path import bezier_path
+from fish_ros.msg_conv import make_odometry, make_path
+
+pytestmark = pytest.mark.integration
+
+
+def odometry(stamp, **change):
+    msg = make_odometry(stamp, (0.1, 0.45, 0.0), (0.0, 0.0, 0.0))
+    for path, value in change.items():
+        obj = msg
+        *parents, leaf = path.split('__')
+        for p in parents:
+            obj = getattr(obj, p)
+        setattr(obj, leaf, value)
+    return msg
+
+
+# (case, changes to a good odometry (attribute path with __), the field the refusal names)
+BAD_ODOMETRY = [
+    ('zero quaternion', dict(pose__pose__orientation__w=0.0), 'pose.orientation'),
+    ('quaternion norm 2', dict(pose__pose__orientation__w=2.0), 'pose.orientation'),
+    ('tilted upside down', dict(pose__pose__orientation__x=1.0, pose__pose__orientation__w=0.0),
+     'pose.orientation'),
+    ('NaN position', dict(pose__pose__position__y=math.nan), 'pose.position'),
+    ('outside the tank', dict(pose__pose__position__x=3.2), 'pose.position'),
+    ('in millimetres', dict(pose__pose__position__x=100.0, pose__pose__position__y=450.0), 'millimetres'),
+    ('another frame', dict(header__frame_id='map'), 'header.frame_id'),
+    ('another child frame', dict(child_frame_id='base_link'), 'child_frame_id'),
+    ('absurd speed', dict(twist__twist__linear__x=5.0), 'twist.linear'),
+    ('absurd turn rate', dict(twist__twist__angular__z=-50.0), 'twist.angular.z'),
+    ('infinite turn rate', dict(twist__twist__angular__z=math.inf), 'twist'),
+]
+PAPER = bezier_path()
+BAD_PATHS = [
+    ('in millimetres', make_path(PAPER * [1000.0, 1000.0, 1.0]), 'millimetres'),
+    ('another frame', make_path(PAPER, frame_id='map'), 'header.frame_id'),
+    ('outside the tank', make_path(PAPER + [0.3, 0.0, 0.0]), 'outside the 0.6 m tank'),
+    ('too many poses', make_path(bezier_path(spacing=1e-4)), 'max_path_poses'),
+    ('too sparse', make_path(PAPER[::100]), 'max_path_spacing'),
+    ('one pose', make_path(PAPER[:1]), 'at least 2 poses'),
+]
+
+
+def zero_orientation(msg, i):
+    q = msg.poses[i].pose.orientation
+    q.x = q.y = q.z = q.w = 0.0
+    return msg
+
+
+BAD_PATHS.append(('a pose without orientation', zero_orientation(make_path(PAPER), 3), 'poses[3].pose.orientation'))
+
+CONTROLLERS = [
+    pytest.param(None, marks=pytest.mark.controller('fish_gmpc', 'gmpc_node', {'iterations': 5}), id='gmpc'),
+    pytest.param(None, marks=pytest.mark.controller('fish_ilc', 'ilc_node', {}), id='ilc'),
+]
+
+
+def refused(probe, since, topic, fragment):
+    """An ERROR status after the first `since` ones, refusing `topic` and naming `fragment`."""
+    return probe.spin(20, lambda: any(f'rejected {topic}' in e and fragment in e for e in probe.errors[since:]))
+
+
+@pytest.mark.parametrize('controller', CONTROLLERS)
+def test_bad_paths_are_refused_and_the_previous_one_kept(lone_controller, controller):
+    probe, graph = lone_controller
+    for case, msg, fragment in BAD_PATHS:                 # no path yet: nothing to plan on
+        n = len(probe.errors)
+        probe.path_pub.publish(msg)
+        assert refused(probe, n, 'path', fragment), (case, probe.errors[n:])
+    probe.publish_odometry()
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: int(s[2].get('odometry', 0)) >= 1))
+    assert not probe.commands, 'a command without a valid path'
+    probe.publish_path()                                  # a good one: planned on
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
+    n = len(probe.errors)
+    probe.path_pub.publish(BAD_PATHS[0][1])               # a bad one after it: the good path stays
+    assert refused(probe, n, 'path', 'keeping the previous path')
+    stamp = probe.publish_odometry()
+    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
+    assert int(probe.solves[0][2]['state_stamp_ns']) == stamp
+    assert not graph.dead()
+
+
+@pytest.mark.parametrize('controller', CONTROLLERS)
+def test_bad_odometry_gives_no_command_and_the_next_good_one_does(lone_controller, controller):
+    probe, graph = lone_controller
+    probe.publish_path()
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
+    clock = probe.node.get_clock()
+    for case, change, fragment in BAD_ODOMETRY:
+        n = len(probe.errors)
+        probe.odom_pub.publish(odometry(clock.now().nanoseconds, **change))
+        assert refused(probe, n, 'odometry', fragment), (case, probe.errors[n:])
+        assert not probe.commands, f'{case}: a command from refused odometry'
+    stamp = probe.publish_odometry()
+    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
+    assert len(probe.commands) == 1 and int(probe.solves[0][2]['state_stamp_ns']) == stamp
+    counts = [int(s[2]['rejected']) for s in probe.statuses if 'rejected' in s[2]]
+    assert probe.spin(10, lambda: any(int(s[2].get('rejected', 0)) >= len(BAD_ODOMETRY) for s in probe.statuses)), \
+        counts
+    assert not graph.dead()
