@@ -8,15 +8,18 @@ standardised with the training set's per-component mean and std (a detail the pa
 open; the first three input components are zero by construction and pass through as zeros).
 
 The model file (torch.save of a plain dict, loadable with weights_only=True) holds the weights,
-the normalisation constants, the units, the data set's SHA-256 and the validation error.
+the normalisation constants, the units, the data set's SHA-256 and the validation error. load()
+refuses (ModelError, fish_core.model_file) any file it cannot use as that.
 """
 
-import pickle
+import math
 
 import torch
 from torch import nn
 
+from . import model_file
 from .frames import compose, world_to_robot
+from .model_file import ModelError
 
 FORMAT = 'fish-fdm/1'
 ACTION_OFFSET_MS = 200.0   # (a - 200) / 700, Sec. 3.1
@@ -83,21 +86,38 @@ class FDM(nn.Module):
                     'meta': self.meta}, filename)
 
 
-class ModelError(ValueError):
-    pass
+MAX_HIDDEN_UNITS = 1024     # a file asking for more is not one of ours
 
 
 def load(filename):
-    """Load a saved FDM in eval mode; raises ModelError with the reason."""
-    try:
-        blob = torch.load(filename, map_location='cpu', weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as e:
-        raise ModelError(f'cannot load FDM from {filename!r}: {e}') from e
-    if not isinstance(blob, dict) or blob.get('format') != FORMAT:
-        raise ModelError(f'{filename!r} is not an FDM file (format {FORMAT})')
-    model = FDM(hidden=blob['hidden_units'])
+    """Load a saved FDM in eval mode; ModelError naming the file and what is wrong for an unreadable file
+    (fish_core.model_file.read), a wrong structure (keys, types, tensor names, shapes, dtypes), units or
+    action normalisation other than this module's, or a weight or normalisation constant that is not finite."""
+    blob = model_file.read(filename, FORMAT, 'FDM')
+    hidden = model_file.int_in(filename, blob, 'hidden_units', 1, MAX_HIDDEN_UNITS, 'FDM')
+    shapes = {'state_mean': (STATE_DIM,), 'state_std': (STATE_DIM,), 'next_mean': (STATE_DIM,),
+              'next_std': (STATE_DIM,), 'net.0.weight': (hidden, STATE_DIM + ACTION_DIM), 'net.0.bias': (hidden,),
+              'net.2.weight': (hidden, hidden), 'net.2.bias': (hidden,), 'net.4.weight': (STATE_DIM, hidden),
+              'net.4.bias': (STATE_DIM,)}
+    model_file.check_tensors(filename, model_file.field(filename, blob, 'state_dict', dict, 'FDM'), shapes)
+    units = model_file.field(filename, blob, 'units', dict, 'FDM')
+    if units != UNITS:
+        raise ModelError(f"{filename!r}: 'units' {units!r} differ from this FDM's {UNITS!r}")
+    norm = model_file.field(filename, blob, 'action_normalization', dict, 'FDM')
+    expected = {'offset_ms': ACTION_OFFSET_MS, 'scale_ms': ACTION_SCALE_MS}
+    if norm != expected:
+        raise ModelError(f"{filename!r}: 'action_normalization' {norm!r} differs from this FDM's {expected!r}")
+    meta = model_file.field(filename, blob, 'meta', dict, 'FDM', default={}, required=False)
+    rmse = meta.get('val_rmse', {})
+    if not isinstance(rmse, dict) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+            for v in rmse.values()):
+        raise ModelError(f"{filename!r}: meta 'val_rmse' must map state components to finite non-negative "
+                         f'numbers, got {rmse!r}'[:300])
+    model = FDM(hidden=hidden)
     model.load_state_dict(blob['state_dict'])
-    model.meta = blob.get('meta', {})
+    model_file.check_finite(filename, model, positive=('state_std', 'next_std'))
+    model.meta = meta
     model.eval()
     for p in model.parameters():
         p.requires_grad_(False)

@@ -17,23 +17,20 @@ IlcPolicy runs the forward pass in NumPy (a few microseconds); IlcNet is the tor
 """
 
 import math
-import pickle
 
 import numpy as np
 import torch
 from torch import nn
 
+from fish_core import model_file
 from fish_core.frames import relative_state, world_to_robot, wrap_angle
+from fish_core.model_file import ModelError
 from fish_core.path import get_ref
 
 FORMAT = 'fish-ilc/1'
 FEATURES = ('v_x', 'v_y', 'omega', 'ref_x', 'ref_y', 'ref_theta')
 FEATURE_UNITS = ('mm/s', 'mm/s', 'rad/s', 'mm', 'mm', 'rad')
 HIDDEN_UNITS = 8
-
-
-class ModelError(ValueError):
-    pass
 
 
 def features(state_world, reference_pose):
@@ -116,16 +113,30 @@ class IlcPolicy:
         return self.action_ms(features(state_world, path[i_ref])), i_ref
 
 
+MAX_HIDDEN_UNITS = 1024
+
+
 def load(filename):
-    """(IlcNet, IlcPolicy) from a model file; ModelError with the reason if it cannot be used."""
-    try:
-        blob = torch.load(filename, map_location='cpu', weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as e:
-        raise ModelError(f'cannot load ILC from {filename!r}: {e}') from e
-    if not isinstance(blob, dict) or blob.get('format') != FORMAT:
-        raise ModelError(f'{filename!r} is not an ILC file (format {FORMAT})')
-    lo, hi = blob['on_time_range_ms']
-    net = IlcNet(lo, hi, blob['hidden_units'])
+    """(IlcNet, IlcPolicy) from a model file; ModelError naming the file and what is wrong for an unreadable
+    file (fish_core.model_file.read), a wrong structure (keys, types, tensor names, shapes, dtypes), an
+    on-time range that is not 0 <= lo < hi, features other than FEATURES, or a non-finite weight or
+    normalisation constant."""
+    blob = model_file.read(filename, FORMAT, 'ILC')
+    hidden = model_file.int_in(filename, blob, 'hidden_units', 1, MAX_HIDDEN_UNITS, 'ILC')
+    n = len(FEATURES)
+    shapes = {'x_mean': (n,), 'x_std': (n,), 'net.0.weight': (hidden, n), 'net.0.bias': (hidden,),
+              'net.2.weight': (2, hidden), 'net.2.bias': (2,)}
+    model_file.check_tensors(filename, model_file.field(filename, blob, 'state_dict', dict, 'ILC'), shapes)
+    lo, hi = model_file.finite_numbers(filename, 'on_time_range_ms',
+                                       model_file.field(filename, blob, 'on_time_range_ms', (list, tuple), 'ILC'), 2)
+    if not 0.0 <= lo < hi:
+        raise ModelError(f"{filename!r}: 'on_time_range_ms' [{lo}, {hi}] is not a range 0 <= lo < hi")
+    names = model_file.field(filename, blob, 'features', (list, tuple), 'ILC', default=FEATURES, required=False)
+    if tuple(names) != FEATURES:
+        raise ModelError(f"{filename!r}: 'features' {list(names)!r} differ from this ILC's {list(FEATURES)!r}")
+    meta = model_file.field(filename, blob, 'meta', dict, 'ILC', default={}, required=False)
+    net = IlcNet(lo, hi, hidden)
     net.load_state_dict(blob['state_dict'])
+    model_file.check_finite(filename, net, positive=('x_std',))
     net.eval()
-    return net, IlcPolicy(net, blob.get('meta', {}))
+    return net, IlcPolicy(net, meta)
