@@ -17,6 +17,7 @@ accepted commands and stops to the PlantDriver (each with its receipt time); the
 timer reports the steps that ended and keeps the plant coasting up to the present between them.
 """
 
+import os
 import time
 
 from nav_msgs.msg import Odometry
@@ -43,6 +44,10 @@ class RobotEmulatorNode(Node):
             fault_plan = faults(p)
         except ValueError as e:
             raise ConfigError(str(e)) from None
+        folder = os.path.dirname(os.path.abspath(p['link_path'])) if p['link_path'].strip() else ''
+        if not os.path.isdir(folder):
+            raise ConfigError(f'link_path {p["link_path"]!r}: ' + (f'folder {folder} does not exist' if folder else
+                              'empty; give the path of the link bridge_node opens as its port, e.g. /tmp/fish_robot'))
         self.driver = plant_driver(p)
         self.idle_period, self.min_subscribers, self.publish_odom = (p['idle_publish_period'], p['min_subscribers'],
                                                                      p['publish_odom'])
@@ -59,7 +64,10 @@ class RobotEmulatorNode(Node):
         if self.driver is not None:
             self.create_timer(POLL_PERIOD_S, self.on_poll)
         self.updater = Updater(self, 'firmware', self.emulator.link_path, self.firmware_status)
-        self.emulator.start()
+        try:
+            self.emulator.start()
+        except OSError as e:
+            raise ConfigError(f'link_path {p["link_path"]!r}: cannot make the link: {e.strerror}') from None
         self.get_logger().info(f'robot emulator on {p["link_path"]}; faults drop {p["drop_rate"]}, corrupt '
                                f'{p["corrupt_rate"]}, delay {p["delay_rate"]}; plant '
                                f'{"from " + str(list(p["initial_pose"])) if self.driver else "off"}')

@@ -5,7 +5,8 @@
 
 The descriptor of each parameter carries the schema's description (with its unit), its range and
 read-only flag, so `ros2 param describe` shows what docs/interfaces.md says. A bad value at start-up
-(out of range, wrong type, not a choice) is a ConfigError: the node prints `[fatal] ...` and exits 2.
+(out of range, wrong type, not a choice, an integer for a double) or a name the schema does not have is a
+ConfigError, worded from the schema: the node prints `[fatal] ...` and exits 2 (fish_ros.ros_node.run).
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -16,7 +17,7 @@ from rclpy.exceptions import (
 )
 from rclpy.parameter import Parameter
 
-from .ros_node import ConfigError
+from .ros_node import ROS_OWN_PREFIXES, ConfigError
 
 
 def descriptor(param):
@@ -48,14 +49,57 @@ def _ros_default(param):
     return list(param.default) if isinstance(param.default, (list, tuple)) else param.default
 
 
-def declare_schema(node, schema):
-    """Declare every parameter of `schema` on `node`; return the checked values by name."""
+# what ROS needs of a value of each kind: (a scalar, a list's elements); ROS never takes 1 for a double
+_ROS_TYPES = {'bool': ('true or false', 'true or false'), 'int': ('an integer', 'integers'),
+              'float': ('a floating-point number (write 1.0, not 1)', 'floating-point numbers (write [1.0, 2.0], '
+                        'not [1, 2])'),
+              'str': ('a string', 'strings')}
+
+
+def _override(node, name):
+    """The value given for `name` at start-up (-p or a params file), or None."""
+    given = getattr(node, '_parameter_overrides', {}).get(name)
+    return None if given is None else given.value
+
+
+def refusal(param, value):
+    """Why rclpy refused `value` for `param` at start-up, in the schema's words: the schema's own message
+    (range, choices, type), or, for a value the schema would take but ROS types strictly (an integer
+    for a double), the type ROS needs."""
+    value = list(value) if hasattr(value, 'tolist') or isinstance(value, tuple) else value
+    try:
+        param.check(value)
+    except ValueError as e:
+        return f'parameter {e}'
+    kind = param.kind
+    if kind.endswith('[]'):
+        return f'parameter {param.name} must be a list of {_ROS_TYPES[kind[:-2]][1]}, got {value!r}'
+    return f'parameter {param.name} must be {_ROS_TYPES[kind][0]}, got {value!r}'
+
+
+def check_given_names(node, schema):
+    """ConfigError when a parameter was given (-p or a params file) that neither `schema` nor rclpy
+    declares: rclpy would ignore it, and a typo would leave the default silently in force."""
+    given = set(getattr(node, '_parameter_overrides', {}))
+    unknown = sorted(n for n in given - set(schema.names()) - set(node._parameters)
+                     if not n.startswith(ROS_OWN_PREFIXES))
+    if unknown:
+        raise ConfigError(f'unknown parameter(s) {", ".join(unknown)} for {node.get_name()} (a params file\'s '
+                          f'/** section applies to every node); its parameters: {", ".join(schema.names())}')
+
+
+def declare_schema(node, schema, complete=True):
+    """Declare every parameter of `schema` on `node`; return the checked values by name. With
+    complete=True (a node's whole set of parameters in one schema) a given parameter the schema does not
+    name is a ConfigError too."""
+    if complete:
+        check_given_names(node, schema)
     values = {}
     for param in schema:
         try:
             node.declare_parameter(param.name, _ros_default(param), descriptor(param))
-        except (InvalidParameterValueException, InvalidParameterTypeException) as e:
-            raise ConfigError(f'parameter {param.name}: {e}') from None
+        except (InvalidParameterValueException, InvalidParameterTypeException):
+            raise ConfigError(refusal(param, _override(node, param.name))) from None
         try:
             value = node.get_parameter(param.name).value
         except ParameterUninitializedException:

@@ -4,6 +4,7 @@ With msg_conv, the only fish_core module that imports ROS; the math modules neve
 """
 
 import os
+import re
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -19,6 +20,59 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 class ConfigError(ValueError):
     """A parameter value the node cannot start with; main() logs it and exits with status 2."""
+
+
+# parameters a node has without declaring them (rclpy's own, and QoS overrides it declares per topic)
+ROS_OWN_PREFIXES = ('qos_overrides.',)
+
+
+def _rcl_text(e):
+    """rcl's error text without the C source locations (', at /project/src/rcl/arguments.c:415')."""
+    return re.sub(r',? at /\S+:\d+', '', str(e)).replace('failed to initialize rcl: ', '').strip()
+
+
+def check_ros_args(argv):
+    """ConfigError for start-up arguments rcl would refuse with a Traceback, or silently ignore:
+    a --params-file that is missing, a directory, unreadable or not YAML; an argument outside
+    --ros-args (a node takes none: parameters are `--ros-args -p NAME:=VALUE`)."""
+    import yaml
+    from rclpy.utilities import remove_ros_args
+    tokens = list(argv[1:])
+    for i, token in enumerate(tokens):
+        if token != '--params-file':
+            continue
+        if i + 1 >= len(tokens) or tokens[i + 1].startswith('-'):
+            raise ConfigError('--params-file needs a file name')
+        path = tokens[i + 1]
+        if not os.path.exists(path):
+            raise ConfigError(f'--params-file {path}: no such file')
+        if os.path.isdir(path):
+            raise ConfigError(f'--params-file {path}: is a directory, not a YAML file')
+        try:
+            with open(path, 'rb') as f:
+                data = yaml.safe_load(f)
+        except OSError as e:
+            raise ConfigError(f'--params-file {path}: cannot read it: {e.strerror}') from None
+        except (yaml.YAMLError, UnicodeDecodeError) as e:
+            raise ConfigError(f'--params-file {path}: not YAML: {" ".join(str(e).split())}') from None
+        if data is not None and not isinstance(data, dict):
+            raise ConfigError(f'--params-file {path}: not a params file (a mapping of node name to '
+                              f'ros__parameters), its top level is a {type(data).__name__}')
+    stray = remove_ros_args(['node'] + tokens)[1:]
+    if stray:
+        raise ConfigError(f'unexpected argument(s) {" ".join(stray)}: a node takes only ROS arguments '
+                          '(--ros-args -p NAME:=VALUE, --params-file FILE, -r FROM:=TO)')
+
+
+def check_no_unknown_parameters(node):
+    """ConfigError when a parameter was given (-p or a params file) that the node does not declare: a
+    typo would otherwise leave the default silently in force (fish_ros.params.declare_schema checks it
+    first, before the node builds anything; this is for a node that declares its parameters otherwise)."""
+    given = set(getattr(node, '_parameter_overrides', {}))
+    unknown = sorted(n for n in given - set(node._parameters) if not n.startswith(ROS_OWN_PREFIXES))
+    if unknown:
+        raise ConfigError(f'unknown parameter(s) {", ".join(unknown)} for {node.get_name()}; its parameters: '
+                          f'{", ".join(sorted(node._parameters))}')
 
 
 def descriptor(description, lo=None, hi=None, read_only=False, integer=False):
@@ -60,6 +114,12 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
     callback may still be about to trigger it (InvalidHandle, "destruction was requested").
     Returns the process exit status: 2 for a ConfigError, else the node's `exit_status` if it has one
     (e.g. 1 for a source that failed), else 0.
+
+    Start-up errors are one `[fatal] ...` line and status 2, never a Traceback: a missing or non-YAML
+    --params-file, an argument outside --ros-args, a --ros-args syntax error, an unknown parameter name
+    (rclpy would ignore it: a typo would leave the default in force), a parameter rclpy refuses (wrong
+    type, out of its descriptor's range: fish_ros.params words it from the schema), a ConfigError of the
+    node, and any other exception while the node is being built (FISH_TRACEBACK=1 lets it through).
     """
     import signal
     import threading
@@ -72,12 +132,37 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
     # every node runs at least two threads (the executor's, and a worker, renderer or serial link):
     # hand the GIL over every 1 ms instead of 5, so a message waits at most ~1 ms for it
     sys.setswitchinterval(0.001)
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
     stop = threading.Event()
+    starting = threading.Event()
+    starting.set()
+
+    def on_signal(*_):
+        # a first signal stops the node once it is built (so a node's own SIGINT, the player's "done",
+        # cannot land in the middle of its constructor); a second one while it is still being built
+        # leaves at once
+        if stop.is_set() and starting.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(sig, on_signal)
+
+    argv = list(args if args is not None else sys.argv)
     node = None
     status = 0
+    try:
+        check_ros_args(argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except ConfigError as e:
+        return _leave(fatal(e), exit_now)
+    except _rclpy.UnknownROSArgsError as e:
+        unknown = ' '.join(re.findall(r"'([^']*)'", str(e))) or str(e)
+        return _leave(fatal(f'unknown ROS argument(s) {unknown} (see --ros-args --help)'), exit_now)
+    except _rclpy.RCLError as e:             # a --ros-args syntax error, a params file rcl cannot parse
+        return _leave(fatal(f'bad ROS arguments: {_rcl_text(e)}'), exit_now)
 
     def spin(executor):
         try:
@@ -95,7 +180,20 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
             time.sleep(0.01)
 
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+            starting.clear()
+            check_no_unknown_parameters(node)
+        except (InvalidParameterValueException, InvalidParameterTypeException) as e:
+            raise ConfigError(str(e)) from None
+        except (_rclpy.RCLError, _rclpy.InvalidHandle) as e:
+            raise ConfigError(f'cannot start: {_rcl_text(e)}') from None
+        except (ConfigError, KeyboardInterrupt):
+            raise
+        except Exception as e:               # noqa: BLE001 -- never a Traceback for a start-up error
+            if os.environ.get('FISH_TRACEBACK'):
+                raise
+            raise ConfigError(f'cannot start: {type(e).__name__}: {e} (FISH_TRACEBACK=1 shows where)') from None
         executor = MultiThreadedExecutor(num_threads=4) if multithreaded else SingleThreadedExecutor()
         executor.add_node(node)
         spinner = threading.Thread(target=spin, args=(executor,), name='spin', daemon=True)
@@ -108,8 +206,7 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
     except KeyboardInterrupt:
         pass
     except ConfigError as e:
-        print(f'[fatal] {e}', file=sys.stderr, flush=True)
-        status = 2
+        status = fatal(e)
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
@@ -118,6 +215,16 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
             status = status or getattr(node, 'exit_status', 0)
             node.destroy_node()
         rclpy.try_shutdown()
+    return _leave(status, exit_now)
+
+
+def fatal(message):
+    """Print the one `[fatal] ...` line of a start-up error; the exit status (2)."""
+    from fish_core.startup import fatal as fatal_line
+    return fatal_line(message)
+
+
+def _leave(status, exit_now):
     if exit_now:
         # everything is closed and shut down: leave without the interpreter's teardown, which takes 1-2 s
         # once torch and numba are loaded (a graph's stop waits for it); exit_now=False to go on

@@ -116,7 +116,7 @@ def load(path):
     try:
         with open(path) as f:
             d = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError) as e:
+    except (OSError, yaml.YAMLError, UnicodeDecodeError) as e:     # UnicodeDecodeError: a binary file
         reason = ' '.join(str(e).split())
         raise CalibrationError(f'calibration file {path!r} is not valid YAML: {reason}') from e
     if not isinstance(d, dict) or d.get('format') != FORMAT:
