@@ -55,6 +55,6 @@ def lone_controller(tmp_path, ros_env, request):
     probe = ControllerProbe(ros_env)
     with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
         graph.start(package, executable)
-        probe.wait_for_controller()
+        probe.wait_for_controller(follows_path=executable != 'excitation_node')
         yield probe, graph
     probe.close()

@@ -65,11 +65,11 @@ class ControllerProbe(RosProbe):
         self.solves += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
                         if any(kv.key == 'solve_ms' for kv in s.values)]
 
-    def wait_for_controller(self):
+    def wait_for_controller(self, follows_path=True):
         # matched, not merely discovered: the controller's subscriptions with this probe's publishers,
         # and its diagnostics (its status goes out once a second) with this probe
         assert self.spin(60, lambda: self.odom_pub.get_subscription_count() > 0
-                         and self.path_pub.get_subscription_count() > 0 and self.statuses), \
+                         and (self.path_pub.get_subscription_count() > 0 or not follows_path) and self.statuses), \
             'the controller did not come up'
 
     def status_since(self, index, test):

@@ -123,6 +123,32 @@ def test_live_view_draws_the_published_odometry_and_path(viz):
     assert codes['live_view'] == 0 and 'Traceback' not in view.log_tail(200), view.log_tail(200)
 
 
+def test_live_view_refuses_impossible_odometry_and_draws_the_next_good_one(viz):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ros_probe import level
+    probe, graph, view, relay = viz
+    errors = []
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+        s for s in m.status if s.name == f'{NS[1:]}/live_view: scene' and level(s) == 2), probe.reliable)
+    assert probe.spin(TIMEOUT, lambda: probe.odom_pub.get_subscription_count() > 0), view.log_tail()
+    in_mm = (210.0, 370.0, 0.6)
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline and not errors:
+        probe.publish_odometry(in_mm)
+        probe.spin(0.2, lambda: bool(errors))
+    assert errors, f'no ERROR status for odometry in millimetres:\n{view.log_tail()}'
+    assert int({kv.key: kv.value for kv in errors[0].values}['rejected']) >= 1
+    assert 'rejected fish/odom: pose.position = (210, 370)' in view.log_tail(), view.log_tail()
+    assert not any(marker(a, 'robot') is not None and marker(a, 'robot').pose.position.x > 1.0
+                   for a in probe.markers), 'the refused pose was drawn'
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline and not any(robot_at(a, POSE) for a in probe.markers):
+        probe.publish_odometry()
+        probe.spin(0.2, lambda: any(robot_at(a, POSE) for a in probe.markers))
+    assert any(robot_at(a, POSE) for a in probe.markers), view.log_tail()
+
+
 def test_a_websocket_client_of_the_relay_receives_the_odometry_as_published(viz):
     from fish_ros.msg_conv import quaternion_to_yaw
     from fish_viz.ws_client import FoxgloveClient, decoder

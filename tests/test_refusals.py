@@ -92,11 +92,15 @@ def test_bad_paths_are_refused_and_the_previous_one_kept(lone_controller, contro
     assert not graph.dead()
 
 
-@pytest.mark.parametrize('controller', CONTROLLERS)
+EXCITATION = pytest.param(None, marks=pytest.mark.controller('fish_record', 'excitation_node', {}), id='excitation')
+
+
+@pytest.mark.parametrize('controller', CONTROLLERS + [EXCITATION])
 def test_bad_odometry_gives_no_command_and_the_next_good_one_does(lone_controller, controller):
     probe, graph = lone_controller
-    probe.publish_path()
-    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
+    if probe.path_pub.get_subscription_count():          # excitation_node takes none: active from the start
+        probe.publish_path()
+        assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
     clock = probe.node.get_clock()
     for case, change, fragment in BAD_ODOMETRY:
         n = len(probe.errors)
