@@ -32,11 +32,12 @@ import json
 import math
 import os
 import sys
+from collections import Counter
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from fish_core import dataset
+from fish_core import dataset, startup
 from fish_core.episode import SETTLE_TIME, STEP_END_TOLERANCE, Command, bracket, seconds_to_ns
 from fish_core.frames import relative_state, world_to_robot, wrap_angle
 from fish_core.tank import near_wall
@@ -143,53 +144,87 @@ def resolve(name, namespace):
     return name if name.startswith('/') else f'{namespace}/{name}'
 
 
-def read_bag(path, odom_topic='fish/odom', command_source='auto', namespace=None):
+# the type each topic the tools read must have (relative names: in the robot's namespace)
+TOPIC_TYPES = {'fish/odom': 'nav_msgs/msg/Odometry', 'fish/coil_cmd': 'std_msgs/msg/Float64MultiArray',
+               'fish/coil_sent': 'diagnostic_msgs/msg/DiagnosticArray', 'fish/path': 'nav_msgs/msg/Path',
+               'fish/reference': 'geometry_msgs/msg/PoseStamped'}
+
+
+def require_topic(path, topics, topic, kind):
+    """BagError unless `topic` is in the bag with the type `kind` (a TOPIC_TYPES key) needs."""
+    if topic not in topics:
+        raise BagError(f'{path}: no {topic} in the bag (it has {sorted(topics)})')
+    want = TOPIC_TYPES[kind]
+    if topics[topic].msgtype != want:
+        raise BagError(f'{path}: {topic} is recorded as {topics[topic].msgtype}, not {want}')
+
+
+def read_bag(path, odom_topic='fish/odom', command_source='auto', namespace=None, allow_partial=False):
     """(commands, odom_ns, odom_states, info) from one bag. command_source: auto | sent | cmd; namespace:
-    the robot's (default: the only one in the bag)."""
-    with BagReader(path) as bag:
+    the robot's (default: the only one in the bag). A bag that could not be read whole raises
+    BagIncomplete (a BagError) unless allow_partial; then info['loss'] says what was skipped.
+    Messages the validation refuses (fish_core.validation) are counted in info['refused']."""
+    with BagReader(path, allow_partial=allow_partial) as bag:
         topics = bag.topics()
         ns = bag_namespace(path, topics, namespace)
         odom_topic = resolve(odom_topic, ns)
-        if odom_topic not in topics:
-            raise BagError(f'{path}: no {odom_topic} in the bag (it has {sorted(topics)})')
+        require_topic(path, topics, odom_topic, 'fish/odom')
         sent_topic = resolve('fish/coil_sent', ns)
         has_sent = topics.get(sent_topic, None) is not None and topics[sent_topic].count > 0
         if command_source == 'auto':
             command_source = 'sent' if has_sent else 'cmd'
         command_topic = sent_topic if command_source == 'sent' else resolve('fish/coil_cmd', ns)
-        if command_topic not in topics:
-            raise BagError(f'{path}: no {command_topic} in the bag (it has {sorted(topics)})')
-        odom, commands, bad = [], [], 0
+        require_topic(path, topics, command_topic, 'fish/coil_sent' if command_source == 'sent' else 'fish/coil_cmd')
+        odom, commands, refused, first_refusal, received = [], [], Counter(), {}, Counter()
         for m, msg in bag.decoded([odom_topic, command_topic]):
-            if m.topic == odom_topic:
-                try:
+            received[m.topic] += 1
+            try:
+                if m.topic == odom_topic:
                     odom.append(odometry_to_state(msg))
-                except MessageError:
-                    bad += 1
-            elif command_source == 'sent':
-                try:   # a command that never went out (rejected before sending) has no send time
+                elif command_source == 'sent':
+                    # a command that never went out (rejected before sending) has no send time
                     commands += [c for c in coil_sent_to_commands(msg) if c.sent]
-                except MessageError:
-                    bad += 1
-            else:
-                try:
+                else:
                     commands.append(Command(m.timestamp_ns, *coil_command_to_on_times(msg)))
-                except MessageError:
-                    bad += 1
+            except MessageError as e:
+                refused[m.topic] += 1
+                first_refusal.setdefault(m.topic, str(e))
+        loss = bag.loss
+    for topic in (odom_topic, command_topic):
+        if not received[topic]:
+            listed = topics[topic].count
+            raise BagError(f'{path}: no message on {topic}' + (
+                f' could be read (the bag lists {listed})' if listed else ' (it was recorded empty)'))
+    if not odom:
+        raise BagError(f'{path}: none of the {received[odom_topic]} messages on {odom_topic} is a valid '
+                       f'odometry ({first_refusal.get(odom_topic)})')
+    if not commands:
+        raise BagError(f'{path}: no command in the {received[command_topic]} messages on {command_topic}'
+                       + (f' ({first_refusal[command_topic]})' if command_topic in first_refusal else ''))
     order = sorted(range(len(odom)), key=lambda n: odom[n][0])  # stable: ties keep arrival order
     odom_ns = np.array([odom[n][0] for n in order], dtype=np.int64)
     states = np.array([odom[n][1] for n in order], dtype=float).reshape(-1, 6)
     commands.sort(key=lambda c: c.sent_ns)
     info = {'bag': os.path.abspath(path), 'namespace': ns or '/', 'command_topic': command_topic,
-            'odom_topic': odom_topic, 'odometry': len(odom_ns), 'undecodable': bad}
+            'odom_topic': odom_topic, 'odometry': len(odom_ns), 'refused': dict(refused),
+            'first_refusal': first_refusal, 'loss': loss.as_dict(),
+            'skipped': '' if loss.complete else loss.describe('skipped')}
     return commands, odom_ns, states, info
 
 
-def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_source='auto', namespace=None):
-    """One data set from one or more bags (episodes numbered across them): (arrays, meta, report)."""
+def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_source='auto', namespace=None,
+            allow_partial=False):
+    """One data set from one or more bags (episodes numbered across them): (arrays, meta, report).
+    allow_partial: a bag that could not be read whole gives what was readable (its report entry and
+    meta['skipped'] say what was not) instead of BagIncomplete."""
     parts, reports = [], []
+    seen = {}
     for path in paths:
-        commands, odom_ns, states, info = read_bag(path, odom_topic, command_source, namespace)
+        real = os.path.realpath(path)
+        if real in seen:
+            raise BagError(f'{path}: given twice (as {seen[real]} too): its steps would be counted twice')
+        seen[real] = path
+        commands, odom_ns, states, info = read_bag(path, odom_topic, command_source, namespace, allow_partial)
         arrays, report = cut(commands, odom_ns, states, settings)
         reports.append(dict(info, **report))
         parts.append(arrays)
@@ -207,44 +242,111 @@ def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_sourc
             'command_topics': sorted({r['command_topic'] for r in reports}), 'cut_settings': asdict(settings),
             'episodes': offset, 'dropped': summary['dropped'], 'dropped_by_reason': summary['dropped_by_reason'],
             'on_time_range_ms': [float(on_times.min()), float(on_times.max())] if len(on_times) else []}
+    skipped = {r['bag']: r['skipped'] for r in reports if r['skipped']}
+    if skipped:
+        meta['skipped'] = skipped
     return arrays, meta, summary
 
 
+def number_option(lo, strict=False):
+    """argparse type: a finite float >= lo (> lo if strict)."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        if not math.isfinite(value) or value < lo or (strict and value == lo):
+            raise argparse.ArgumentTypeError(f'{text!r}: must be a finite number {">" if strict else ">="} {lo:g}')
+        return value
+    return parse
+
+
+CUT_OPTIONS = (('settle_time', 's added to b + d for the step end', 0.0, False),
+               ('tolerance', 's an odometry may precede the step end', 0.0, False),
+               ('max_start_age', 's', 0.0, True), ('max_end_lag', 's', 0.0, True), ('wall_margin', 'm', 0.0, False),
+               ('tank_size', 'm', 0.0, True), ('max_speed', 'm/s', 0.0, True), ('max_turn', 'rad per step', 0.0, True))
+
+
+def output_refusal(path, force, what):
+    """Why `path` cannot be written (None if it can): it exists (without force), is a directory, or its
+    folder cannot be written."""
+    if os.path.isdir(path):
+        return f'{what} {path} is a directory'
+    if os.path.lexists(path) and not force:
+        return f'{what} {path} exists already; --force replaces it'
+    problem = startup.output_problem(path)
+    return f'{what} {path}: {problem}' if problem else None
+
+
+def write_atomically(path, write):
+    """write(tmp) then rename over path: an existing file is replaced only by a complete one."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f'{path}.{os.getpid()}.tmp'
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = startup.parser(__doc__)
     ap.add_argument('bags', nargs='+', help='rosbag2 directories (mcap or sqlite3)')
-    ap.add_argument('--out', required=True, help='data set file to write (.npz)')
+    ap.add_argument('--out', required=True, help='data set file to write (.npz); never replaced without --force')
     ap.add_argument('--report', default=None, help='report JSON (default: <out>.report.json)')
+    ap.add_argument('--force', action='store_true', help='replace an existing --out and report')
+    ap.add_argument('--allow-partial', action='store_true',
+                    help='use what is readable of a damaged bag (and say how much was skipped) instead of refusing it')
     ap.add_argument('--odom-topic', default='fish/odom', help='relative: in the robot\'s namespace')
     ap.add_argument('--namespace', default=None, help='the robot\'s, for bags of several (default: the only one)')
     ap.add_argument('--commands', choices=('auto', 'sent', 'cmd'), default='auto',
                     help='fish/coil_sent (as sent, stamped) or fish/coil_cmd (as received); auto: sent if recorded')
     d = CutSettings()
-    for name, help_text in (('settle_time', 's added to b + d for the step end'),
-                            ('tolerance', 's an odometry may precede the step end'),
-                            ('max_start_age', 's'), ('max_end_lag', 's'), ('wall_margin', 'm'), ('tank_size', 'm'),
-                            ('max_speed', 'm/s'), ('max_turn', 'rad per step')):
-        ap.add_argument('--' + name.replace('_', '-'), type=float, default=getattr(d, name),
+    for name, help_text, lo, strict in CUT_OPTIONS:
+        ap.add_argument('--' + name.replace('_', '-'), type=number_option(lo, strict), default=getattr(d, name),
                         help=f'{help_text} (default {getattr(d, name):.4g})')
     args = ap.parse_args(argv)
     settings = CutSettings(**{k: getattr(args, k) for k in asdict(d) if hasattr(args, k)})
-    try:
-        arrays, meta, summary = extract(args.bags, settings, args.odom_topic, args.commands, args.namespace)
-    except (BagError, ValueError) as e:
-        print(f'bag_to_dataset: {e}', file=sys.stderr)
-        return 2
     report_file = args.report or os.path.splitext(args.out)[0] + '.report.json'
-    with open(report_file, 'w') as f:
-        json.dump(summary, f, indent=1)
+    refusal = (output_refusal(args.out, args.force, '--out') or output_refusal(report_file, args.force, 'report')
+               or (f'--out and the report are the same file, {args.out}'
+                   if os.path.abspath(args.out) == os.path.abspath(report_file) else None))
+    if refusal:
+        return startup.fatal(refusal)
+    try:
+        arrays, meta, summary = extract(args.bags, settings, args.odom_topic, args.commands, args.namespace,
+                                        args.allow_partial)
+    except (BagError, ValueError) as e:
+        return startup.fatal(e)
+    for r in summary['bags']:
+        if r['skipped']:
+            print(f'warning: {r["skipped"]}', file=sys.stderr)
+        for topic, n in r['refused'].items():
+            print(f'warning: {r["bag"]}: {n} messages on {topic} refused ({r["first_refusal"][topic]})',
+                  file=sys.stderr)
+    try:
+        write_atomically(report_file, lambda tmp: _write_json(tmp, summary))
+    except OSError as e:
+        return startup.fatal(f'report {report_file}: cannot write it ({e.strerror})')
     reasons = ', '.join(f'{r} {n}' for r, n in summary['dropped_by_reason'].items() if n) or 'none'
     print(f'{summary["commands"]} commands -> {summary["tuples"]} tuples in {meta["episodes"]} episodes; '
           f'dropped {summary["dropped"]} ({reasons}); report {report_file}')
     if not summary['tuples']:
-        print('bag_to_dataset: no usable step in the bag(s); nothing written', file=sys.stderr)
+        print('bag_to_dataset: no usable step in the bag(s) (every step dropped, reasons in the report); '
+              'nothing written', file=sys.stderr)
         return 1
-    dataset.save(args.out, arrays, meta)
+    try:
+        write_atomically(args.out, lambda tmp: dataset.save(tmp, arrays, meta))
+    except OSError as e:
+        return startup.fatal(f'--out {args.out}: cannot write it ({e.strerror})')
     print(f'wrote {args.out}')
     return 0
+
+
+def _write_json(path, data):
+    with open(path, 'w') as f:
+        json.dump(data, f, indent=1)
 
 
 if __name__ == '__main__':

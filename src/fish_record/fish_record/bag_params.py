@@ -29,4 +29,8 @@ PLAYER = Schema('player', [
     Param('start_delay', 0.5, 'then wait this long for subscribers to match before the first message',
           unit='wall s', lo=0.0, hi=60.0, read_only=True),
     Param('topics', [], 'topics to play; empty: all of the bag', items='str', any_length=True, read_only=True),
+    Param('allow_partial', False, 'play a bag that cannot be read whole (a damaged chunk, a truncated or missing '
+          'file, messages that do not deserialize, a topic that cannot be published): the readable messages, with '
+          'a WARN saying how many are skipped; false: such a bag is refused at start ([fatal], exit 2)',
+          read_only=True),
 ])

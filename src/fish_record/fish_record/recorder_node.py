@@ -8,6 +8,11 @@ the offered profiles are written into the bag's metadata. Messages are stamped w
 clock at receipt (sim time with use_sim_time). On SIGINT/SIGTERM the bag is closed properly: every
 message received is in it, and metadata.yaml is written.
 
+An output that exists already (a bag is never overwritten), a folder that cannot be made or written, or
+an unknown storage: one [fatal] line, exit 2. A message the storage refuses (disk full): an ERROR log,
+the status goes ERROR with the count of messages lost, the node keeps recording what it can and exits
+with status 1; so does a bag that cannot be closed.
+
     ros2 run fish_record recorder_node --ros-args -p output:=out/run1/bag -p topics:="[fish/odom, fish/coil_cmd]"
 
 Parameters: fish_record.bag_params.RECORDER (docs/interfaces.md).
@@ -39,11 +44,17 @@ class RecorderNode(Node):
         self.wanted = {self.resolve_topic_name(t) for t in p['topics'] if t} or None    # None: every topic
         self.path = output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         parent = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(parent, exist_ok=True)
+        try:
+            os.makedirs(parent, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f'output {self.path}: cannot make its folder {parent} ({e.strerror})') from e
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ConfigError(f'output {self.path}: cannot write in {parent} (permission denied)')
         try:
             self.writer = BagWriter(self.path, storage)
         except BagError as e:
-            raise ConfigError(str(e)) from e
+            raise ConfigError(f'output {e}') from e
+        self.lost, self.exit_status = 0, 0
         self.lock = threading.Lock()
         self.subscriptions_by_topic = {}
         # discovery runs on the wall clock: with use_sim_time, ROS time stands still until /clock arrives
@@ -83,15 +94,23 @@ class RecorderNode(Node):
         with self.lock:
             messages = sum(self.writer.counts.values()) if self.writer is not None else 0
         failed = sorted(t for t, s in self.subscriptions_by_topic.items() if s is None)
-        level, message = level_of(degraded=f'cannot record {", ".join(failed)}' if failed else '', ok='recording')
+        level, message = level_of(failed=f'{self.lost} messages could not be written' if self.lost else '',
+                                  degraded=f'cannot record {", ".join(failed)}' if failed else '', ok='recording')
         return level, message, {'topics': len(self.subscriptions_by_topic) - len(failed), 'messages': messages,
                                 'unrecordable': len(failed)}
 
     def on_message(self, topic, data):
         stamp = self.get_clock().now().nanoseconds
         with self.lock:
-            if self.writer is not None:
+            if self.writer is None:
+                return
+            try:
                 self.writer.write(topic, stamp, data)
+            except BagError as e:
+                self.lost += 1
+                self.exit_status = 1
+                if self.lost == 1 or self.lost % 1000 == 0:
+                    self.get_logger().error(f'{e} ({self.lost} lost so far)')
 
     def drain(self):
         """Take what arrived but was not yet handed to on_message (the executor has stopped): on
@@ -112,10 +131,16 @@ class RecorderNode(Node):
             writer, self.writer = self.writer, None
         if writer is None:
             return
-        writer.close()
+        try:
+            writer.close()
+        except BagError as e:
+            self.get_logger().error(str(e))
+            self.exit_status = 1
+            return
         total = sum(writer.counts.values())
         counts = ', '.join(f'{t} {n}' for t, n in sorted(writer.counts.items()))
-        self.get_logger().info(f'closed {self.path}: {total} messages ({counts})')
+        self.get_logger().info(f'closed {self.path}: {total} messages ({counts})'
+                               + (f'; {self.lost} could not be written' if self.lost else ''))
 
 
 def main(args=None):

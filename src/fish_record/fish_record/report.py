@@ -9,80 +9,105 @@ measure run_sim.py's monitor applies to the same topics live, so the RMSE is the
 summary.json. Writes report.json and trajectory.png into --out (default: <bag>_report beside the bag).
 """
 
-import argparse
 import json
 import os
 import sys
 
 import numpy as np
 
+from fish_core import startup
 from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, measure
 from fish_core.plot import plot_run
 from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
 from .bag import BagError, BagReader
-from .bag_dataset import read_bag, resolve
+from .bag_dataset import number_option, read_bag, require_topic, resolve
 
 
 def run_report(bag_path, settle_time=SETTLE_TIME, goal_tolerance=GOAL_TOLERANCE, odom_topic='fish/odom',
-               tolerance=STEP_END_TOLERANCE, namespace=None):
-    """(report dict, path (M, 3), trajectory (K+1, 6) incl. the start, references (R, 3)), all SI."""
-    commands, odom_ns, states, info = read_bag(bag_path, odom_topic, namespace=namespace)
-    path, references = None, []
+               tolerance=STEP_END_TOLERANCE, namespace=None, allow_partial=False):
+    """(report dict, path (M, 3), trajectory (K+1, 6) incl. the start, references (R, 3)), all SI.
+    A bag that could not be read whole raises BagIncomplete unless allow_partial; then the report's
+    'skipped' says what was not read."""
+    commands, odom_ns, states, info = read_bag(bag_path, odom_topic, namespace=namespace, allow_partial=allow_partial)
+    path, references, refusal = None, [], None
     ns = '' if info['namespace'] == '/' else info['namespace']
     path_topic, reference_topic = resolve('fish/path', ns), resolve('fish/reference', ns)
-    with BagReader(bag_path) as bag:
-        topics = [t for t in (path_topic, reference_topic) if t in bag.topics()]
+    with BagReader(bag_path, allow_partial=allow_partial) as bag:
+        present = bag.topics()
+        require_topic(bag_path, present, path_topic, 'fish/path')
+        topics = [path_topic]
+        if reference_topic in present:
+            require_topic(bag_path, present, reference_topic, 'fish/reference')
+            topics.append(reference_topic)
         for m, msg in bag.decoded(topics):
             if m.topic == path_topic:
                 try:
                     path = path_to_points(msg)   # the last valid path is the one followed
-                except MessageError:
-                    pass
+                except MessageError as e:
+                    refusal = str(e)
             else:
                 p = msg.pose
                 references.append((stamp_to_ns(msg.header.stamp), p.position.x, p.position.y,
                                    quaternion_to_yaw(p.orientation)))
+        loss = bag.loss
     if path is None:
-        raise BagError(f'{bag_path}: no valid fish/path in the bag: nothing to measure against')
-    if not commands:
-        raise BagError(f'{bag_path}: no command in the bag ({info["command_topic"]})')
+        raise BagError(f'{bag_path}: no valid {path_topic} in the bag: nothing to measure against'
+                       + (f' ({refusal})' if refusal else ''))
+    skipped = '; '.join(s for s in (info['skipped'], '' if loss.complete else loss.describe('skipped')) if s)
     # a last step that had not ended when the recording stopped is not counted
     result = measure(commands, odom_ns, states, path, goal_tolerance, settle_time, tolerance)
     if result.start_state is None:
         raise BagError(f'{bag_path}: no odometry before the first command')
     report = dict(info, **result.summary(), commands=len(commands), duration_s=result.duration_s,
-                  goal_tolerance_m=goal_tolerance, settle_time_s=settle_time)
+                  goal_tolerance_m=goal_tolerance, settle_time_s=settle_time, skipped=skipped)
     trajectory = np.vstack([result.start_state[None], result.positions])
     refs = np.array([r[1:] for r in sorted(references)]).reshape(-1, 3)
     return report, path, trajectory, refs
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = startup.parser(__doc__)
     ap.add_argument('bag', help='rosbag2 directory of a recorded run')
     ap.add_argument('--out', default=None, help='output directory (default: <bag>_report)')
-    ap.add_argument('--settle-time', type=float, default=SETTLE_TIME, help='s added to b + d for the step end '
-                    '(lab: as the controller\'s settle_time)')
-    ap.add_argument('--goal-tolerance', type=float, default=GOAL_TOLERANCE, help='path end reached within this (m)')
-    ap.add_argument('--tolerance', type=float, default=STEP_END_TOLERANCE,
+    ap.add_argument('--allow-partial', action='store_true',
+                    help='report on what is readable of a damaged bag (and say how much was skipped) instead of '
+                    'refusing it')
+    ap.add_argument('--settle-time', type=number_option(0.0), default=SETTLE_TIME,
+                    help='s added to b + d for the step end (lab: as the controller\'s settle_time)')
+    ap.add_argument('--goal-tolerance', type=number_option(0.0, strict=True), default=GOAL_TOLERANCE,
+                    help='path end reached within this (m)')
+    ap.add_argument('--tolerance', type=number_option(0.0), default=STEP_END_TOLERANCE,
                     help='s an odometry may precede the step end (the controller\'s step_end_tolerance)')
     ap.add_argument('--odom-topic', default='fish/odom', help='relative: in the robot\'s namespace')
     ap.add_argument('--namespace', default=None, help='the robot\'s, for a bag of several (default: the only one)')
     ap.add_argument('--title', default=None)
     args = ap.parse_args(argv)
+    out = args.out or os.path.abspath(args.bag).rstrip(os.sep) + '_report'
+    if os.path.exists(out) and not os.path.isdir(out):
+        return startup.fatal(f'--out {out} is a file, not a directory')
+    problem = startup.output_problem(os.path.join(out, 'report.json'))
+    if problem:
+        return startup.fatal(f'--out {out}: {problem}')
     try:
         report, path, trajectory, refs = run_report(args.bag, args.settle_time, args.goal_tolerance,
-                                                    args.odom_topic, args.tolerance, args.namespace)
+                                                    args.odom_topic, args.tolerance, args.namespace,
+                                                    args.allow_partial)
     except BagError as e:
-        print(f'report_run: {e}', file=sys.stderr)
-        return 2
-    out = args.out or os.path.abspath(args.bag).rstrip(os.sep) + '_report'
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, 'report.json'), 'w') as f:
-        json.dump(report, f, indent=2)
-    title = args.title or f'{os.path.basename(os.path.abspath(args.bag))}: RMSE {report["rmse_mm"]:.2f} mm'
-    plot_run(os.path.join(out, 'trajectory.png'), path, trajectory, refs, title)
+        return startup.fatal(e)
+    if report['skipped']:
+        print(f'warning: {report["skipped"]}', file=sys.stderr)
+    for topic, n in report['refused'].items():
+        print(f'warning: {args.bag}: {n} messages on {topic} refused ({report["first_refusal"][topic]})',
+              file=sys.stderr)
+    try:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, 'report.json'), 'w') as f:
+            json.dump(report, f, indent=2)
+        title = args.title or f'{os.path.basename(os.path.abspath(args.bag))}: RMSE {report["rmse_mm"]:.2f} mm'
+        plot_run(os.path.join(out, 'trajectory.png'), path, trajectory, refs, title)
+    except OSError as e:
+        return startup.fatal(f'--out {out}: cannot write it ({e.strerror})')
     print(f'{report["steps"]} steps, RMSE {report["rmse_mm"]:.2f} mm (max {report["max_error_mm"]:.2f} mm), '
           f'path end {"reached" if report["reached_end"] else "not reached"}')
     print(f'wrote {os.path.join(out, "report.json")} and trajectory.png')
