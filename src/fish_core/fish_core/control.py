@@ -10,6 +10,9 @@ actions everywhere:
         along the path ((M, 3) poses in m, m, rad; None for a controller that follows no path).
         None: send nothing for this state (the excitation while it waits for the robot to be put
         back). The controller keeps what it carries from step to step (G-MPC's warm start).
+        NonFiniteStep: the solve gave a non-finite cost, action or plan; nothing is sent, and the
+        controller has already dropped what it carries (reset()), so the next good state solves
+        clean. The shell reports it (ERROR log and status) like any failed step.
     reset()
         Drop what is carried between steps (the warm start). Called on a new path: step() calls it
         itself when it is handed a path object it has not seen, so a caller passes a new path as a
@@ -40,6 +43,22 @@ class Step:
     reference: tuple | None = None      # that point (x, y, yaw) in m, m, rad
     plan: np.ndarray | None = None      # (H + 1, 3) predicted poses s_k .. s_k+H in m, m, rad (G-MPC)
     diagnostics: dict = field(default_factory=dict)   # key -> str or number, for /diagnostics
+
+
+class NonFiniteStep(ArithmeticError):
+    """A control step whose result is not finite (no command from it); the message names what."""
+
+
+def require_finite(**values):
+    """NonFiniteStep naming each of the named numbers or arrays that holds a NaN or an infinity."""
+    bad = []
+    for name, value in values.items():
+        a = np.asarray(value, dtype=float)
+        n = int(a.size - np.count_nonzero(np.isfinite(a)))
+        if n:
+            bad.append(f'{name} {a.item():g}' if a.size == 1 else f'{name} ({n} of {a.size} values non-finite)')
+    if bad:
+        raise NonFiniteStep('non-finite solve: ' + ', '.join(bad))
 
 
 class PathController:

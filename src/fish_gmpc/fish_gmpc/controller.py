@@ -8,11 +8,14 @@ for the same parameters.
 
     controller = GmpcController(fdm.load(...), {'lookahead': 0.02})
     step = controller.step(state_si, path_si)       # Step: action (b, d) s, reference, plan, diagnostics
+
+A solve whose cost, actions or plan are not finite raises fish_core.control.NonFiniteStep (no command)
+after dropping the warm start.
 """
 
 import numpy as np
 
-from fish_core.control import PathController, Step
+from fish_core.control import NonFiniteStep, PathController, Step, require_finite
 from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
@@ -96,6 +99,11 @@ class GmpcController(PathController):
         warm = v['mode'] == 'fast' and v['warm_start'] and self.previous is not None
         result = self.solver.solve(state_si_to_paper(state_si), path_mm,
                                    GmpcSolver.shift(self.previous) if warm else None)
+        try:
+            require_finite(cost=result.cost, actions=result.actions_ms, plan=result.plan)
+        except NonFiniteStep:
+            self.reset()           # a non-finite warm start would poison every later step
+            raise
         self.previous = result.actions_ms
         b, d = (float(x) for x in ms_to_s(result.actions_ms[0]))
         return Step(action=(b, d), reference_index=result.reference_index,

@@ -366,9 +366,12 @@ class FastGmpcSolver(GmpcSolver):
             total += it
             actions_ms = self.clip_actions(a * ACTION_SCALE_MS + ACTION_OFFSET_MS)
             cost, _, refs, states = self.rollout(state_world, path, actions_ms, want_grad=False)
-            if best is None or cost < best[0]:
-                best = (cost, actions_ms, refs, states)
-        cost, actions_ms, refs, states = best
+            # a start that went non-finite (NaN actions can still give a finite cost: the ReLU maps NaN to 0)
+            # never wins over one that did not; the controller refuses a non-finite result
+            finite = bool(np.isfinite(cost) and np.all(np.isfinite(actions_ms)))
+            if best is None or (finite and (not best[4] or cost < best[0])):
+                best = (cost, actions_ms, refs, states, finite)
+        cost, actions_ms, refs, states, _ = best
         i_near = _nearest(path, *blocks, state_world[0], state_world[1], state_world[2], c.heading_weight, 0)
         i_ref = _reference(path, *blocks, state_world[0], state_world[1], i_near, c.lookahead_mm, i_near)
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=float(initial_cost),

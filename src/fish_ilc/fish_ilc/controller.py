@@ -5,7 +5,7 @@ the ILC was trained with (the G-MPC demonstrator's, in the model file's meta). i
 closed_loop, the evaluation and DAgger's rollouts all use IlcController.
 """
 
-from fish_core.control import PathController, Step
+from fish_core.control import PathController, Step, require_finite
 from fish_core.limits import check_on_time_range
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
@@ -60,6 +60,7 @@ class IlcController(PathController):
         path_mm = self.path_mm(path_si)
         action_ms, i_ref = self.policy.act(state_si_to_paper(state_si), path_mm, self.lookahead_mm,
                                            self.heading_weight_mm2, self.getref)
+        require_finite(action=action_ms)          # NonFiniteStep: no command (nothing carried to reset)
         b, d = (float(v) for v in ms_to_s(action_ms))
         return Step(action=(b, d), reference_index=int(i_ref), reference=self.reference(path_si, i_ref),
                     diagnostics={'method': self.method})
