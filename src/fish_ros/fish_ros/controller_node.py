@@ -58,7 +58,8 @@ class ControllerNode(Node):
         self.controller = controller
         self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes))
         if self.follows_path:
-            self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
+            # raw: the pose count is checked before rclpy builds a Python message of each pose
+            self.create_subscription(Path, 'fish/path', self.on_path, LATCHED, raw=True)
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
 
     def on_step(self, stamp_ns, step):
@@ -87,9 +88,9 @@ class ControllerNode(Node):
         return Moment(self.get_clock().now().nanoseconds, time.monotonic(), running,
                       self.cmd_pub.get_subscription_count())
 
-    def on_path(self, msg):
+    def on_path(self, raw):
         try:
-            points = msg_conv.path_to_points(msg, self.path_rules)
+            points = msg_conv.serialized_path_to_points(raw, self.path_rules)
         except msg_conv.MessageError as e:
             keep = 'keeping the previous path' if self.planner.path is not None else 'no command until a valid path'
             self.report_error(f'rejected path: {e}; {keep}')

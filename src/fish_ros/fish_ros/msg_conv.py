@@ -5,6 +5,7 @@ The topic contract is in docs/interfaces.md.
 """
 
 import math
+import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -111,6 +112,33 @@ def path_to_points(msg, rules=None):
     validation.check_path(rules, pts)
     pts[:, 2] = np.unwrap(pts[:, 2])
     return pts
+
+
+def serialized_path_to_points(raw, rules=None):
+    """A serialized nav_msgs/Path (CDR, as a raw subscription gets it) -> path_to_points(): the pose count is
+    read from the bytes and checked first, so a path of a million poses is refused in microseconds instead
+    of after seconds of building Python messages. MessageError for bytes that are no Path."""
+    from rclpy.serialization import deserialize_message
+    validation.check_path_size(rules or _PATH_DEFAULTS, serialized_path_pose_count(raw))
+    try:
+        msg = deserialize_message(raw, Path)
+    except Exception as e:      # rclpy raises a bare RuntimeError for bytes it cannot read
+        raise MessageError(f'path cannot be deserialized: {e}') from None
+    return path_to_points(msg, rules)
+
+
+def serialized_path_pose_count(raw):
+    """The number of poses of a CDR-serialized nav_msgs/Path: after the 4-byte encapsulation header come
+    header.stamp (2 x 4 bytes), header.frame_id (u32 length with the NUL, the characters) and, aligned to 4,
+    the u32 length of poses."""
+    try:
+        order = '<I' if raw[1] & 1 else '>I'
+        frame_len = struct.unpack_from(order, raw, 12)[0]
+        offset = 16 + frame_len
+        offset += -(offset - 4) % 4
+        return struct.unpack_from(order, raw, offset)[0]
+    except (IndexError, struct.error):
+        raise MessageError(f'path of {len(raw)} bytes is truncated') from None
 
 
 def make_pose_stamped(stamp_ns, pose, frame_id=TANK_FRAME):
