@@ -5,8 +5,10 @@ clamp_to_range), converted to integer ms and sent (protocol.py), then retried un
 ACKs it or the retries are spent (link.py, ROS-free, as are the parameters: link.BRIDGE, and what the node
 says: reports.py). Each one
 ends on fish/coil_sent as acked or failed, stamped; a rejected one gets an ERROR on /diagnostics
-and is never sent. A watchdog sends stop when no command arrived for watchdog_period; stop is also
-sent on shutdown and by fish/estop (latched until fish/estop_release). A lost port is reopened.
+and is never sent; so does a command whose answer the bridge cannot interpret (failed, with the reason).
+A watchdog sends stop when no command arrived for watchdog_period; stop is also sent on shutdown (not
+confirmed: an ERROR and exit status 1) and by fish/estop (latched until fish/estop_release). A lost port
+is reopened. Errors of one kind are logged at most every reports.LOG_EVERY_S.
 """
 
 import time
@@ -23,7 +25,7 @@ from fish_ros.params import declare_schema
 from fish_ros.ros_node import RELIABLE, ConfigError, diagnostic_array, run
 
 from .link import BRIDGE, CommandError, LinkRefused, check_bridge, link_core, stop_budget_s
-from .reports import BridgeReports, estop_reply, port_say, release_reply, shutdown_text, startup_text
+from .reports import BridgeReports, estop_reply, port_say, release_reply, shutdown_report, startup_text
 from .serial_link import SerialLink
 
 PARAMETERS = BRIDGE
@@ -38,11 +40,12 @@ class BridgeNode(Node):
             raise ConfigError(str(e)) from None
         self.reports = BridgeReports(p)
         self.closing = False
+        self.exit_status = 0                # fish_ros.ros_node.run exits with it: 1 when the shutdown stop failed
         self.sent_pub = self.create_publisher(DiagnosticArray, 'fish/coil_sent', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self.link = SerialLink(p['port'], link_core(p), baudrate=p['baudrate'],
                                reconnect_period_s=p['reconnect_period'], on_outcome=self.on_outcome,
-                               on_late_ack=self.on_late_ack, on_port=self.on_port)
+                               on_late_ack=self.on_late_ack, on_port=self.on_port, on_notice=self.on_notice)
         self.stop_budget_s = stop_budget_s(p)
         self.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE,
                                  callback_group=MutuallyExclusiveCallbackGroup())
@@ -74,7 +77,8 @@ class BridgeNode(Node):
         if self.closing:                  # the node is being destroyed: no topics (close() prints)
             return
         log, sent, failure = self.reports.outcome(o, time.monotonic(), self.get_clock().now().nanoseconds)
-        self.say(log)
+        if log is not None:
+            self.say(log)
         self.sent_pub.publish(diagnostic_array(*sent))
         if failure is not None:
             self.publish_status(*failure.status)
@@ -82,6 +86,12 @@ class BridgeNode(Node):
     def on_late_ack(self, la):
         if not self.closing:
             self.say(self.reports.late_ack(la))
+
+    def on_notice(self, n):
+        if not self.closing:
+            s = self.reports.notice(n)
+            if s is not None:
+                self.say(s)
 
     def on_port(self, event):
         if not self.closing:
@@ -129,7 +139,10 @@ class BridgeNode(Node):
         # the context is still up (fish_ros.ros_node.run): the shutdown stop is reported on fish/coil_sent
         out = self.link.close(stop=True, timeout=self.stop_budget_s)
         self.closing = True
-        print(shutdown_text(out), flush=True)
+        confirmed, s = shutdown_report(out)
+        self.say(s)
+        if not confirmed:
+            self.exit_status = 1
 
 
 def main(args=None):

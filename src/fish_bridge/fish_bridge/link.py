@@ -12,8 +12,15 @@ The rules, in docs/protocol.md:
   stop (the controller is back) but no other stop: while an e-stop, shutdown or requested stop is
   in flight, and while an e-stop is latched (until release()), commands are refused (LinkRefused).
 - The watchdog sends a stop when no command was submitted for watchdog_s while the robot may be
-  running (a command was sent since the last stop the robot acknowledged). A stop that fails is
-  tried again one watchdog period later, until one is acknowledged.
+  running (a command was sent since the last stop the robot acknowledged). A stop that fails, for
+  whatever reason (no ACK, refused, an answer that cannot be read), is tried again one watchdog period
+  later, until one is acknowledged: at most one watchdog stop per period.
+- An answer the bridge cannot interpret (an ACK status this protocol does not define, a frame with a
+  valid CRC but another version, type or payload length, an ACK for a seq never sent while a request
+  waits) fails the request in flight with the reason: whether the robot ran it is unknown. What the
+  robot sends that ends no request (such an answer when nothing waits, a frame that is not an ACK,
+  unreadable bytes) comes out as a Notice, and the unreadable chunks during a request's attempts are
+  named in its failure.
 """
 
 import collections
@@ -24,7 +31,7 @@ from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, che
 from fish_core.schema import Param, Schema
 
 from . import protocol
-from .protocol import Ack, AckStatus, Command, Stop
+from .protocol import Ack, AckStatus, Command, Stop, Unreadable, status_name
 
 ACKED = 'acked'
 FAILED = 'failed'
@@ -135,6 +142,7 @@ class Request:
     frame: bytes
     attempts: int = 0
     not_written: int = 0       # attempts the port could not take (disconnected)
+    unreadable: int = 0        # unreadable chunks received while it waited (garbled ACKs, noise)
     first_sent_at: float | None = None
     last_sent_at: float | None = None
     deadline: float | None = None
@@ -168,6 +176,19 @@ class Outcome:
 
 
 @dataclass(frozen=True)
+class Notice:
+    """Something the robot sent that ends no request. kind: 'bad_ack' (an answer that cannot be interpreted,
+    for a request that already has its outcome or none), 'unknown_ack' (an ACK for a seq never sent, nothing
+    waiting), 'unexpected_frame' (not an ACK: the robot never sends one; loop:// echoes ours), 'unreadable'
+    (bad CRC, broken COBS, too short or too long: no seq)."""
+
+    kind: str
+    seq: int | None
+    detail: str
+    at: float
+
+
+@dataclass(frozen=True)
 class LateAck:
     """An ACK for a request already reported failed: the robot did get it (after all)."""
 
@@ -198,6 +219,7 @@ class LinkCore:
         self._tx = []
         self._outcomes = []
         self._late = []
+        self._notices = []
         self.counts = collections.Counter()
 
     # --- requests -----------------------------------------------------------------------------
@@ -246,25 +268,51 @@ class LinkCore:
 
     # --- events -------------------------------------------------------------------------------
     def on_message(self, msg, now):
-        """A decoded frame from the robot."""
+        """A decoded frame from the robot (an Ack, or a protocol.Unreadable: valid CRC, cannot be read)."""
+        cur = self.inflight
+        mine = cur is not None and getattr(msg, 'seq', None) == cur.seq
+        if isinstance(msg, Unreadable):
+            self.counts['bad_acks'] += 1
+            what = f'the answer to seq {msg.seq} cannot be read ({msg.detail})'
+            if mine:
+                self._resolve(cur, FAILED, f'{what}: whether the robot ran it is unknown', None, now)
+            else:
+                self._notice('bad_ack', msg.seq, what, now)
+            return
         if not isinstance(msg, Ack):
             self.counts['unexpected_frames'] += 1      # e.g. our own frames echoed back by loop://
+            self._notice('unexpected_frame', msg.seq, f'the robot sent a {type(msg).__name__.upper()} frame '
+                         f'(seq {msg.seq}); it only ever sends ACKs', now)
             return
-        cur = self.inflight
-        if cur is not None and msg.seq == cur.seq:
-            if msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
+        known = msg.status in AckStatus._value2member_map_
+        if mine:
+            if not known:
+                self.counts['bad_acks'] += 1
+                self._resolve(cur, FAILED, f'the robot answered with {status_name(msg.status)}, which protocol '
+                              f'version {protocol.PROTOCOL_VERSION} does not define: whether it ran is unknown',
+                              None, now)
+            elif msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
                 detail = 'ok' if msg.status == AckStatus.OK else 'duplicate: executed on an earlier attempt'
                 if cur.kind == 'stop':
                     self.robot_may_run = False
                 self._resolve(cur, ACKED, detail, msg.status, now)
             else:
-                name = AckStatus(msg.status).name.lower() if msg.status in AckStatus._value2member_map_ \
-                    else f'status {msg.status}'
-                self._resolve(cur, FAILED, f'robot refused it: {name}', msg.status, now)
+                self._resolve(cur, FAILED, f'robot refused it: {status_name(msg.status)}', msg.status, now)
             return
         old, order = self.recent.get(msg.seq, (None, None))
         if old is None:
             self.counts['unknown_acks'] += 1
+            what = f'an ACK ({status_name(msg.status)}) for seq {msg.seq}, which was never sent'
+            if cur is not None:
+                self._resolve(cur, FAILED, f'the robot answered with {what} while seq {cur.seq} waited: whether it '
+                              'ran is unknown', None, now)
+            else:
+                self._notice('unknown_ack', msg.seq, f'the robot sent {what}', now)
+        elif not known:
+            self.counts['bad_acks'] += 1
+            self._notice('bad_ack', msg.seq, f'the robot answered {old.kind} seq {msg.seq} (already {old.result}) '
+                         f'with {status_name(msg.status)}, which protocol version {protocol.PROTOCOL_VERSION} does '
+                         'not define', now)
         elif old.result == FAILED and old.robot_status is None and msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
             self.counts['late_acks'] += 1
             self._late.append(LateAck(msg.seq, old.kind, msg.status, old.detail, now))
@@ -273,6 +321,12 @@ class LinkCore:
                 self.robot_may_run = False                 # it stopped, and nothing was sent after the stop
         else:
             self.counts['stale_acks'] += 1                 # an ACK for a retry of something already acked
+
+    def on_rx_error(self, kind, detail, now):
+        """The I/O layer received a chunk it could not read and whose seq is unknown (bad CRC, COBS, length)."""
+        if self.inflight is not None:
+            self.inflight.unreadable += 1
+        self._notice('unreadable', None, f'unreadable bytes from the robot ({kind}: {detail})', now)
 
     def note_not_written(self, seq):
         """The I/O layer could not write the last transmission of seq (port down)."""
@@ -289,9 +343,9 @@ class LinkCore:
                 self._transmit(cur, now)
             else:
                 down = f' ({cur.not_written} not written: port down)' if cur.not_written else ''
-                self._resolve(cur, FAILED, f'no ack after {cur.attempts} attempts{down}', None, now)
-                if cur.kind == 'stop':
-                    self.watchdog_from = now               # try again one watchdog period later
+                garbled = (f'; {cur.unreadable} unreadable frame(s) came meanwhile: garbled ACKs?'
+                           if cur.unreadable else '')
+                self._resolve(cur, FAILED, f'no ack after {cur.attempts} attempts{down}{garbled}', None, now)
         deadline = self.watchdog_deadline()
         if deadline is not None and now >= deadline:
             self.counts['watchdog_stops'] += 1
@@ -324,8 +378,12 @@ class LinkCore:
         late, self._late = self._late, []
         return late
 
+    def take_notices(self):
+        notices, self._notices = self._notices, []
+        return notices
+
     def has_output(self):
-        return bool(self._tx or self._outcomes or self._late)
+        return bool(self._tx or self._outcomes or self._late or self._notices)
 
     # --- internals ----------------------------------------------------------------------------
     def _take_seq(self):
@@ -353,7 +411,14 @@ class LinkCore:
         self.counts['transmissions'] += 1
         self._tx.append((req.seq, req.frame))
 
+    def _notice(self, kind, seq, detail, now):
+        self._notices.append(Notice(kind, seq, detail, now))
+        while len(self._notices) > 1000:               # nobody takes them (no I/O layer): keep the newest
+            self._notices.pop(0)
+
     def _resolve(self, req, result, detail, robot_status, now, track=True):
+        if req.kind == 'stop' and result == FAILED:
+            self.watchdog_from = now                   # a failed stop is tried again one watchdog period later
         out = Outcome(req.seq, req.kind, req.left_ms, req.right_ms, req.reason, result, detail, robot_status,
                       req.attempts, req.submitted_at, req.first_sent_at, req.last_sent_at,
                       now if result == ACKED else None)

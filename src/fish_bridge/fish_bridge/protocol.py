@@ -44,6 +44,15 @@ class AckStatus(enum.IntEnum):
     UNSUPPORTED = 4    # frame type the firmware does not know: refused
 
 
+def status_name(status):
+    """'ok', 'duplicate', ... for a status this protocol version defines; 'unknown status N' for any other
+    (a firmware that speaks something else: the bridge cannot tell what the robot did)."""
+    try:
+        return AckStatus(status).name.lower()
+    except ValueError:
+        return f'unknown status {status}'
+
+
 _HEADER = struct.Struct('>BBH')
 _COMMAND = struct.Struct('>HH')
 _ACK = struct.Struct('>B')
@@ -67,6 +76,17 @@ class Stop:
 class Ack:
     seq: int
     status: int
+
+
+@dataclass(frozen=True)
+class Unreadable:
+    """A frame with a valid CRC (so its seq is the one its sender wrote) that this protocol version cannot read:
+    another version, an unknown type, a payload of the wrong length. Receiver gives these to the link, which
+    fails the request with that seq: its answer cannot be interpreted."""
+
+    seq: int
+    kind: str          # 'version' | 'unsupported' | 'length'
+    detail: str
 
 
 class FrameError(ValueError):
@@ -97,6 +117,16 @@ class UnsupportedError(FrameError):
     """Valid CRC and version but an unknown frame type."""
 
     kind = 'unsupported'
+
+    def __init__(self, message, seq):
+        super().__init__(message)
+        self.seq = seq
+
+
+class LengthError(FrameError):
+    """Valid CRC, version and type, but a payload of the wrong length for that type."""
+
+    kind = 'length'
 
     def __init__(self, message, seq):
         super().__init__(message)
@@ -214,12 +244,20 @@ def decode_frame(chunk):
         raise UnsupportedError(f'unknown frame type {ftype:#04x}', seq)
     ftype = FrameType(ftype)
     if len(payload) != _PAYLOAD_SIZE[ftype]:
-        raise FrameError(f'{ftype.name} payload of {len(payload)} bytes, expected {_PAYLOAD_SIZE[ftype]}')
+        raise LengthError(f'{ftype.name} payload of {len(payload)} bytes, expected {_PAYLOAD_SIZE[ftype]}', seq)
     if ftype == FrameType.COMMAND:
         return Command(seq, *_COMMAND.unpack(payload))
     if ftype == FrameType.STOP:
         return Stop(seq)
     return Ack(seq, _ACK.unpack(payload)[0])
+
+
+def raw_frame(version, ftype, seq, payload=b'', crc=None):
+    """The wire bytes of any frame, valid or not (for tests and emulators): delimiters, COBS, the header, the
+    payload as given and the CRC (None: the right one)."""
+    body = _HEADER.pack(version, ftype, seq) + bytes(payload)
+    raw = body + _CRC.pack(crc16(body) if crc is None else crc)
+    return bytes([DELIMITER]) + cobs_encode(raw) + bytes([DELIMITER])
 
 
 def frame_time_s(message, baudrate, bits_per_byte=10):
@@ -262,11 +300,17 @@ class FrameSplitter:
 
 
 class Receiver:
-    """Bytes in, decoded messages out; invalid chunks are counted by kind (crc, cobs, ...)."""
+    """Bytes in, decoded messages out; invalid chunks are counted by kind (crc, cobs, length, ...).
+
+    A chunk with a valid CRC that this version cannot read comes out as an Unreadable (its seq is known);
+    the others (bad CRC, broken COBS, too short, too long) are only counted, and kept for take_errors().
+    """
 
     def __init__(self):
         self.splitter = FrameSplitter()
         self.errors = {}
+        self._pending = []
+        self._overflows_seen = 0
 
     def feed(self, data):
         messages = []
@@ -275,7 +319,21 @@ class Receiver:
                 messages.append(decode_frame(chunk))
             except FrameError as e:
                 self.errors[e.kind] = self.errors.get(e.kind, 0) + 1
+                seq = getattr(e, 'seq', None)
+                if seq is None:
+                    self._pending.append((e.kind, str(e)))
+                else:
+                    messages.append(Unreadable(seq, e.kind, str(e)))
+        if self.splitter.overflows > self._overflows_seen:
+            n = self.splitter.overflows - self._overflows_seen
+            self._overflows_seen = self.splitter.overflows
+            self._pending.append(('overflow', f'{n} chunk(s) longer than {self.splitter.max_chunk} bytes dropped'))
         return messages
+
+    def take_errors(self):
+        """[(kind, detail)] of the unreadable chunks without a seq since the last call."""
+        pending, self._pending = self._pending, []
+        return pending
 
     def error_count(self):
         return sum(self.errors.values()) + self.splitter.overflows

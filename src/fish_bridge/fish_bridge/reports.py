@@ -6,22 +6,28 @@ late ACK, port change and status comes back as plain values:
     reports = BridgeReports(check_bridge(values))
     left_ms, right_ms, says = reports.prepare(reports.received(data), left_s, right_s)   # CommandError ...
     log, sent, failure = reports.outcome(outcome, time.monotonic(), ros_now_ns)          # a LinkCore Outcome
+    say = reports.notice(notice)                       # a link.Notice: what the robot sent that ends no request
     name, level, message, values = reports.link(serial_link.stats(), serial_link.last_port_error)
 
 A Say is one log line (level 'debug' | 'info' | 'warning' | 'error') and, where it has one, the
 /diagnostics status that goes with it (name, level 'OK' | 'WARN' | 'ERROR', message, values).
+Errors and warnings of one kind are logged at most every LOG_EVERY_S (LogThrottle): a robot that answers
+every command with something the bridge cannot read fills neither the log nor /diagnostics, and every
+command still gets its fish/coil_sent entry and its ERROR status.
 """
 
+import re
 from dataclasses import dataclass
 
 from . import protocol
 from .link import ACKED, DRY_RUN, FAILED, prepare_command
-from .protocol import AckStatus
 
 LINK_COUNTS = ('connected', 'commands', 'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks',
-               'stale_acks', 'rx_errors', 'not_written', 'connects', 'disconnects', 'estop_latched')
+               'stale_acks', 'bad_acks', 'unknown_acks', 'unexpected_frames', 'rx_errors', 'not_written', 'connects',
+               'disconnects', 'estop_latched')
 COMMAND = 'bridge_node: command'
 LINK = 'bridge_node: link'
+LOG_EVERY_S = 5.0        # an error or warning of one kind is logged at most this often (the rest are counted)
 
 
 @dataclass(frozen=True)
@@ -32,16 +38,41 @@ class Say:
     throttle_s: float = 0.0       # > 0: log it at most this often
 
 
+class LogThrottle:
+    """At most one line of a kind every period_s (on the caller's clock); the next line says how many were held."""
+
+    def __init__(self, period_s=LOG_EVERY_S):
+        self.period_s = period_s
+        self.last = {}
+        self.held = {}
+
+    def __call__(self, key, now, text):
+        """text to log now (with the count of lines held back since the last), or None: hold it back."""
+        last = self.last.get(key)
+        if last is not None and now - last < self.period_s:
+            self.held[key] = self.held.get(key, 0) + 1
+            return None
+        self.last[key] = now
+        n = self.held.pop(key, 0)
+        return text + (f' [and {n} more like it in the last {now - last:.1f} s]' if n else '')
+
+
+def kind_of(text):
+    """A throttle key of a message: its words without the numbers (seq, counts, values)."""
+    return re.sub(r'-?\d+(\.\d+)?', '#', text)
+
+
 class BridgeReports:
     """bridge_node's counts (commands received, rejected, clamped; the last round trip) and what it says, from
     checked BRIDGE values (link.check_bridge)."""
 
-    def __init__(self, values):
+    def __init__(self, values, log_every_s=LOG_EVERY_S):
         self.p = values
         self.hardware_id = 'dry_run' if values['dry_run'] else values['port']
         self.frame_time_s = protocol.frame_time_s(protocol.Command(0, 0, 0), values['baudrate'])
         self.counts = {'received': 0, 'rejected': 0, 'clamped': 0}
         self.last_rtt_ms = None
+        self.throttle = LogThrottle(log_every_s)
 
     # --- commands in ------------------------------------------------------------------------
     def received(self, data):
@@ -74,9 +105,10 @@ class BridgeReports:
 
     # --- outcomes out -----------------------------------------------------------------------
     def outcome(self, o, mono_now, ros_now_ns):
-        """How Outcome o is reported, given the monotonic time and the ROS time (ns) now: (log Say, the
+        """How Outcome o is reported, given the monotonic time and the ROS time (ns) now: (log Say or None, the
         fish/coil_sent status (stamp_ns, name, hardware_id, level, message, values), failure Say or None).
-        Stamped when it was (last) sent; the failure is the ERROR status of outcome_report's failed."""
+        Stamped when it was (last) sent; the failure is the ERROR status of outcome_report's failed, every time;
+        its log line (the first Say) is held back (None) when one like it was logged within LOG_EVERY_S."""
         if o.rtt_s is not None:
             self.last_rtt_ms = o.rtt_s * 1e3
         level, text, failed = outcome_report(o)
@@ -86,7 +118,21 @@ class BridgeReports:
         name = f'bridge_node: {o.kind}'
         sent = (ros_ns(when), name, self.hardware_id, *status, sent_values(o, ros_ns))
         failure = Say(level, text, (name, 'ERROR', text, {'seq': o.seq, 'attempts': o.attempts})) if failed else None
-        return Say(level, text), sent, failure
+        if level in ('error', 'warning'):
+            text = self.throttle(('outcome', o.kind, kind_of(o.detail)), mono_now, text)
+        return (None if text is None else Say(level, text)), sent, failure
+
+    def notice(self, n):
+        """The Say of a link.Notice (at its own time n.at), or None when one like it was said within LOG_EVERY_S:
+        an ERROR log and status for an answer that cannot be interpreted, a warning for bytes that cannot be read
+        or a frame that is not an ACK (the link status counts those)."""
+        error = n.kind in ('bad_ack', 'unknown_ack')
+        text = self.throttle(('notice', n.kind, kind_of(n.detail)), n.at, n.detail)
+        if text is None:
+            return None
+        if error:
+            return Say('error', text, (COMMAND, 'ERROR', text, {'seq': '' if n.seq is None else n.seq}))
+        return Say('warning', text)
 
     def late_ack(self, la):
         """The WARN of a LateAck: a request reported failed did run."""
@@ -126,11 +172,13 @@ def release_reply(was_latched):
     return True, 'e-stop released: commands are forwarded again' if was_latched else 'e-stop was not latched'
 
 
-def shutdown_text(out):
-    """What bridge_node prints of its shutdown stop's Outcome (None: none in time)."""
+def shutdown_report(out):
+    """(confirmed, Say) of bridge_node's shutdown stop's Outcome (None: none in time): an ERROR unless the robot
+    acknowledged it (or a dry run); the node then exits non-zero."""
     if out is None or out.result == FAILED:
-        return f'[bridge_node] shutdown stop not confirmed: {out.detail if out else "no outcome"}'
-    return f'[bridge_node] shutdown stop seq {out.seq} {out.result}'
+        return False, Say('error', f'shutdown stop not confirmed: {out.detail if out else "no outcome in time"}; '
+                                   'the robot may still be running')
+    return True, Say('info', f'shutdown stop seq {out.seq} {out.result}')
 
 
 def sent_values(o, ros_ns):
@@ -140,7 +188,7 @@ def sent_values(o, ros_ns):
         'left_on_time_s': '' if o.left_ms is None else f'{protocol.on_time_s(o.left_ms):.3f}',
         'right_on_time_s': '' if o.right_ms is None else f'{protocol.on_time_s(o.right_ms):.3f}',
         'stop_reason': o.reason,
-        'robot_status': '' if o.robot_status is None else AckStatus(o.robot_status).name.lower(),
+        'robot_status': '' if o.robot_status is None else protocol.status_name(o.robot_status),
         'attempts': o.attempts,
         'rtt_ms': '' if o.rtt_s is None else f'{o.rtt_s * 1e3:.3f}',
         'submitted_ns': ros_ns(o.submitted_at), 'first_sent_ns': ros_ns(o.first_sent_at),

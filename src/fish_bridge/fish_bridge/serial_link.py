@@ -6,8 +6,9 @@
 
 Threads: the reader owns the port (opens it, reads it, closes it when a read fails, reopens it
 every reconnect_period_s); the scheduler runs LinkCore's timers and writes what it asks for.
-Both meet under one Condition. Callbacks run outside the lock: on_outcome and on_late_ack on the
-scheduler thread, on_port on the reader thread.
+Both meet under one Condition. Callbacks run outside the lock: on_outcome, on_late_ack and on_notice
+(what the robot sent that ends no request, link.Notice) on the scheduler thread, on_port on the reader
+thread.
 The port is any pyserial URL: a device path, a pty path, loop://, socket://HOST:PORT, ...
 """
 
@@ -23,13 +24,14 @@ from .protocol import Receiver
 class SerialLink:
     def __init__(self, url, core, baudrate=BRIDGE['baudrate'].default,
                  reconnect_period_s=BRIDGE['reconnect_period'].default, on_outcome=None, on_late_ack=None,
-                 on_port=None, clock=time.monotonic, read_timeout_s=0.05, write_timeout_s=0.1):
+                 on_port=None, clock=time.monotonic, read_timeout_s=0.05, write_timeout_s=0.1, on_notice=None):
         self.url = url
         self.core = core
         self.baudrate = int(baudrate)
         self.reconnect_period_s = float(reconnect_period_s)
         self.on_outcome = on_outcome
         self.on_late_ack = on_late_ack
+        self.on_notice = on_notice
         self.on_port = on_port
         self.clock = clock
         self.read_timeout_s = read_timeout_s
@@ -151,6 +153,7 @@ class SerialLink:
                 tx = self.core.take_transmissions()
                 outcomes = self.core.take_outcomes()
                 late = self.core.take_late_acks()
+                notices = self.core.take_notices()
                 port = self.port
             for seq, frame in tx:
                 if not self._write(port, frame):
@@ -167,6 +170,8 @@ class SerialLink:
                 self._callback(self.on_outcome, o)
             for la in late:
                 self._callback(self.on_late_ack, la)
+            for n in notices:
+                self._callback(self.on_notice, n)
 
     def _write(self, port, frame):
         if port is None:
@@ -205,8 +210,11 @@ class SerialLink:
                 continue
             now = self.clock()
             messages = self.receiver.feed(data)
-            if messages:
+            errors = self.receiver.take_errors()
+            if messages or errors:
                 with self.cond:
+                    for kind, detail in errors:
+                        self.core.on_rx_error(kind, detail, now)
                     for m in messages:
                         self.core.on_message(m, now)
                     self.cond.notify_all()

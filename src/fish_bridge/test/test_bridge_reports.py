@@ -3,12 +3,13 @@ each outcome's fish/coil_sent report and failure, late ACKs, port changes and th
 
 import pytest
 
-from fish_bridge.link import ACKED, DRY_RUN, FAILED, CommandError, LateAck, Outcome, check_bridge
+from fish_bridge.link import ACKED, DRY_RUN, FAILED, CommandError, LateAck, Notice, Outcome, check_bridge
 from fish_bridge.reports import (
     COMMAND,
     LINK,
     LINK_COUNTS,
     BridgeReports,
+    LogThrottle,
     Say,
     estop_reply,
     link_status,
@@ -17,7 +18,7 @@ from fish_bridge.reports import (
     release_reply,
     ros_stamps,
     sent_values,
-    shutdown_text,
+    shutdown_report,
     startup_text,
 )
 
@@ -137,7 +138,59 @@ def test_start_line_release_and_shutdown_texts():
     assert release_reply(True) == (True, 'e-stop released: commands are forwarded again')
     assert release_reply(False) == (True, 'e-stop was not latched')
     stop = outcome(seq=9, kind='stop', reason='shutdown')
-    assert shutdown_text(stop) == '[bridge_node] shutdown stop seq 9 acked'
-    assert shutdown_text(None) == '[bridge_node] shutdown stop not confirmed: no outcome'
-    assert shutdown_text(outcome(result=FAILED, detail='no ack after 4 attempts')) == \
-        '[bridge_node] shutdown stop not confirmed: no ack after 4 attempts'
+    assert shutdown_report(stop) == (True, Say('info', 'shutdown stop seq 9 acked'))
+    assert shutdown_report(outcome(seq=9, kind='stop', result=DRY_RUN, detail='dry run: no port'))[0] is True
+
+
+@pytest.mark.parametrize('out, words', [
+    (None, 'shutdown stop not confirmed: no outcome in time; the robot may still be running'),
+    (outcome(kind='stop', result=FAILED, detail='no ack after 4 attempts'), 'not confirmed: no ack after 4 attempts'),
+    (outcome(kind='stop', result=FAILED, detail='robot refused it: bad_version'), 'not confirmed: robot refused'),
+])
+def test_an_unconfirmed_shutdown_stop_is_an_error(out, words):
+    confirmed, say = shutdown_report(out)
+    assert confirmed is False and say.log == 'error' and words in say.text
+
+
+def test_an_unknown_robot_status_is_reported_by_number_never_raised():
+    o = outcome(result=FAILED, robot_status=99, detail='x', acked_at=None)
+    assert sent_values(o, ros_stamps(20.0, 0))['robot_status'] == 'unknown status 99'
+    assert sent_values(outcome(robot_status=2), ros_stamps(20.0, 0))['robot_status'] == 'out_of_range'
+
+
+def test_the_log_throttle_holds_lines_of_one_kind_and_counts_them():
+    t = LogThrottle(5.0)
+    assert t('a', 0.0, 'first') == 'first'
+    assert t('a', 4.999, 'held') is None and t('a', 1.0, 'held') is None
+    assert t('b', 1.0, 'other kind') == 'other kind'          # another kind is not held
+    assert t('a', 5.0, 'again') == 'again [and 2 more like it in the last 5.0 s]'
+    assert t('a', 10.0, 'quiet') == 'quiet'                   # nothing held since: no count
+
+
+def test_failed_outcomes_of_one_kind_are_logged_throttled_but_each_keeps_its_status_and_entry():
+    r = reports()
+    outs = [r.outcome(outcome(seq=s, result=FAILED, robot_status=None, acked_at=None,
+                              detail=f'the robot answered with unknown status {90 + s}'), 20.0 + 0.1 * s, 0)
+            for s in range(5)]
+    logs = [log for log, _, _ in outs]
+    assert logs[0].log == 'error' and logs[1:] == [None] * 4
+    assert all(sent[3] == 'ERROR' for _, sent, _ in outs) and all(f.status[1] == 'ERROR' for _, _, f in outs)
+    log, _, _ = r.outcome(outcome(seq=9, result=FAILED, robot_status=None, acked_at=None,
+                                  detail='the robot answered with unknown status 99'), 25.0, 0)
+    assert log.log == 'error' and '[and 4 more like it' in log.text
+    # an acked command is never held back
+    assert r.outcome(outcome(seq=10), 25.1, 0)[0].log == 'debug'
+
+
+@pytest.mark.parametrize('kind, level, has_status', [
+    ('bad_ack', 'error', True), ('unknown_ack', 'error', True), ('unexpected_frame', 'warning', False),
+    ('unreadable', 'warning', False)])
+def test_notices_are_said_at_their_level_throttled(kind, level, has_status):
+    r = reports()
+    first = r.notice(Notice(kind, 4, f'{kind} seq 4', 1.0))
+    assert first.log == level and first.text == f'{kind} seq 4'
+    assert (first.status is not None) == has_status
+    if has_status:
+        assert first.status[:2] == (COMMAND, 'ERROR') and first.status[3] == {'seq': 4}
+    assert r.notice(Notice(kind, 5, f'{kind} seq 5', 2.0)) is None
+    assert '[and 1 more' in r.notice(Notice(kind, 6, f'{kind} seq 6', 6.0)).text

@@ -77,12 +77,16 @@ def test_newer_command_supersedes_one_in_flight():
     assert [o.result for o in core.take_outcomes()] == [ACKED]
 
 
-def test_unknown_and_non_ack_frames_are_ignored():
+def test_non_ack_frames_are_noticed_and_an_ack_for_a_seq_never_sent_fails_the_waiting_request():
     core = LinkCore()
     seq = core.submit_command(500, 500, now=0.0)
     core.on_message(Command(seq, 500, 500), now=0.001)          # our own frame echoed (loop://)
-    core.on_message(Ack(seq + 100, AckStatus.OK), now=0.002)
-    assert core.take_outcomes() == []
+    assert core.take_outcomes() == [] and core.inflight.seq == seq
+    (n,) = core.take_notices()
+    assert n.kind == 'unexpected_frame' and 'only ever sends ACKs' in n.detail
+    core.on_message(Ack(seq + 100, AckStatus.OK), now=0.002)    # the answer cannot be this request's
+    (out,) = core.take_outcomes()
+    assert out.result == FAILED and f'seq {seq + 100}, which was never sent' in out.detail
     assert core.counts['unexpected_frames'] == 1 and core.counts['unknown_acks'] == 1
 
 

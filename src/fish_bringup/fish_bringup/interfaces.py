@@ -68,7 +68,8 @@ def controller(name, step_keys, *topics, hold_keys=None, levels=('OK',)):
 
 
 BRIDGE_LINK = ('port', 'dry_run', 'connected', 'estop_latched', 'received', 'rejected', 'clamped', 'commands',
-               'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks', 'stale_acks', 'rx_errors',
+               'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks', 'stale_acks', 'bad_acks',
+               'unknown_acks', 'unexpected_frames', 'rx_errors',
                'not_written', 'connects', 'disconnects', 'last_rtt_ms', 'frame_time_ms', 'watchdog_period_s')
 FIRMWARE_COUNTS = ('command_executed', 'command_duplicate', 'command_refused', 'command_ignored', 'stop_executed',
                    'stop_duplicate', 'stop_refused', 'stop_ignored', 'dropped', 'refused', 'corrupted', 'ack_sent',
@@ -100,7 +101,8 @@ NODES = {
         statuses=(Status('bridge_node: link', BRIDGE_LINK, 'every diagnostics_period (steady clock) and on each '
                                                            'port change'),
                   Status('bridge_node: command', ('rejected', 'clamped', 'seq', 'attempts'),
-                         'ERROR for each rejected or failed command, WARN when clamped or acked late',
+                         'ERROR for each rejected or failed command and for an answer from the robot that '
+                         'cannot be interpreted, WARN when clamped or acked late',
                          periodic=False))),
     'robot_emulator': Interface(
         (pub('fish/odom', ODOM), pub('fish/ground_truth', ODOM), DIAGNOSTICS),

@@ -211,6 +211,11 @@ class RobotEmulator:
     own. wait_for(predicate, timeout) blocks until predicate() holds, re-checked whenever an event
     is logged or a piece of the firmware's work is done; work_pending() counts the accepted frames
     whose work has not finished yet.
+
+    reply, when set (any time, from any thread), answers in place of the firmware: reply(ack) gets each
+    Ack the firmware would send and returns the bytes to write instead (b'' writes nothing), or None to
+    send the ACK as usual (faults then apply). A test makes a robot that answers with an unknown status,
+    a wrong length, another seq, garbage, twice ... with protocol.raw_frame().
     """
 
     def diagnostics(self):
@@ -231,6 +236,7 @@ class RobotEmulator:
         self.faults = faults or Faults()
         self.firmware = firmware or Firmware()
         self.clock = clock
+        self.reply = None                 # reply(ack) -> bytes in place of the ACK, or None (see above)
         self.events = []
         self.counts = collections.Counter()   # (what, kind) -> number, kept however long the run
         self.max_events = 200_000
@@ -473,6 +479,12 @@ class RobotEmulator:
                 self.changed.notify_all()
 
     def _send(self, ack, now):
+        reply = self.reply
+        wire = None if reply is None else reply(ack)
+        if wire is not None:
+            self._log(Event(now, 'ack_replaced', 'ack', ack.seq, status=int(ack.status)))
+            self._write(bytes(wire))
+            return
         fate, delay = self.faults.fate('tx')
         wire = protocol.encode(ack)
         if fate == 'drop':

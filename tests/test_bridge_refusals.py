@@ -1,0 +1,135 @@
+"""bridge_node as a process against a robot emulator that answers badly (emulator.reply): each answer the bridge
+cannot interpret ends its command in one failed fish/coil_sent entry with the reason and an ERROR status, logged
+rate-limited; garbled, repeated and stale answers cost nothing but the bytes they are in; no answer makes the
+watchdog send more than one stop per period; an unconfirmed shutdown stop is an ERROR and exit status 1.
+
+The rig (the bridge fixture, Probe) is test_bridge_node's. No wall-clock upper bounds: every wait is for an
+event with a generous time-out."""
+
+import signal
+import time
+
+import pytest
+from test_bridge_node import QUICK, bridge, executed  # noqa: F401  (bridge: the fixture)
+
+from fish_bridge import protocol
+from fish_bridge.protocol import Ack, AckStatus, raw_frame
+from fish_bridge.reports import LOG_EVERY_S
+
+pytestmark = pytest.mark.integration
+
+V, ACK = protocol.PROTOCOL_VERSION, protocol.FrameType.ACK
+
+
+def status(code):
+    return lambda ack: protocol.encode(Ack(ack.seq, code))
+
+
+UNINTERPRETABLE = [   # what the robot answers in place of its ACK, the words of the command's failure
+    ('status 99', status(99), 'the robot answered with unknown status 99, which protocol version 1 does not define'),
+    ('status 5', status(5), 'unknown status 5'),
+    ('an ACK of 2 bytes', lambda ack: raw_frame(V, ACK, ack.seq, b'\x00\x00'), 'ACK payload of 2 bytes, expected 1'),
+    ('an ACK of 0 bytes', lambda ack: raw_frame(V, ACK, ack.seq, b''), 'ACK payload of 0 bytes, expected 1'),
+    ('protocol version 2', lambda ack: raw_frame(2, ACK, ack.seq, b'\x00'), 'protocol version 2, expected 1'),
+    ('frame type 0x81', lambda ack: raw_frame(V, 0x81, ack.seq, b'\x00'), 'unknown frame type 0x81'),
+    ('another seq', lambda ack: protocol.encode(Ack(ack.seq + 1000, AckStatus.OK)), 'which was never sent while'),
+]
+
+
+def test_answers_the_bridge_cannot_interpret_fail_their_command_with_the_reason(bridge):  # noqa: F811
+    probe, emu, node = bridge()
+    for name, reply, words in UNINTERPRETABLE:
+        emu.reply = reply
+        out = probe.send(0.3, 0.3)
+        assert out['result'] == 'failed' and out['level'] == 2, (name, out)
+        assert words in out['detail'], (name, out['detail'])
+        assert 'whether' in out['detail'] and 'is unknown' in out['detail']
+    n = len(UNINTERPRETABLE)
+    assert probe.spin(10, lambda: len([e for e in probe.errors() if 'failed' in e]) >= n), probe.errors()
+    emu.reply = None                                          # the robot speaks the protocol again
+    assert probe.send(0.4, 0.4)['result'] == 'acked'
+    assert len(probe.sent) == n + 1                           # exactly one outcome per command, no stop
+    assert probe.spin(10, lambda: int(probe.link_status()[-1][3]['bad_acks']) == n - 1
+                      and int(probe.link_status()[-1][3]['unknown_acks']) == 1)
+    log = node.log_tail(400)
+    assert node.alive() and 'callback' not in log and 'Traceback' not in log
+    # each kind logged once at least (two of one kind within LOG_EVERY_S: one line)
+    assert all(w in log for w in ('unknown status 99', 'ACK payload of 2 bytes', 'protocol version 2',
+                                  'unknown frame type 0x81', 'which was never sent')), log
+
+
+def test_errors_of_one_kind_are_logged_rate_limited_but_each_command_keeps_its_entry_and_status(bridge):  # noqa: F811
+    probe, emu, node = bridge()
+    emu.reply = status(99)
+    t0 = time.monotonic()
+    outs = [probe.send(0.3, 0.3) for _ in range(8)]
+    elapsed = time.monotonic() - t0
+    assert [o['result'] for o in outs] == ['failed'] * 8
+    assert probe.spin(10, lambda: len([e for e in probe.errors() if 'unknown status 99' in e]) >= 8)
+    lines = [ln for ln in node.log_tail(400).splitlines() if 'ERROR' in ln and 'unknown status 99' in ln]
+    assert 1 <= len(lines) <= 2 + int(elapsed // LOG_EVERY_S), (elapsed, lines)
+
+
+def test_no_stop_storm_when_the_robot_answers_every_frame_with_an_unknown_status(bridge):  # noqa: F811
+    period, lead = 1.0, 0.025
+    probe, emu, node = bridge(watchdog_period=period, watchdog_lead=lead)
+    emu.reply = status(99)
+    assert [probe.send(0.2, 0.2)['result'] for _ in range(3)] == ['failed'] * 3
+    stops = lambda: [s for s in probe.sent if s['kind'] == 'stop']  # noqa: E731
+    assert probe.spin(30, lambda: len(stops()) >= 3), probe.sent
+    got = stops()[:3]
+    assert all(s['stop_reason'] == 'watchdog' and s['result'] == 'failed' and 'unknown status 99' in s['detail']
+               for s in got), got
+    # one stop per period: each one watchdog period after the last one failed (20 ms allowed for the ROS stamps)
+    submitted = [int(s['submitted_ns']) for s in got]
+    assert all(b - a >= (period - lead - 0.02) * 1e9 for a, b in zip(submitted, submitted[1:])), submitted
+    assert probe.spin(10, lambda: int(probe.link_status()[-1][3]['watchdog_stops']) >= 3)
+    assert int(probe.link_status()[-1][3]['watchdog_stops']) <= len(stops()) + 1
+
+
+GARBLED = [   # the robot's answer, what becomes of the command, the words of its detail
+    ('noise, then the ACK', lambda ack: b'\x07\xff\x13\x01' + protocol.encode(ack), 'acked', 'ok'),
+    ('a truncated ACK, then the ACK', lambda ack: protocol.encode(ack)[:5] + protocol.encode(ack), 'acked', 'ok'),
+    ('the ACK twice', lambda ack: protocol.encode(ack) * 2, 'acked', 'ok'),
+    ("the previous command's ACK, then the ACK",
+     lambda ack: protocol.encode(Ack(ack.seq - 1, AckStatus.OK)) + protocol.encode(ack), 'acked', 'ok'),
+    ('only noise', lambda ack: b'\x01\x02\x03\x00', 'failed', 'unreadable frame(s) came meanwhile'),
+    ('a chunk of 100 bytes', lambda ack: b'\x01' * 100 + b'\x00', 'failed', 'unreadable frame(s) came meanwhile'),
+    ('nothing', lambda ack: b'', 'failed', 'no ack after 4 attempts'),
+]
+
+
+def test_garbled_repeated_and_stale_answers_cost_only_the_bytes_they_are_in(bridge):  # noqa: F811
+    probe, emu, node = bridge(**QUICK)
+    assert probe.send(0.2, 0.2)['result'] == 'acked'          # a previous command for the stale ACK
+    for name, reply, result, words in GARBLED:
+        emu.reply = reply
+        out = probe.send(0.3, 0.3)
+        assert out['result'] == result and words in out['detail'], (name, out)
+    emu.reply = None
+    assert probe.send(0.4, 0.4)['result'] == 'acked'
+    assert len(probe.sent) == len(GARBLED) + 2
+    values = lambda: probe.link_status()[-1][3]  # noqa: E731
+    assert probe.spin(10, lambda: int(values()['stale_acks']) >= 2 and int(values()['rx_errors']) >= 4), values()
+    assert int(values()['bad_acks']) == 0 and int(values()['unknown_acks']) == 0
+    log = node.log_tail(400)
+    assert 'unreadable bytes from the robot' in log and 'Traceback' not in log and node.alive()
+
+
+@pytest.mark.parametrize('how', ['the robot stops answering', 'the port vanishes'])
+def test_an_unconfirmed_shutdown_stop_is_an_error_and_a_non_zero_exit(bridge, how):  # noqa: F811
+    probe, emu, node = bridge(**QUICK)
+    assert probe.send(0.5, 0.5)['result'] == 'acked'
+    if how == 'the port vanishes':
+        emu.unplug()
+        assert probe.spin(10, lambda: probe.link_status()[-1][0] == 2)
+    else:
+        emu.reply = lambda ack: b''
+    node.signal(signal.SIGINT)
+    node.proc.wait(timeout=30)
+    assert node.proc.returncode == 1, node.log_tail(20)
+    tail = node.log_tail(10)
+    assert '[ERROR]' in tail and 'shutdown stop not confirmed: no ack after 4 attempts' in tail, tail
+    if how == 'the port vanishes':
+        assert 'port down' in tail
+    assert executed(emu) == [(500, 500)]
