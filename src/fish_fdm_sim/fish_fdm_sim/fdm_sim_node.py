@@ -10,6 +10,14 @@ the step started, so a recorded bag says what the robot ran and when. A pose on 
 (relative, so /fish2/initialpose under -r __ns:=/fish2; geometry_msgs/PoseWithCovarianceStamped,
 RViz's "2D Pose Estimate" with its topic set to match) puts the robot there at rest
 between steps: the hand that picks the robot up and puts it back during data collection.
+
+Both robots stay in the tank (fish_fdm_sim.walls): a step that touches a wall is a WARN status with
+wall_contact true (and counted in wall_contacts). A step whose state is not finite publishes no
+odometry: one ERROR log and status naming the non-finite values, fish/coil_sent reports the command
+failed, the robot keeps its last good state and the node takes the next command. A rejected command
+or placement (refused by fish_ros.msg_conv or simulator.check_placement: NaN, out of range, another
+frame, a zero quaternion, outside the walls, too many queued) is an ERROR log (at most one a second
+per kind) and status, and changes nothing.
 """
 
 import time
@@ -24,11 +32,20 @@ from std_msgs.msg import Float64MultiArray
 
 from fish_core.frames import BODY_FRAME, TANK_FRAME
 from fish_ros.diagnostics import Since, Updater, level_of
-from fish_ros.msg_conv import MessageError, coil_command_to_on_times, make_odometry, ns_to_stamp, quaternion_to_yaw
+from fish_ros.msg_conv import MessageError, coil_command_to_on_times, make_odometry, ns_to_stamp
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import RELIABLE, ConfigError, diagnostic_array, run
 
-from .simulator import SIM, Lockstep, check_on_times, coil_sent_values, make_robot, startup_text
+from .simulator import (
+    SIM,
+    Lockstep,
+    check_on_times,
+    check_placement,
+    coil_failed_values,
+    coil_sent_values,
+    make_robot,
+    startup_text,
+)
 
 PARAMETERS = SIM
 
@@ -65,24 +82,40 @@ class FdmSimNode(Node):
             left, right = coil_command_to_on_times(msg)
             check_on_times(left, right, self.p)
         except (MessageError, ValueError) as e:
-            text = f'rejected command: {e}'
-            self.get_logger().error(text)
-            self.rejected += 1
-            self.publish_diagnostics(text)
+            self.reject(f'rejected command: {e}')
             return
         if not self.started:
-            self.get_logger().warning('command before the start state was published; ignored')
+            self.get_logger().warning('command before the start state was published; ignored',
+                                      throttle_duration_sec=1.0)
             return
-        if self.sim.submit(left, right):
-            self.get_logger().warning(f'command arrived during a running step; queued ({len(self.sim.queue)})')
+        try:
+            waits = self.sim.submit(left, right)
+        except ValueError as e:
+            self.reject(f'rejected command: {e}')
+            return
+        if waits:
+            self.get_logger().warning(f'command arrived during a running step; queued ({len(self.sim.queue)})',
+                                      throttle_duration_sec=1.0)
         else:
             self.advance()
+
+    def reject(self, text):
+        """A refused input: counted, an ERROR log (at most one a second from each caller) and status."""
+        self.get_logger().error(text, throttle_duration_sec=1.0)
+        self.rejected += 1
+        self.publish_diagnostics(text)
 
     def advance(self, tick=False):
         for kind, sim_ns, what in self.sim.advance(tick):
             if kind == 'sent':
                 self.sent_pub.publish(diagnostic_array(sim_ns, 'fdm_sim_node: command', self.robot.kind, 'OK',
                                                        'acked', coil_sent_values(sim_ns, *what)))
+            elif kind == 'failed':
+                left, right, detail, seq = what
+                self.get_logger().error(detail, throttle_duration_sec=1.0)
+                self.sent_pub.publish(diagnostic_array(sim_ns, 'fdm_sim_node: command', self.robot.kind, 'ERROR',
+                                                       f'failed: {detail}', coil_failed_values(*what)))
+                self.publish_diagnostics(detail)
             elif kind == 'clock':
                 self.publish_clock()
             else:
@@ -96,12 +129,12 @@ class FdmSimNode(Node):
             self.tick_timer = None
 
     def on_place(self, msg):
-        p = msg.pose.pose
-        pose = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
         try:
+            pose = check_placement(msg.header.frame_id, (p.x, p.y), (q.x, q.y, q.z, q.w))
             self.sim.place(pose)
         except ValueError as e:
-            self.get_logger().error(f'initialpose rejected: {e}')
+            self.reject(f'rejected initialpose: {e}; the robot stays where it is')
             return
         self.get_logger().info(f'robot placed at {[round(v, 3) for v in pose]}, at rest')
         if self.started:
@@ -135,9 +168,16 @@ class FdmSimNode(Node):
         self.status.publish(*self.sim.status(error, last_step_s))
 
     def periodic_status(self):
-        level, message = level_of(rejected=self.since('rejected', self.rejected),
-                                  ok='stepping' if self.sim.busy else 'idle')
-        return level, message, {**self.sim.status()[2], 'rejected': self.rejected}
+        s = self.sim
+        failed = self.since('non_finite', s.non_finite)
+        contacts = self.since('wall_contacts', s.wall_contacts)
+        level, message = level_of(
+            failed=f'{failed} step(s) gave a non-finite state (none published)' if failed else '',
+            rejected=self.since('rejected', self.rejected),
+            degraded=f'wall contact in {contacts} step(s)' if contacts else '',
+            ok='stepping' if s.busy else 'idle')
+        return level, message, {**s.status()[2], 'rejected': self.rejected, 'wall_contacts': s.wall_contacts,
+                                'non_finite': s.non_finite}
 
 
 def main(args=None):

@@ -12,6 +12,9 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S
+from fish_core.tank import TANK_SIZE_M
+
+from .walls import BODY_RADIUS_M, keep_inside_body
 
 
 @dataclass(frozen=True)
@@ -51,8 +54,8 @@ class PlantParams:
     velocity_noise_m_s: float = 0.001
     yaw_rate_noise_rad_s: float = 0.01
     # --- tank --------------------------------------------------------------------------------
-    tank_size_m: float = 0.6
-    body_radius_m: float = 0.025       # the centre stays this far from the walls
+    tank_size_m: float = TANK_SIZE_M   # fish_core.tank
+    body_radius_m: float = BODY_RADIUS_M   # the centre stays this far from the walls (fish_fdm_sim.walls)
 
     def noiseless(self):
         """The same plant without process or measurement noise (for tests and ground truth)."""
@@ -216,23 +219,11 @@ class Plant:
                 trace.append((t0 + (i + 1) * dt, s.x, s.y, s.yaw, s.u, s.v, s.r))
 
     def _keep_inside(self):
-        """Walls: the body centre stays body_radius from each wall; the normal velocity is lost."""
+        """Walls (fish_fdm_sim.walls, shared with the FDM robot): the body centre stays body_radius from each
+        wall; the velocity component into a wall is lost."""
         p, s = self.params, self.state
-        lo, hi = p.body_radius_m, p.tank_size_m - p.body_radius_m
-        hit_x = not (lo <= s.x <= hi)
-        hit_y = not (lo <= s.y <= hi)
-        if not (hit_x or hit_y):
-            return
-        s.wall_contact = True
-        s.x = min(max(s.x, lo), hi)
-        s.y = min(max(s.y, lo), hi)
-        c, sn = math.cos(s.yaw), math.sin(s.yaw)
-        vx, vy = c * s.u - sn * s.v, sn * s.u + c * s.v
-        if hit_x:
-            vx = 0.0
-        if hit_y:
-            vy = 0.0
-        s.u, s.v = c * vx + sn * vy, -sn * vx + c * vy
+        s.x, s.y, s.u, s.v, contact = keep_inside_body(s.x, s.y, s.yaw, s.u, s.v, p.tank_size_m, p.body_radius_m)
+        s.wall_contact = s.wall_contact or contact
 
 
 def _resample(trace, t_start, t_end, period):

@@ -1,9 +1,14 @@
 """The two robots fdm_sim_node can stand in for: the learned FDM (the paper's simulation) or the
 reference plant, the node's parameters (SIM) and its lockstep sim time (Lockstep). No ROS here; SI
 units in and out (fish_core.units converts for the FDM).
+
+Both robots stay in the tank (fish_fdm_sim.walls: the same wall model, contact reported per step), and
+neither hands out a non-finite state: a step that would gives NonFiniteState, the robot keeps its last
+good state, and Lockstep reports the command failed instead of a step.
 """
 
 import collections
+import copy
 import math
 from dataclasses import dataclass
 
@@ -13,12 +18,19 @@ import torch
 from fish_core import assets
 from fish_core import fdm as fdm_model
 from fish_core.fdm import normalize_action
-from fish_core.frames import body_twist_to_world_state, world_state_to_body_twist
+from fish_core.frames import BODY_FRAME, body_twist_to_world_state, world_state_to_body_twist
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
 from fish_core.schema import Param, Schema
+from fish_core.tank import TANK_SIZE_M
 from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
+from fish_core.validation import ODOMETRY_RULES, check_odometry
 
 from .plant import Plant, PlantParams
+from .walls import BODY_RADIUS_M, inner_range, keep_inside
+
+STATE_FIELDS = ('x', 'y', 'yaw', 'v_x', 'v_y', 'omega')     # pose (tank frame) and body twist, as published
+MAX_QUEUED_COMMANDS = 10     # commands waiting behind a running step; more are rejected (a flood, not a controller)
+_RULES = ODOMETRY_RULES.check({})    # the defaults every controller applies to the odometry this node publishes
 
 SIM = Schema('fdm_sim', [
     Param('model', 'fdm', "robot to simulate: 'fdm' (the learned FDM, the paper's simulation) or 'plant' (the "
@@ -26,10 +38,11 @@ SIM = Schema('fdm_sim', [
     Param('fdm_file', '', 'FDM model file for model fdm; empty: the one shipped in fish_core', unit='path',
           read_only=True),
     Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
-    Param('initial_pose', [0.10, 0.45, 0.0], 'start pose x, y, yaw in the tank frame (inside the tank)',
-          unit='m, m, rad', read_only=True),
-    Param('initial_twist', [0.0, 0.0, 0.0], 'start body twist v_x, v_y, omega', unit='m/s, m/s, rad/s',
+    Param('initial_pose', [0.10, 0.45, 0.0], f'start pose x, y, yaw in the tank frame (x, y in [{BODY_RADIUS_M}, '
+          f'{TANK_SIZE_M - BODY_RADIUS_M}]: the centre stays the body radius from the walls)', unit='m, m, rad',
           read_only=True),
+    Param('initial_twist', [0.0, 0.0, 0.0], "start body twist v_x, v_y, omega (within the odometry rules' "
+          'max_speed and max_turn_rate)', unit='m/s, m/s, rad/s', read_only=True),
     Param('real_time_factor', 0.0, 'sim seconds per wall second; 0 = as fast as the controller allows',
           lo=0.0, hi=100.0, read_only=True),
     Param('clock_rate', 50.0, 'wall rate of /clock ticks inside a paced step', unit='Hz', lo=1.0, hi=1000.0,
@@ -63,6 +76,21 @@ class SimStep:
     twist: np.ndarray         # as measured (v_x, v_y, omega), body frame
     true_pose: np.ndarray
     true_twist: np.ndarray
+    wall_contact: bool = False   # the body touched a wall in this step (fish_fdm_sim.walls)
+
+
+class NonFiniteState(ArithmeticError):
+    """A step whose state is not finite: nothing of it is published, the robot keeps its last good state."""
+
+
+def non_finite_fields(pose, twist, prefix=''):
+    """The names (STATE_FIELDS) of the pose and twist values that are NaN or infinite."""
+    return [prefix + name for name, v in zip(STATE_FIELDS, [*pose, *twist]) if not math.isfinite(float(v))]
+
+
+def _non_finite(kind, left_s, right_s, fields):
+    return NonFiniteState(f'the {kind} step with on-times ({left_s:g}, {right_s:g}) s gave a non-finite '
+                          f'{", ".join(fields)}; nothing published for it, the last good state kept')
 
 
 class FdmRobot:
@@ -89,12 +117,19 @@ class FdmRobot:
         return pose, twist
 
     def step(self, left_s, right_s):
+        """One FDM step, then the walls; NonFiniteState (the state unchanged) if the FDM's output is not finite."""
         a = torch.as_tensor(normalize_action(s_to_ms(np.array([left_s, right_s]))), dtype=torch.float32)
         with torch.no_grad():
             nxt = self.fdm.step_world(torch.as_tensor(self.state_paper, dtype=torch.float32), a)
-        self.state_paper = nxt.numpy().astype(float)
+        x, y, yaw, vx, vy, omega = state_paper_to_si(nxt.numpy().astype(float))
+        bad = [name for name, v in zip(('x', 'y', 'yaw', 'v_x^W', 'v_y^W', 'omega'), (x, y, yaw, vx, vy, omega))
+               if not math.isfinite(v)]
+        if bad:
+            raise _non_finite('FDM', left_s, right_s, bad)
+        x, y, vx, vy, contact = keep_inside(x, y, vx, vy)
+        self.state_paper = state_si_to_paper(np.array([x, y, yaw, vx, vy, omega]))
         pose, twist = self.observe()
-        return SimStep(left_s + right_s, pose, twist, pose, twist)
+        return SimStep(left_s + right_s, pose, twist, pose, twist, contact)
 
 
 class PlantRobot:
@@ -112,17 +147,40 @@ class PlantRobot:
         return self.plant.reset(pose, twist)
 
     def step(self, left_s, right_s):
+        """One plant step; NonFiniteState (the plant's state and time put back) if its state is not finite."""
+        before, time_s = copy.copy(self.plant.state), self.plant.time_s
         r = self.plant.step(left_s, right_s)
-        return SimStep(r.duration_s, r.measured_pose, r.measured_twist, r.pose, r.twist)
+        bad = non_finite_fields(r.pose, r.twist) + non_finite_fields(r.measured_pose, r.measured_twist, 'measured ')
+        if bad:
+            self.plant.state, self.plant.time_s = before, time_s
+            raise _non_finite('plant', left_s, right_s, bad)
+        return SimStep(r.duration_s, r.measured_pose, r.measured_twist, r.pose, r.twist, r.wall_contact)
 
 
-def validate_start(pose, twist, tank_size_m=0.6):
-    """Raise ValueError unless the start pose is finite and inside the tank."""
+def validate_start(pose, twist):
+    """ValueError unless the start pose is finite with its centre inside the walls (fish_fdm_sim.walls) and the
+    start twist finite and within the odometry rules' speed limits (so no controller refuses the first state)."""
     values = list(pose) + list(twist)
     if len(pose) != 3 or len(twist) != 3 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f'start pose/twist must be 3 finite values each, got {pose}, {twist}')
-    if not (0.0 <= pose[0] <= tank_size_m and 0.0 <= pose[1] <= tank_size_m):
-        raise ValueError(f'start position {pose[:2]} m is outside the {tank_size_m} m tank')
+        raise ValueError(f'start pose/twist must be 3 finite values each, got {list(pose)}, {list(twist)}')
+    lo, hi = inner_range()
+    for axis, v in zip('xy', pose[:2]):
+        if not lo <= v <= hi:
+            raise ValueError(f'start position {axis} = {v} m is outside [{lo}, {hi:g}] m: the {TANK_SIZE_M} m '
+                             f'tank, less the body radius {BODY_RADIUS_M} m at each wall')
+    speed = math.hypot(twist[0], twist[1])
+    if speed > _RULES['max_speed'] or abs(twist[2]) > _RULES['max_turn_rate']:
+        raise ValueError(f'start twist {list(twist)} is faster than the odometry rules allow (max_speed '
+                         f'{_RULES["max_speed"]} m/s, max_turn_rate {_RULES["max_turn_rate"]} rad/s)')
+
+
+def check_placement(frame_id, position, quaternion):
+    """The pose (x, y, yaw) of an initialpose message (header.frame_id, position (x, y), orientation
+    (x, y, z, w)), checked like odometry (fish_core.validation: finite, the tank frame, a unit quaternion lying
+    flat) and then as a start pose (validate_start); ValueError (a validation.Refusal or not) naming why."""
+    pose, _ = check_odometry(_RULES, frame_id, BODY_FRAME, position, quaternion, (0.0, 0.0, 0.0))
+    validate_start(pose, (0.0, 0.0, 0.0))
+    return pose
 
 
 class Lockstep:
@@ -138,6 +196,10 @@ class Lockstep:
         self.robot, self.rtf, self.tick_period_s = robot, real_time_factor, tick_period_s
         self.sim_ns = 0
         self.steps = 0
+        self.commands = 0            # commands taken from the queue: the seq of the latest
+        self.non_finite = 0          # of them, failed with a non-finite state (no step)
+        self.wall_contacts = 0       # steps that touched a wall
+        self.wall_contact = False    # the last step did
         self.queue = collections.deque()
         self.pending = None          # (end_ns, step) of the step being paced
         self.pose, self.twist = robot.reset(pose, twist)
@@ -148,8 +210,12 @@ class Lockstep:
         return self.pending is not None or bool(self.queue)
 
     def submit(self, left_s, right_s):
-        """Queue a command; True when it waits behind a running step."""
+        """Queue a command; True when it waits behind a running step. ValueError when MAX_QUEUED_COMMANDS
+        already wait (nothing queued)."""
         waits = self.pending is not None
+        if len(self.queue) >= MAX_QUEUED_COMMANDS:
+            raise ValueError(f'{len(self.queue)} commands already wait behind the running step '
+                             f'(at most {MAX_QUEUED_COMMANDS}); this one is dropped')
         self.queue.append((left_s, right_s))
         return waits
 
@@ -164,9 +230,15 @@ class Lockstep:
             events.append(self._finish(end_ns, step))
         while self.queue and self.pending is None:
             left, right = self.queue.popleft()
-            step = self.robot.step(left, right)
+            self.commands += 1
+            try:
+                step = self.robot.step(left, right)
+            except NonFiniteState as e:     # no step: sim time stays, the last good state is kept
+                self.non_finite += 1
+                events.append(('failed', self.sim_ns, (left, right, str(e), self.commands)))
+                continue
             end_ns = self.sim_ns + int(round(step.duration_s * 1e9))
-            events.append(('sent', self.sim_ns, (left, right, step.duration_s, self.steps + 1)))
+            events.append(('sent', self.sim_ns, (left, right, step.duration_s, self.commands)))
             if self.rtf <= 0.0:
                 events.append(self._finish(end_ns, step))
             else:
@@ -176,25 +248,36 @@ class Lockstep:
     def _finish(self, end_ns, step):
         self.sim_ns = end_ns
         self.steps += 1
+        self.wall_contact = bool(step.wall_contact)
+        self.wall_contacts += self.wall_contact
         self.pose, self.twist = step.pose, step.twist
         self.true_pose, self.true_twist = step.true_pose, step.true_twist
         return ('done', end_ns, step)
 
     def status(self, error='', last_step_s=None):
-        """(level, message, values) of fdm_sim_node's /diagnostics: ERROR with the error (a rejected command),
-        else OK stepping; last_step_s, the step that just ended."""
-        values = {'model': self.robot.kind, 'steps': self.steps, 'sim_time_s': f'{self.sim_ns * 1e-9:.3f}'}
+        """(level, message, values) of fdm_sim_node's /diagnostics: ERROR with the error (a rejected command or
+        placement, a non-finite step), else WARN when the last step touched a wall, else OK stepping;
+        last_step_s, the step that just ended."""
+        values = {'model': self.robot.kind, 'steps': self.steps, 'sim_time_s': f'{self.sim_ns * 1e-9:.3f}',
+                  'wall_contact': self.wall_contact}
         if last_step_s is not None:
             values['last_step_s'] = f'{last_step_s:.3f}'
-        return ('ERROR', error, values) if error else ('OK', 'stepping', values)
+        if error:
+            return 'ERROR', error, values
+        if self.wall_contact:
+            x, y = (float(v) for v in self.true_pose[:2])
+            return 'WARN', f'wall contact: the robot is at the tank wall (x {x:.3f}, y {y:.3f} m)', values
+        return 'OK', 'stepping', values
 
     def place(self, pose):
-        """Put the robot at pose, at rest (a hand between steps); ValueError during a step or outside the tank."""
+        """Put the robot at pose, at rest (a hand between steps); ValueError during a step or outside the
+        walls (validate_start)."""
         validate_start(pose, (0.0, 0.0, 0.0))
         if self.busy:
             raise ValueError('a step is running')
         self.pose, self.twist = self.robot.reset(pose, (0.0, 0.0, 0.0))
         self.true_pose, self.true_twist = tuple(pose), (0.0, 0.0, 0.0)
+        self.wall_contact = False
 
 
 def check_on_times(left_s, right_s, values):
@@ -210,6 +293,13 @@ def coil_sent_values(sim_ns, left_s, right_s, duration_s, seq):
     the robot ran it (Lockstep.advance's 'sent' event gives the rest)."""
     return {'seq': seq, 'kind': 'command', 'result': 'acked', 'left_on_time_s': f'{left_s:.6f}',
             'right_on_time_s': f'{right_s:.6f}', 'sent_ns': sim_ns, 'duration_s': f'{duration_s:.6f}'}
+
+
+def coil_failed_values(left_s, right_s, detail, seq):
+    """The fish/coil_sent values of a command that gave no step (Lockstep.advance's 'failed' event): result
+    failed with the reason as bridge_node reports one, sent_ns empty (no step: the episode measure skips it)."""
+    return {'seq': seq, 'kind': 'command', 'result': 'failed', 'detail': detail, 'left_on_time_s': f'{left_s:.6f}',
+            'right_on_time_s': f'{right_s:.6f}', 'sent_ns': '', 'duration_s': ''}
 
 
 def startup_text(values, kind):

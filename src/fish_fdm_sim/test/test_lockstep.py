@@ -71,7 +71,8 @@ def test_a_start_outside_the_tank_and_an_out_of_range_command_are_refused():
 
 def test_the_status_says_stepping_or_the_rejection_with_the_sim_time():
     sim = Lockstep(PlantRobot(seed=0), (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
-    assert sim.status() == ('OK', 'stepping', {'model': 'plant', 'steps': 0, 'sim_time_s': '0.000'})
+    assert sim.status() == ('OK', 'stepping', {'model': 'plant', 'steps': 0, 'sim_time_s': '0.000',
+                                               'wall_contact': False})
     sim.submit(0.3, 0.4)
     (_, _, _), (_, _, step) = sim.advance()
     level, message, values = sim.status(last_step_s=step.duration_s)
@@ -79,6 +80,20 @@ def test_the_status_says_stepping_or_the_rejection_with_the_sim_time():
     assert values['sim_time_s'] == f'{sim.sim_ns * 1e-9:.3f}' != '0.000'
     assert sim.status('rejected command: x')[:2] == ('ERROR', 'rejected command: x')
     assert 'last_step_s' not in sim.status('rejected command: x')[2]
+
+
+def test_a_step_that_touches_a_wall_is_a_warn_status_and_counted():
+    sim = Lockstep(PlantRobot(seed=0), (0.56, 0.3, 0.0), (0.0, 0.0, 0.0))     # 15 mm from the east wall's line
+    levels = []
+    for _ in range(4):
+        sim.submit(0.6, 0.6)
+        sim.advance()
+        levels.append(sim.status()[0])
+    assert 'WARN' in levels and sim.wall_contacts == levels.count('WARN') > 0
+    level, message, values = sim.status()
+    assert (level == 'WARN') == values['wall_contact'] is True and message.startswith('wall contact: ')
+    sim.place((0.3, 0.3, 0.0))
+    assert sim.status()[:2] == ('OK', 'stepping')        # placed away from the wall: no contact now
 
 
 def test_a_started_step_reads_back_as_the_command_the_monitor_measures():
