@@ -272,7 +272,9 @@ def _read_metadata(path, metadata):
                 topics[name] = TopicInfo(name, msgtype, count, qos)
     except BagError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
+    except KeyError as e:
+        raise BagError(f'{metadata}: damaged (no {e.args[0]!r})') from None
+    except (TypeError, ValueError, AttributeError) as e:
         raise BagError(f'{metadata}: damaged ({type(e).__name__}: {e})') from None
     if version > 9:
         _fail(metadata, f'rosbag2 version {version}; this reader knows up to 9')
@@ -348,7 +350,7 @@ class BagReader:
             self._rosbags.open()
         except Exception as e:
             self._rosbags = None
-            raise BagError(f'{self.path}: cannot open the bag ({e})') from None
+            raise BagError(f'{self.path}: cannot open its {self.storage} storage ({type(e).__name__}: {e})') from None
         self._register_types({c.msgtype: ('ros2msg' if c.msgdef.format.name == 'MSG' else 'ros2idl', c.msgdef.data)
                               for c in self._rosbags.connections if c.msgdef and c.msgdef.data})
 
@@ -400,7 +402,9 @@ class BagReader:
         """(topic, time, data, conflict) of the readable messages of the wanted topics, file by file."""
         for name, mf in self._files:
             def needed(c, mf=mf):
-                return c.counts is None or any(n and mf.topic_of(ch) in wanted for ch, n in c.counts.items())
+                # from a scan, channels are known only once the chunk that defines them is read: read all
+                return (not mf.indexed or c.counts is None
+                        or any(n and mf.topic_of(ch) in wanted for ch, n in c.counts.items()))
 
             def source(c, mf=mf, name=name):
                 yield c.start_ns, c.index, -1, None, None     # places the chunk in time before it is read

@@ -13,10 +13,10 @@ RELIABLE = make_qos(1, 10, 1, 2)
 LATCHED = make_qos(1, 1, 1, 1)     # reliable, transient local: how path_publisher offers fish/path
 
 
-def odom_cdr(stamp_ns, state):
+def odom_cdr(stamp_ns, state, frame_id='tank'):
     (x, y, yaw), (u, v, w) = world_state_to_body_twist(state)
     msg = T['nav_msgs/msg/Odometry'](
-        header=header(stamp_ns, 'tank'),
+        header=header(stamp_ns, frame_id),
         child_frame_id='fish',
         pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](
             position=T['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
@@ -49,3 +49,12 @@ def header(stamp_ns, frame_id):
 
 def empty_path_cdr(stamp_ns):
     return TS.serialize_cdr(T['nav_msgs/msg/Path'](header=header(stamp_ns, 'tank'), poses=[]), 'nav_msgs/msg/Path')
+
+
+def path_cdr(stamp_ns, points):
+    """nav_msgs/Path in the tank frame through (x, y, yaw) points (m, rad)."""
+    poses = [T['geometry_msgs/msg/PoseStamped'](header=header(stamp_ns, 'tank'), pose=T['geometry_msgs/msg/Pose'](
+        position=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0),
+        orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
+        for x, y, yaw in points]
+    return TS.serialize_cdr(T['nav_msgs/msg/Path'](header=header(stamp_ns, 'tank'), poses=poses), 'nav_msgs/msg/Path')
