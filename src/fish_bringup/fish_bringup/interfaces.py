@@ -83,9 +83,12 @@ NODES = {
         (pub('fish/odom', ODOM), pub('fish/ground_truth', ODOM), pub('fish/coil_sent', DIAG), DIAGNOSTICS,
          pub('/clock', CLOCK, ('reliable', 'volatile', 1)), sub('fish/coil_cmd', CMD),
          sub('initialpose', INITIALPOSE)),
-        statuses=(Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'rejected')),
-                  Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'last_step_s'),
-                         'after every step; ERROR for each rejected command', periodic=False))),
+        statuses=(Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'wall_contact', 'rejected',
+                                                      'wall_contacts', 'non_finite')),
+                  Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'wall_contact', 'last_step_s'),
+                         'after every step (WARN when it touched a wall); ERROR for each rejected command or '
+                         'placement and each step whose state was not finite (no odometry for it)',
+                         periodic=False))),
     'path_publisher': Interface(
         (pub('fish/path', PATH, LATCHED), DIAGNOSTICS),
         statuses=(Status('path_publisher: path', ('points', 'source', 'frame_id', 'subscribers')),)),
