@@ -27,6 +27,8 @@ import collections
 import math
 from dataclasses import dataclass, replace
 
+import serial
+
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
 from fish_core.schema import Param, Schema
 
@@ -79,6 +81,13 @@ def check_bridge(values):
     check_on_time_range(v['on_time_min'], v['on_time_max'], controller=False)
     if not v['dry_run'] and not v['port']:
         raise ValueError('port is empty: give the dongle (e.g. /dev/ttyUSB0) or set dry_run: true')
+    if not v['dry_run']:
+        try:                                        # the URL's form only: a missing device is retried, not refused
+            serial.serial_for_url(v['port'], do_not_open=True)
+        except ValueError as e:
+            raise ValueError(f'port {v["port"]!r} is not a pyserial URL: {e}') from None
+        except serial.SerialException:              # e.g. hwgrep:// finds no such port yet: the reader retries
+            pass
     return v
 
 
@@ -322,11 +331,12 @@ class LinkCore:
         else:
             self.counts['stale_acks'] += 1                 # an ACK for a retry of something already acked
 
-    def on_rx_error(self, kind, detail, now):
-        """The I/O layer received a chunk it could not read and whose seq is unknown (bad CRC, COBS, length)."""
+    def on_rx_error(self, kind, detail, now, count=1):
+        """The I/O layer received `count` chunks it could not read and whose seq is unknown (bad CRC, broken COBS,
+        too short, too long), of one kind, the first saying `detail`."""
         if self.inflight is not None:
-            self.inflight.unreadable += 1
-        self._notice('unreadable', None, f'unreadable bytes from the robot ({kind}: {detail})', now)
+            self.inflight.unreadable += count
+        self._notice('unreadable', None, f'unreadable bytes from the robot: {count} chunk(s), {kind} ({detail})', now)
 
     def note_not_written(self, seq):
         """The I/O layer could not write the last transmission of seq (port down)."""

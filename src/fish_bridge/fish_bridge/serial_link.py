@@ -210,11 +210,14 @@ class SerialLink:
                 continue
             now = self.clock()
             messages = self.receiver.feed(data)
-            errors = self.receiver.take_errors()
+            errors = {}                       # kind -> (first detail, count): one notice a kind a read
+            for kind, detail in self.receiver.take_errors():
+                first, n = errors.get(kind, (detail, 0))
+                errors[kind] = (first, n + 1)
             if messages or errors:
                 with self.cond:
-                    for kind, detail in errors:
-                        self.core.on_rx_error(kind, detail, now)
+                    for kind, (detail, n) in errors.items():
+                        self.core.on_rx_error(kind, detail, now, n)
                     for m in messages:
                         self.core.on_message(m, now)
                     self.cond.notify_all()

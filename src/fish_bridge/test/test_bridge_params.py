@@ -8,8 +8,10 @@ from fish_bridge.link import BRIDGE, CommandError, check_bridge, link_core, prep
 
 @pytest.mark.parametrize('values, words', [
     ({'watchdog_lead': 0.5, 'watchdog_period': 0.5}, 'watchdog_lead 0.5 s must be shorter'),
-    ({'on_time_min': 1.0, 'on_time_max': 0.5}, 'on_time_min 1.0 s > on_time_max 0.5 s'),
+    ({'on_time_min': 1.0, 'on_time_max': 0.5}, 'the on-time range is empty: on_time_min 1.0 s > on_time_max 0.5 s'),
     ({'port': ''}, 'port is empty'),
+    ({'port': 'bogus://x'}, "port 'bogus://x' is not a pyserial URL: invalid URL, protocol 'bogus' not known"),
+    ({'on_time_max': 1.6}, 'on_time_max must be in [0, 1.5] s'),
     ({'max_retries': 21}, 'max_retries must be in [0, 20]'),
     ({'baudrate': 9600.5}, 'must be an integer'),
 ])
@@ -25,6 +27,8 @@ def test_the_link_core_fires_the_watchdog_lead_early():
     assert (core.ack_timeout_s, core.max_retries, core.watchdog_s) == (0.02, 2, pytest.approx(0.9))
     assert stop_budget_s(v) == pytest.approx(3 * 0.02 + 0.2)
     assert check_bridge({'port': '', 'dry_run': True})['dry_run'] is True     # no port needed in a dry run
+    for later in ('/dev/serial/by-id/not-plugged-in-yet', 'socket://127.0.0.1:1', 'loop://'):
+        assert check_bridge({'port': later})['port'] == later    # a device that is not there yet is retried
     assert BRIDGE['port'].default == '/dev/ttyUSB0'
 
 
