@@ -1,0 +1,236 @@
+"""Topic level: fdm_sim_node keeps the robot in the tank, refuses bad commands and placements, never publishes a
+non-finite state and recovers with the next good input; every node that loads a model file refuses a broken one
+with `[fatal] ...` and exit 2. The rules themselves: src/fish_fdm_sim/test/test_walls.py, test_sim_refusals.py
+and src/fish_core/test/test_model_files.py."""
+
+import math
+
+import pytest
+import torch
+import yaml
+
+from fish_core import fdm
+from fish_fdm_sim.walls import inner_range
+from ros_probe import RosProbe, exit_of_lone_node, level, stamp_ns
+
+pytestmark = pytest.mark.integration
+LO, HI = inner_range()
+
+
+class SimProbe(RosProbe):
+    """Drives a lone fdm_sim_node: commands and placements in; odometry, fish/coil_sent, statuses recorded."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import Float64MultiArray
+        self.cmd_pub = self.node.create_publisher(Float64MultiArray, 'fish/coil_cmd', self.reliable)
+        self.place_pub = self.node.create_publisher(PoseWithCovarianceStamped, 'initialpose', self.reliable)
+        self.odom, self.sent, self.statuses = [], [], []
+        self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, self.reliable)
+        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
+
+    def on_odom(self, msg):
+        p, t = msg.pose.pose, msg.twist.twist
+        self.odom.append((stamp_ns(msg.header), p.position.x, p.position.y, t.linear.x, t.linear.y, t.angular.z))
+
+    def on_sent(self, msg):
+        self.sent += [(s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status]
+
+    def on_diag(self, msg):
+        self.statuses += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
+                          if s.name.startswith('fdm_sim_node')]
+
+    def errors(self, since=0):
+        return [m for lv, m, _ in self.statuses[since:] if lv == 2]
+
+    def command(self, *values):
+        from std_msgs.msg import Float64MultiArray
+        self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in values]))
+
+    def step(self, left, right):
+        """One command, and the odometry it gives (None: none came within 10 s)."""
+        n = len(self.odom)
+        self.command(left, right)
+        return self.odom[n] if self.spin(10, lambda: len(self.odom) > n) else None
+
+    def place(self, x, y, quaternion=(0.0, 0.0, 0.0, 1.0), frame='tank'):
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = frame
+        msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+        q = msg.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quaternion
+        self.place_pub.publish(msg)
+
+
+@pytest.fixture
+def lone_sim(tmp_path, ros_env, request):
+    """fdm_sim_node alone with the parameters the test gives (indirect parametrisation) and a SimProbe; the
+    start state received."""
+    from fish_bringup import runner
+    values = {'min_subscribers': 1, 'idle_publish_period': 60.0, **request.param}
+    params = tmp_path / 'p.yaml'
+    params.write_text(yaml.safe_dump({'fdm_sim_node': {'ros__parameters': values}}))
+    probe = SimProbe(ros_env)
+    with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
+        node = graph.start('fish_fdm_sim', 'fdm_sim_node')
+        assert probe.spin(60, lambda: probe.odom and probe.cmd_pub.get_subscription_count() > 0
+                          and probe.place_pub.get_subscription_count() > 0), node.log_tail()
+        yield probe, node
+        assert node.alive(), node.log_tail()
+    probe.close()
+
+
+@pytest.mark.parametrize('lone_sim', [{'model': 'fdm', 'initial_pose': [0.45, 0.3, 0.0]}], indirect=True, ids=['fdm'])
+def test_full_power_commands_keep_the_fdm_robot_in_the_tank_and_report_the_wall(lone_sim):
+    """The campaign: 2000 full-power commands took the FDM robot to x = 3.2 m. 120 here reach the wall."""
+    probe, _ = lone_sim
+    xs = []
+    for _ in range(120):
+        odom = probe.step(1.5, 1.5)
+        assert odom is not None
+        xs.append(odom[1])
+        assert LO <= odom[1] <= HI + 1e-9 and LO <= odom[2] <= HI + 1e-9, odom
+        assert all(math.isfinite(v) for v in odom[1:])
+    assert max(xs) == pytest.approx(HI, abs=1e-6)            # it got to the wall and stopped there
+    assert probe.spin(10, lambda: any(lv == 1 and m.startswith('wall contact') and v.get('wall_contact') == 'True'
+                                      for lv, m, v in probe.statuses))
+    assert probe.spin(10, lambda: any('wall_contacts' in v and int(v['wall_contacts']) > 0
+                                      for _, _, v in probe.statuses))
+    assert not probe.errors()
+
+
+# (case, the command's data, words of the ERROR)
+BAD_COMMANDS = [
+    ('NaN', [math.nan, 0.5], 'NaN or infinite'),
+    ('inf', [0.5, math.inf], 'NaN or infinite'),
+    ('one value', [0.5], 'needs 2 values'),
+    ('three values', [0.5, 0.5, 0.5], 'needs 2 values'),
+    ('negative', [-0.1, 0.5], 'left on-time -0.1 s outside'),
+    ('above the firmware limit', [0.5, 2.0], 'right on-time 2.0 s outside'),
+]
+# (case, placement (x, y, quaternion, frame), words of the ERROR)
+BAD_PLACEMENTS = [
+    ('another frame', (0.2, 0.2, (0.0, 0.0, 0.0, 1.0), 'map'), "expected 'tank'"),
+    ('zero quaternion', (0.2, 0.2, (0.0, 0.0, 0.0, 0.0), 'tank'), 'quaternion norm 0'),
+    ('NaN x', (math.nan, 0.2, (0.0, 0.0, 0.0, 1.0), 'tank'), 'not finite'),
+    ('outside the tank', (0.7, 0.2, (0.0, 0.0, 0.0, 1.0), 'tank'), 'outside the 0.6 m tank'),
+    ('inside the body radius', (0.3, 0.59, (0.0, 0.0, 0.0, 1.0), 'tank'), 'y = 0.59 m is outside'),
+]
+
+
+@pytest.mark.parametrize('lone_sim', [{'model': 'plant'}], indirect=True, ids=['plant'])
+def test_bad_commands_and_placements_are_refused_and_the_next_good_one_taken(lone_sim):
+    probe, _ = lone_sim
+    for case, data, words in BAD_COMMANDS:
+        n, k = len(probe.odom), len(probe.statuses)
+        probe.command(*data)
+        assert probe.spin(10, lambda: any('rejected command' in e and words in e for e in probe.errors(k))), \
+            (case, probe.errors(k))
+        assert len(probe.odom) == n, case                      # no step from it
+    assert probe.step(0.4, 0.4) is not None                  # the next good command steps
+    for case, (x, y, q, frame), words in BAD_PLACEMENTS:
+        n, k = len(probe.odom), len(probe.statuses)
+        probe.place(x, y, q, frame)
+        assert probe.spin(10, lambda: any('rejected initialpose' in e and words in e for e in probe.errors(k))), \
+            (case, probe.errors(k))
+        assert len(probe.odom) == n, case
+    n = len(probe.odom)
+    probe.place(0.2, 0.25, (0.0, 0.0, math.sin(0.5), math.cos(0.5)))
+    assert probe.spin(10, lambda: len(probe.odom) > n)
+    assert probe.odom[n][1:3] == pytest.approx((0.2, 0.25), abs=0.005)     # the plant's tracker noise
+    assert probe.spin(10, lambda: any('rejected' in v and int(v['rejected']) == len(BAD_COMMANDS) + len(BAD_PLACEMENTS)
+                                      for _, _, v in probe.statuses))
+
+
+def blowup_fdm_file(path, threshold_ms=830.0):
+    """A loadable FDM (finite weights) that stands still for a left on-time up to threshold_ms and overflows to
+    NaN beyond it (src/fish_fdm_sim/test/test_sim_refusals.py has the same model)."""
+    m = fdm.FDM()
+    with torch.no_grad():
+        for p in m.net.parameters():
+            p.zero_()
+        m.net[0].weight[0, 6] = 1e20
+        m.net[0].bias[0] = -1e20 * float(fdm.normalize_action(threshold_ms))
+        m.net[2].weight[0, 0] = m.net[2].weight[1, 0] = 1e20
+        m.net[4].weight[0, 0], m.net[4].weight[0, 1] = 1.0, -1.0
+    m.save(str(path), {})
+    return str(path)
+
+
+@pytest.fixture
+def blowup_file(tmp_path):
+    return blowup_fdm_file(tmp_path / 'blowup.pt')
+
+
+def test_a_step_that_gives_a_non_finite_state_publishes_nothing_and_the_node_goes_on(tmp_path, ros_env, blowup_file):
+    from fish_bringup import runner
+    params = tmp_path / 'p.yaml'
+    params.write_text(yaml.safe_dump({'fdm_sim_node': {'ros__parameters': {
+        'model': 'fdm', 'fdm_file': blowup_file, 'min_subscribers': 1, 'idle_publish_period': 60.0}}}))
+    probe = SimProbe(ros_env)
+    try:
+        with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
+            node = graph.start('fish_fdm_sim', 'fdm_sim_node')
+            assert probe.spin(60, lambda: probe.odom and probe.cmd_pub.get_subscription_count() > 0), node.log_tail()
+            first = probe.odom[0]
+            assert probe.step(0.5, 0.5) is not None               # below the model's threshold: a step
+            stamp = probe.odom[-1][0]
+            n, k, s = len(probe.odom), len(probe.statuses), len(probe.sent)
+            probe.command(1.5, 1.5)                                # past it: NaN
+            assert probe.spin(10, lambda: any('non-finite x, y' in e for e in probe.errors(k))), probe.statuses[k:]
+            assert probe.spin(10, lambda: any(v.get('result') == 'failed' for _, v in probe.sent[s:]))
+            failed = [v for _, v in probe.sent[s:] if v.get('result') == 'failed'][0]
+            assert failed['sent_ns'] == '' and 'non-finite' in failed['detail']
+            assert len(probe.odom) == n                            # nothing published for it
+            odom = probe.step(0.5, 0.5)                            # the node is up and steps again
+            assert odom is not None and odom[0] > stamp and all(math.isfinite(v) for v in odom[1:])
+            assert odom[1:3] == pytest.approx(first[1:3])          # the model stands still: the last good state
+            assert probe.spin(10, lambda: any(v.get('non_finite') == '1' for _, _, v in probe.statuses[k:]))
+            assert node.alive() and 'Traceback' not in node.log_tail(200)
+    finally:
+        probe.close()
+
+
+def broken_files(tmp_path):
+    """kind -> (a broken FDM file, a broken ILC file)."""
+    from fish_ilc.policy import IlcNet
+    out = {}
+    good_fdm, good_ilc = fdm.FDM(), IlcNet(200.0, 900.0)
+    for kind in ('wrong structure', 'NaN weights', 'garbage'):
+        files = []
+        for name, model in (('fdm', good_fdm), ('ilc', good_ilc)):
+            f = tmp_path / f'{name}_{kind.replace(" ", "_")}.pt'
+            if kind == 'garbage':
+                f.write_bytes(b'\x00\xffnot a model' * 10)
+            else:
+                model.save(str(f), {})
+                blob = torch.load(str(f), weights_only=True)
+                if kind == 'wrong structure':
+                    blob['state_dict'].pop('net.0.bias')
+                else:
+                    blob['state_dict']['net.0.weight'][0, 0] = math.nan
+                torch.save(blob, str(f))
+            files.append(str(f))
+        out[kind] = files
+    return out
+
+
+WORDS = {'wrong structure': "missing ['net.0.bias']", 'NaN weights': 'non-finite', 'garbage': 'cannot load'}
+NODES = [('fish_fdm_sim', 'fdm_sim_node', 'fdm_file', 0), ('fish_gmpc', 'gmpc_node', 'fdm_file', 0),
+         ('fish_ilc', 'ilc_node', 'model_file', 1)]
+
+
+@pytest.mark.parametrize('kind', list(WORDS))
+@pytest.mark.parametrize('package, executable, param, which', NODES, ids=[n[1] for n in NODES])
+def test_a_broken_model_file_ends_the_node_with_fatal(ros_env, tmp_path, kind, package, executable, param, which):
+    f = broken_files(tmp_path)[kind][which]
+    status, log = exit_of_lone_node(ros_env, tmp_path, package, executable, ['-p', f'{param}:={f}'])
+    assert status == 2, log
+    fatal = [line for line in log.splitlines() if line.startswith('[fatal]')]
+    assert len(fatal) == 1 and f in fatal[0] and WORDS[kind] in fatal[0], log
+    assert 'Traceback' not in log
