@@ -34,7 +34,7 @@ from .mcap_file import McapDamage, McapFile, patch_crcs
 
 BAG_VERSION = 9  # the rosbag2 metadata version Jazzy writes
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-# mcap chunk size: what one damaged chunk of a recording costs (about 6 s of a lab run; rosbags' own is 1 MiB)
+# mcap chunk size: what one damaged chunk of a recording costs (~350 odometry messages; rosbags' own is 1 MiB)
 CHUNK_BYTES = 256 * 1024
 
 
@@ -224,10 +224,15 @@ def _check_bag_path(path):
     metadata = os.path.join(path, 'metadata.yaml')
     if not os.path.lexists(metadata):
         if glob.glob(os.path.join(glob.escape(path), '*.mcap')) or glob.glob(os.path.join(glob.escape(path), '*.db3')):
-            raise BagError(f'{path}: no metadata.yaml: a recording that was never closed (recorder killed); '
-                           'a bag closed on SIGINT/SIGTERM has one')
+            raise NeverClosed(f'{path}: no metadata.yaml: a recording that was never closed (recorder killed); '
+                              'a bag closed on SIGINT/SIGTERM has one (--allow-partial recovers what an mcap '
+                              'recording had written)')
         raise BagError(f'{path}: no metadata.yaml: not a rosbag2 bag')
     return metadata
+
+
+class NeverClosed(BagError):
+    """A bag directory with storage files but no metadata.yaml."""
 
 
 def _read_metadata(path, metadata):
@@ -285,6 +290,15 @@ def _read_metadata(path, metadata):
     return storage, mode if mode != 'none' else '', files, topics
 
 
+def _channel_qos(mf, channel):
+    """The offered QoS profiles rosbag2 keeps in an mcap channel's metadata ([] if none)."""
+    from rosbags.rosbag2.metadata import parse_qos
+    try:
+        return parse_qos(mf.channel_metadata.get(channel, {}).get('offered_qos_profiles', ''))
+    except Exception:
+        return []
+
+
 class BagReader:
     """Read a rosbag2 bag (mcap or sqlite3, any version rosbags supports); a context manager.
     allow_partial: a read that loses messages delivers the rest and records the loss in `loss`
@@ -292,12 +306,19 @@ class BagReader:
 
     def __init__(self, path, allow_partial=False):
         path = os.fspath(path)
-        metadata = _check_bag_path(path)
         self.path, self.allow_partial = path, allow_partial
-        self.storage, compression, files, self._topics = _read_metadata(path, metadata)
         self.notes, self.loss = [], None
         self._files, self._rosbags = [], None
         self.typestore = jazzy_typestore()
+        try:
+            metadata = _check_bag_path(path)
+        except NeverClosed:
+            mcaps = sorted(os.path.basename(f) for f in glob.glob(os.path.join(glob.escape(path), '*.mcap')))
+            if not allow_partial or not mcaps:
+                raise
+            self._recover(mcaps)
+            return
+        self.storage, compression, files, self._topics = _read_metadata(path, metadata)
         missing = [f for f in files if not os.path.exists(os.path.join(path, f))]
         if missing:
             what = f'{", ".join(missing)} (listed in metadata.yaml) missing'
@@ -309,7 +330,7 @@ class BagReader:
         else:
             self._open_rosbags()
 
-    def _open_mcap(self, files):
+    def _open_mcap(self, files, check_metadata=True):
         definitions, counts = {}, Counter()
         for name in files:
             full = os.path.join(self.path, name)
@@ -328,6 +349,8 @@ class BagReader:
             if mf.indexed and mf.statistics is not None:
                 for channel, n in mf.statistics.items():
                     counts[mf.topic_of(channel)] += n
+        if not check_metadata:
+            return
         for name, mf in self._files:
             for channel in mf.channels:
                 topic, schema = mf.topic_of(channel), mf.schema_name(channel)
@@ -343,6 +366,34 @@ class BagReader:
                                       f'{counts[topic]}')
                     info.count = max(info.count, counts[topic])
         self._register_types(definitions)
+
+    def _recover(self, files):
+        """A recording that was never closed: its topics and types from the mcap's own records (read
+        through once), its counts unknown (the messages read are what is expected; what the recorder
+        still held when it died is lost uncounted)."""
+        self.storage, self._topics = 'mcap', {}
+        self._open_mcap(files, check_metadata=False)
+        counts = Counter()
+        for _, mf in self._files:
+            for c in mf.chunks:
+                try:
+                    for _, ch, _ in mf.read_chunk(c):
+                        counts[mf.topic_of(ch)] += 1
+                except McapDamage:
+                    pass
+            for _, ch, _ in mf.bare:
+                counts[mf.topic_of(ch)] += 1
+        for name, mf in self._files:
+            for channel in mf.channels:
+                topic = mf.topic_of(channel)
+                if topic not in self._topics and mf.schema_name(channel):
+                    self._topics[topic] = TopicInfo(topic, mf.schema_name(channel), counts[topic],
+                                                    _channel_qos(mf, channel))
+        self._register_types({k: v for _, mf in self._files for k, v in mf.definitions().items()})
+        chunks = sum(len(mf.chunks) for _, mf in self._files)
+        self.notes.insert(0, f'no metadata.yaml: a recording that was never closed, recovered from {chunks} chunks '
+                             f'({sum(counts.values())} messages); what the recorder had not written yet is lost, '
+                             'uncounted')
 
     def _open_rosbags(self):
         try:

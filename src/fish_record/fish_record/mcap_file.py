@@ -135,6 +135,7 @@ class McapFile:
             self.size = os.fstat(self.f.fileno()).st_size
             self.schemas = {}       # id -> (name, encoding, data)
             self.channels = {}      # id -> (topic, schema id)
+            self.channel_metadata = {}   # id -> {key: value} (rosbag2: offered_qos_profiles)
             self.chunks = []
             self.statistics = None  # channel id -> messages, from the summary
             self.notes = []
@@ -171,6 +172,7 @@ class McapFile:
             if isinstance(e, McapDamage):
                 self.notes.append(f'{e}; chunks found by scanning the file')
             self.schemas, self.channels, self.chunks, self.statistics = {}, {}, [], None
+            self.channel_metadata = {}
             self._scan()
 
     # --- the summary ------------------------------------------------------------------------------
@@ -223,11 +225,14 @@ class McapFile:
         key, schema = rec.u16(), rec.u16()
         topic = rec.string()
         rec.string()    # message encoding
-        rec.blob()      # metadata
+        meta = _Cursor(rec.blob(), rec.base, 'channel metadata')
         known = self.channels.get(key)
         if known is not None and known != (topic, schema):
             raise McapDamage(f'channel {key} is defined twice, as {known[0]} and as {topic}')
         self.channels[key] = (topic, schema)
+        while meta.left():
+            name, value = meta.string(), meta.string()
+            self.channel_metadata.setdefault(key, {})[name] = value
 
     def _chunk_index(self, rec, summary_start):
         start, end, offset, length = rec.unpack('<QQQQ')

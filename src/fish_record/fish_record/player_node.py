@@ -52,8 +52,9 @@ class PlayerNode(Node):
         if not path:
             raise ConfigError('player_node needs the bag parameter (a rosbag2 directory)')
         try:
-            # partial reads here: the check below decides whether a loss is refused
-            self.reader = BagReader(path, allow_partial=True)
+            # the check below (verify) decides whether a loss is refused; allow_partial here decides what
+            # can be opened at all (a never-closed recording, a missing file of several)
+            self.reader = BagReader(path, allow_partial=allow_partial)
             infos = self.reader.topics()
             if topics is not None:
                 missing = sorted(set(topics) - set(infos))
@@ -89,7 +90,7 @@ class PlayerNode(Node):
             raise ConfigError(f'bag {loss.describe()}: nothing readable to play')
         self.skipped = sum(loss.lost().values()) + sum(infos[t].count for t in infos if t not in self.topics)
         self.check_lost = loss.lost()
-        skipped = [loss.describe('skipped')] if not loss.complete else []
+        skipped = [loss.describe('skipped')] if not loss.complete or loss.notes else []
         if unplayable:
             skipped.append('not played: ' + ', '.join(unplayable))
         self.skipped_text = '; '.join(skipped)

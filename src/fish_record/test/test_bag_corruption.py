@@ -136,6 +136,14 @@ def drop_topics_key(bag):
     edit_metadata(bag, lambda info: info.pop('topics_with_message_count'))
 
 
+def kill_recorder(bag):
+    """What a recorder killed while writing its third chunk leaves: two chunks, part of the third."""
+    mcap = storage_file(bag)
+    third = chunk_indexes(mcap)[2]
+    os.remove(os.path.join(bag, 'metadata.yaml'))
+    cut(mcap, third.chunk_start_offset + 500)
+
+
 def empty_dir(bag):
     shutil.rmtree(bag)
     os.mkdir(bag)
@@ -178,7 +186,10 @@ CASES = [
         'hello: 1\n'), (2, 'no rosbag2_bagfile_information')),
     Case('metadata.yaml without topics', {}, drop_topics_key, (2, 'metadata.yaml: damaged')),
     Case('metadata.yaml lists more than stored', {}, overcount, (2, '/fish/odom 100 of'), (0, 'skipped')),
-    Case('metadata.yaml missing', {}, lambda b: os.remove(os.path.join(b, 'metadata.yaml')), (2, 'never closed')),
+    Case('metadata.yaml missing', {}, lambda b: os.remove(os.path.join(b, 'metadata.yaml')), (2, 'never closed'),
+         (0, 'never closed, recovered from 3 chunks')),
+    Case('recorder killed: no metadata.yaml, mcap cut in a chunk', {}, kill_recorder, (2, 'never closed'),
+         (0, 'recovered from 2 chunks')),
     Case('storage file missing', {}, lambda b: os.remove(storage_file(b)), (2, 'missing')),
     Case('a directory that is not a bag', {}, empty_dir, (2, 'not a rosbag2 bag')),
     Case('the mcap file given', {}, mcap_path, (2, 'is a file of a bag')),
