@@ -6,6 +6,10 @@ unit (metres on topics, millimetres inside G-MPC).
 """
 
 import csv
+import io
+import math
+import os
+import re
 
 import numpy as np
 
@@ -67,23 +71,58 @@ def polyline_path(waypoints, spacing=DEFAULT_SPACING_M):
     return np.column_stack([xy, theta])
 
 
-def load_waypoints_csv(filename):
-    """Read x,y waypoints (metres) from a CSV file; a non-numeric first row is taken as a header."""
+MAX_ROW_BYTES = 100     # a CSV row of x,y is far shorter: bounds a path file's size before it is read
+
+
+def load_waypoints_csv(filename, max_rows=None):
+    """Read x,y waypoints (metres) from a CSV file; a non-numeric first row is taken as a header, lines
+    starting with # are comments. PathError, naming the file (and the line), for a file that is missing,
+    a directory, empty, binary (not UTF-8 text), larger than max_rows rows can be, with a row that is
+    not two numbers or not finite, with fewer than two or more than max_rows rows. The size is checked
+    before the file is read, so a huge file is refused at once."""
+    if os.path.isdir(filename):
+        raise PathError(f'{filename}: cannot read it: a directory, not a CSV file')
+    limit = None if max_rows is None else MAX_ROW_BYTES * (max_rows + 1) + 4096
     try:
-        with open(filename, newline='') as f:
-            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith('#')]
+        with open(filename, 'rb') as f:
+            data = f.read(limit + 1) if limit is not None else f.read()
     except OSError as e:
-        raise PathError(f'cannot read path file {filename!r}: {e.strerror}') from e
+        raise PathError(f'{filename}: cannot read it: {e.strerror}') from e
+    if limit is not None and len(data) > limit:
+        raise PathError(f'{filename}: larger than {limit} bytes, more than a path of max_path_poses {max_rows} '
+                        'rows of x,y can be')
+    if not data.strip():
+        raise PathError(f'{filename}: empty, not a CSV of x,y rows')
+    if b'\0' in data:
+        raise PathError(f'{filename}: a binary file, not a CSV of x,y rows')
+    try:
+        text = data.decode('utf-8-sig')
+    except UnicodeDecodeError as e:
+        raise PathError(f'{filename}: not a text CSV (byte {e.start} is not UTF-8)') from None
+    rows = [(n, r) for n, r in enumerate(csv.reader(io.StringIO(text, newline='')), 1)
+            if r and ''.join(r).strip() and not r[0].lstrip().startswith('#')]
+    if max_rows is not None and len(rows) > max_rows + 1:
+        raise PathError(f'{filename}: {len(rows)} rows, more than max_path_poses {max_rows}')
     points = []
-    for n, row in enumerate(rows):
+    for k, (line, row) in enumerate(rows):
+        cells = [c.strip() for c in row]
+        while cells and not cells[-1]:
+            cells.pop()                           # 'x,y,' has an empty third cell
         try:
-            points.append((float(row[0]), float(row[1])))
-        except (ValueError, IndexError):
-            if n == 0:
+            if len(cells) != 2:
+                raise ValueError
+            x, y = float(cells[0]), float(cells[1])
+        except ValueError:
+            if k == 0:
                 continue  # header
-            raise PathError(f'{filename}: row {n + 1} is not "x,y" in metres: {row!r}') from None
+            raise PathError(f'{filename}: row {line} is not "x,y" in metres: {row!r}') from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise PathError(f'{filename}: row {line} is not finite: {row!r}')
+        points.append((x, y))
     if len(points) < 2:
-        raise PathError(f'{filename}: a path needs at least two x,y rows')
+        raise PathError(f'{filename}: a path needs at least two x,y rows, it has {len(points)}')
+    if max_rows is not None and len(points) > max_rows:
+        raise PathError(f'{filename}: {len(points)} rows, more than max_path_poses {max_rows}')
     return np.array(points)
 
 
@@ -165,9 +204,35 @@ PATH = Schema('path', [
 ])
 
 
-def path_from(values):
+def densified_count(waypoints, spacing):
+    """How many points polyline_path(waypoints, spacing) makes, without making them."""
+    wp = np.asarray(waypoints, dtype=float)
+    return max(2, int(round(float(np.sum(np.linalg.norm(np.diff(wp, axis=0), axis=1))) / spacing)) + 1)
+
+
+def path_from(values, rules=None):
     """The (M, 3) path of checked PATH values: the CSV's waypoints or the paper's Bezier turn, densified to
-    spacing. PathError for a file that cannot be used."""
-    if values['path_file']:
-        return polyline_path(load_waypoints_csv(values['path_file']), values['spacing'])
-    return bezier_path(spacing=values['spacing'])
+    spacing. PathError for a file that cannot be used. With `rules` (checked fish_core.validation.PATH_RULES
+    values: max_path_poses, tank_margin, max_path_spacing) the file and its waypoints are checked before
+    anything is densified, so a file in mm, a huge or a far-away one is refused at once (validation.Refusal
+    names the rule; the waypoints' spacing is not a rule, the densified path's is), and the path too."""
+    from . import validation
+    if not values['path_file']:
+        path = bezier_path(spacing=values['spacing'])
+    else:
+        waypoints = load_waypoints_csv(values['path_file'], None if rules is None else rules['max_path_poses'])
+        if rules is not None:
+            try:
+                validation.check_path({**rules, 'max_path_spacing': math.inf}, waypoints)
+            except validation.Refusal as e:         # poses[i] of the waypoints: the CSV's i+1-th x,y row
+                field = re.sub(r'^poses\[(\d+)\](\.position)?', lambda m: f'waypoint {int(m[1]) + 1}', e.field)
+                raise validation.Refusal(field, e.value, e.reason) from None
+            n = densified_count(waypoints, values['spacing'])
+            if n > rules['max_path_poses']:
+                raise validation.Refusal('poses', n, f'at spacing {values["spacing"]:g} m the path is {n} poses, '
+                                         f'more than max_path_poses {rules["max_path_poses"]} (raise spacing or '
+                                         'max_path_poses)')
+        path = polyline_path(waypoints, values['spacing'])
+    if rules is not None:
+        validation.check_path(rules, path)
+    return path

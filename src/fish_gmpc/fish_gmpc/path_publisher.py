@@ -2,18 +2,26 @@
 
 By default the paper's cubic Bezier 90-degree right turn; with path_file a CSV of x,y waypoints
 in metres. Either is densified to `spacing`, each pose's yaw is the tangent heading.
+
+What it publishes passes the rules the controllers apply to a path (fish_core.validation, the
+parameters tank_margin, max_path_poses, max_path_spacing): a path file is checked before anything
+is built from it (size, text, two numbers a row, finite, inside the tank, the size it would have
+once densified), so a file in mm, a huge, binary or far-away one ends the node at once with one
+`[fatal] path_file ...` line and status 2.
 """
 
 from nav_msgs.msg import Path
 from rclpy.node import Node
 
 from fish_core.path import PATH, PathError, path_from
+from fish_core.validation import PATH_RULES
 from fish_ros.diagnostics import OK, Updater
 from fish_ros.msg_conv import make_path
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import LATCHED, ConfigError, run
 
-PARAMETERS = PATH
+RULES = PATH_RULES.subset(['tank_margin', 'max_path_poses', 'max_path_spacing'])
+PARAMETERS = PATH + RULES
 
 
 class PathPublisher(Node):
@@ -21,9 +29,12 @@ class PathPublisher(Node):
         super().__init__('path_publisher')
         p = declare_schema(self, PARAMETERS)
         try:
-            points = path_from(p)
+            points = path_from(p, {n: p[n] for n in RULES.names()})
         except PathError as e:
-            raise ConfigError(str(e)) from e
+            raise ConfigError(f'path_file {e}' if p['path_file'] else str(e)) from None
+        except ValueError as e:        # validation.Refusal: a rule the controllers would refuse the path by
+            source = f'path_file {p["path_file"]!r}' if p['path_file'] else 'the Bezier path'
+            raise ConfigError(f'{source} refused: {e}') from None
         self.pub = self.create_publisher(Path, 'fish/path', LATCHED)
         self.pub.publish(make_path(points, self.get_clock().now().nanoseconds, p['frame_id']))
         source = p['path_file'] or 'the paper\'s Bezier turn'
