@@ -12,8 +12,10 @@ thread.
 The port is any pyserial URL: a device path, a pty path, loop://, socket://HOST:PORT, ...
 """
 
+import sys
 import threading
 import time
+import traceback
 
 import serial
 
@@ -189,8 +191,10 @@ class SerialLink:
             return
         try:
             fn(arg)
-        except Exception as e:  # a failing callback must not stop the link
-            print(f'[fish_bridge] callback {fn!r} failed: {e!r}', flush=True)
+        except Exception:  # a failing callback must not stop the link, nor go unseen (a report is lost): a bug
+            print(f'[fish_bridge] callback {getattr(fn, "__name__", fn)!r} failed on {arg!r}:', file=sys.stderr,
+                  flush=True)
+            traceback.print_exc()
 
     # --- reader thread -----------------------------------------------------------------------
     def _read(self):
