@@ -25,6 +25,13 @@ with the reason, when:
 A jump between one step's end and the next step's start (the robot was put back) starts a new
 chained episode; it is counted, not dropped. Output: the fish_core.dataset format, with a report
 (JSON) beside it.
+
+A bag that cannot be read whole (a damaged chunk, a truncated or missing file, messages that do not
+deserialize: fish_record.bag.ReadLoss), a needed topic missing, of another type or without one
+valid message, the same bag twice, an existing --out or report (without --force), a non-finite or
+out-of-range option: one `[fatal] ...` line, exit 2, nothing written. --allow-partial uses what is
+readable, prints how much was skipped and keeps it in the data set's meta ('skipped'). Every step
+dropped: exit 1, the report written, no data set.
 """
 
 import argparse
@@ -208,7 +215,7 @@ def read_bag(path, odom_topic='fish/odom', command_source='auto', namespace=None
     info = {'bag': os.path.abspath(path), 'namespace': ns or '/', 'command_topic': command_topic,
             'odom_topic': odom_topic, 'odometry': len(odom_ns), 'refused': dict(refused),
             'first_refusal': first_refusal, 'loss': loss.as_dict(),
-            'skipped': '' if loss.complete else loss.describe('skipped')}
+            'skipped': '' if loss.complete and not loss.notes else loss.describe('skipped')}
     return commands, odom_ns, states, info
 
 

@@ -7,6 +7,9 @@ else fish/coil_cmd), the odometry, and the reference points (fish/reference). Th
 after step k is the first odometry at or after the step's end: fish_core.episode.measure, the
 measure run_sim.py's monitor applies to the same topics live, so the RMSE is the same as that run's
 summary.json. Writes report.json and trajectory.png into --out (default: <bag>_report beside the bag).
+A bag that cannot be read whole, or without a valid fish/path, command or odometry: one `[fatal] ...`
+line, exit 2; --allow-partial reports on what is readable and says (and keeps in report.json,
+'skipped') how much was not.
 """
 
 import json
