@@ -215,6 +215,8 @@ def _check_bag_path(path):
         raise BagError(f'{path}: permission denied') from None
     except OSError as e:
         raise BagError(f'{path}: cannot be read as a bag ({e.strerror})') from None
+    except ValueError as e:     # an embedded NUL byte
+        raise BagError(f'{path!r}: not a path ({e})') from None
     if not stat.S_ISDIR(st.st_mode):
         if os.path.basename(path) == 'metadata.yaml' or path.endswith(('.mcap', '.db3')):
             raise BagError(f'{path} is a file of a bag: give the bag directory, {os.path.dirname(path) or "."}')
@@ -224,7 +226,8 @@ def _check_bag_path(path):
     metadata = os.path.join(path, 'metadata.yaml')
     if not os.path.lexists(metadata):
         if glob.glob(os.path.join(glob.escape(path), '*.mcap')) or glob.glob(os.path.join(glob.escape(path), '*.db3')):
-            raise NeverClosed(f'{path}: no metadata.yaml: a recording that was never closed (recorder killed); '
+            raise NeverClosed(f'{path}: no metadata.yaml: a recording that was never closed (recorder killed, or '
+                              'still recording); '
                               'a bag closed on SIGINT/SIGTERM has one (--allow-partial recovers what an mcap '
                               'recording had written)')
         raise BagError(f'{path}: no metadata.yaml: not a rosbag2 bag')

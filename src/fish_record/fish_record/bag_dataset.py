@@ -227,7 +227,10 @@ def extract(paths, settings=CutSettings(), odom_topic='fish/odom', command_sourc
     parts, reports = [], []
     seen = {}
     for path in paths:
-        real = os.path.realpath(path)
+        try:
+            real = os.path.realpath(path)
+        except ValueError as e:     # an embedded NUL byte
+            raise BagError(f'{path!r}: not a path ({e})') from None
         if real in seen:
             raise BagError(f'{path}: given twice (as {seen[real]} too): its steps would be counted twice')
         seen[real] = path
@@ -274,9 +277,27 @@ CUT_OPTIONS = (('settle_time', 's added to b + d for the step end', 0.0, False),
                ('tank_size', 'm', 0.0, True), ('max_speed', 'm/s', 0.0, True), ('max_turn', 'rad per step', 0.0, True))
 
 
-def output_refusal(path, force, what):
-    """Why `path` cannot be written (None if it can): it exists (without force), is a directory, or its
-    folder cannot be written."""
+def is_bag_like(folder):
+    """A directory with metadata.yaml or a storage file in it."""
+    try:
+        return os.path.isdir(folder) and any(n == 'metadata.yaml' or n.endswith(('.mcap', '.db3'))
+                                             for n in os.listdir(folder))
+    except (OSError, ValueError):
+        return False
+
+
+def inside(path, folder):
+    """Whether path is folder or lies in it (symlinks resolved)."""
+    path, folder = os.path.realpath(path), os.path.realpath(folder)
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def output_refusal(path, force, what, bags=()):
+    """Why `path` cannot be written (None if it can): it is in one of the bags read, exists (without
+    force), is a directory, or its folder cannot be written."""
+    for bag in bags:
+        if is_bag_like(bag) and inside(path, bag):
+            return f'{what} {path} is inside the bag {bag}: write it elsewhere'
     if os.path.isdir(path):
         return f'{what} {path} is a directory'
     if os.path.lexists(path) and not force:
@@ -316,7 +337,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     settings = CutSettings(**{k: getattr(args, k) for k in asdict(d) if hasattr(args, k)})
     report_file = args.report or os.path.splitext(args.out)[0] + '.report.json'
-    refusal = (output_refusal(args.out, args.force, '--out') or output_refusal(report_file, args.force, 'report')
+    refusal = (output_refusal(args.out, args.force, '--out', args.bags)
+               or output_refusal(report_file, args.force, 'report', args.bags)
                or (f'--out and the report are the same file, {args.out}'
                    if os.path.abspath(args.out) == os.path.abspath(report_file) else None))
     if refusal:

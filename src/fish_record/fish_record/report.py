@@ -24,7 +24,7 @@ from fish_core.plot import plot_run
 from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
 from .bag import BagError, BagReader
-from .bag_dataset import number_option, read_bag, require_topic, resolve
+from .bag_dataset import inside, is_bag_like, number_option, read_bag, require_topic, resolve
 
 
 def run_report(bag_path, settle_time=SETTLE_TIME, goal_tolerance=GOAL_TOLERANCE, odom_topic='fish/odom',
@@ -89,6 +89,8 @@ def main(argv=None):
     out = args.out or os.path.abspath(args.bag).rstrip(os.sep) + '_report'
     if os.path.exists(out) and not os.path.isdir(out):
         return startup.fatal(f'--out {out} is a file, not a directory')
+    if is_bag_like(args.bag) and inside(out, args.bag):
+        return startup.fatal(f'--out {out} is inside the bag {args.bag}: write the report elsewhere')
     problem = startup.output_problem(os.path.join(out, 'report.json'))
     if problem:
         return startup.fatal(f'--out {out}: {problem}')

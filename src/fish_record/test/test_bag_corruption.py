@@ -434,6 +434,33 @@ def test_the_same_bag_twice_is_refused(tmp_path, capsys):
     assert 'given twice' in capsys.readouterr().err
 
 
+@pytest.mark.parametrize('name, text', [
+    ('', 'no bag given'),
+    ('a\0b', 'not a path'),
+    ('x' * 5000, 'File name too long'),
+    ('plain_file', 'is a file, not a bag directory'),
+    ('.', 'not a rosbag2 bag'),
+])
+def test_a_path_that_is_no_bag_is_one_fatal_line(tmp_path, capsys, monkeypatch, name, text):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'plain_file').write_text('x')
+    assert dataset_main([name, '--out', str(tmp_path / 'ds.npz')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('[fatal] ') and text in err, err
+
+
+def test_outputs_inside_a_bag_are_refused(tmp_path, capsys):
+    bag = str(tmp_path / 'bag')
+    write_session(bag)
+    metadata = open(os.path.join(bag, 'metadata.yaml')).read()
+    assert dataset_main([bag, '--out', str(tmp_path / 'ds.npz'), '--report', os.path.join(bag, 'metadata.yaml'),
+                         '--force']) == 2
+    assert 'inside the bag' in capsys.readouterr().err
+    assert open(os.path.join(bag, 'metadata.yaml')).read() == metadata
+    assert report_main([bag, '--out', bag]) == 2
+    assert 'inside the bag' in capsys.readouterr().err and sorted(os.listdir(bag)) == ['bag.mcap', 'metadata.yaml']
+
+
 def test_report_out_that_is_a_file_is_fatal(tmp_path, capsys):
     bag = str(tmp_path / 'bag')
     write_session(bag)
