@@ -311,7 +311,7 @@ class BagReader:
         path = os.fspath(path)
         self.path, self.allow_partial = path, allow_partial
         self.notes, self.loss = [], None
-        self._files, self._rosbags = [], None
+        self._files, self._rosbags, self._salvage = [], None, None
         self.typestore = jazzy_typestore()
         try:
             metadata = _check_bag_path(path)
@@ -331,7 +331,7 @@ class BagReader:
         if self.storage == 'mcap' and not compression:
             self._open_mcap([f for f in files if f not in missing])
         else:
-            self._open_rosbags()
+            self._open_rosbags([f for f in files if f not in missing])
 
     def _open_mcap(self, files, check_metadata=True):
         definitions, counts = {}, Counter()
@@ -398,13 +398,21 @@ class BagReader:
                              f'({sum(counts.values())} messages); what the recorder had not written yet is lost, '
                              'uncounted')
 
-    def _open_rosbags(self):
+    def _open_rosbags(self, files):
+        self._salvage = None
         try:
             self._rosbags = Reader(self.path)
             self._rosbags.open()
         except Exception as e:
             self._rosbags = None
-            raise BagError(f'{self.path}: cannot open its {self.storage} storage ({type(e).__name__}: {e})') from None
+            what = f'cannot open its {self.storage} storage ({type(e).__name__}: {e})'
+            if not (self.allow_partial and self.storage == 'sqlite3'):
+                total = sum(i.count for i in self._topics.values())
+                hint = '; --allow-partial salvages the rows that still read' if self.storage == 'sqlite3' else ''
+                raise BagError(f'{self.path}: {what}: its {total} messages unreadable{hint}') from None
+            self._salvage = files
+            self.notes.append(f'{what}; salvaged row by row')
+            return
         self._register_types({c.msgtype: ('ros2msg' if c.msgdef.format.name == 'MSG' else 'ros2idl', c.msgdef.data)
                               for c in self._rosbags.connections if c.msgdef and c.msgdef.data})
 
@@ -501,11 +509,51 @@ class BagReader:
         except Exception as e:
             loss.notes.append(f'reading stopped after {sum(loss.read.values())} messages ({type(e).__name__}: {e})')
 
+    def _raw_salvaged(self, wanted, loss):
+        """A damaged sqlite3 file read in rowid ranges, a failing range halved down to single rows, so
+        only the rows on damaged pages are lost (sqlite3 has no checksums: what still parses is read)."""
+        import apsw
+        for name in self._salvage:
+            full = os.path.join(self.path, name)
+            rows, bad = [], [0]
+            try:
+                conn = apsw.Connection(f'file:{full}?immutable=1',
+                                       flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+                topics = {i: t for i, t in conn.execute('SELECT id, name FROM topics') if t in wanted}
+            except apsw.Error as e:
+                loss.notes.append(f'{name}: its topics table is unreadable ({e})')
+                continue
+            try:
+                last = conn.execute('SELECT max(id) FROM messages').fetchone()[0] or 0
+            except apsw.Error:       # rosbag2 numbers rows 1, 2, ... in the order written
+                last = sum(i.count for i in self._topics.values()) + 1000
+
+            def take(a, b):
+                try:
+                    rows.extend(conn.execute('SELECT topic_id, timestamp, data FROM messages WHERE id >= ? AND id < ?',
+                                             (a, b)))
+                except apsw.Error:
+                    if b - a == 1:
+                        bad[0] += 1
+                    else:
+                        take(a, (a + b) // 2)
+                        take((a + b) // 2, b)
+
+            for a in range(0, last + 1, 256):
+                take(a, a + 256)
+            conn.close()
+            if bad[0]:
+                loss.notes.append(f'{name}: {bad[0]} rows unreadable')
+            rows = sorted((r for r in rows if r[0] in topics), key=lambda r: r[1])
+            for topic_id, t, data in rows:
+                yield topics[topic_id], t, bytes(data), None
+
     def _read(self, topics, decode):
         wanted = self._wanted(topics)
         loss = ReadLoss(self.path, {t: self._topics[t].count for t in sorted(wanted)}, notes=list(self.notes))
         self.loss = loss
-        raw = self._raw_mcap if self._rosbags is None else self._raw_rosbags
+        raw = (self._raw_salvaged if self._salvage is not None else
+               self._raw_mcap if self._rosbags is None else self._raw_rosbags)
         for topic, t, data, conflict in raw(wanted, loss):
             loss.read[topic] += 1
             msgtype = self._topics[topic].msgtype

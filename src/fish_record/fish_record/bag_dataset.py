@@ -200,8 +200,9 @@ def read_bag(path, odom_topic='fish/odom', command_source='auto', namespace=None
     for topic in (odom_topic, command_topic):
         if not received[topic]:
             listed = topics[topic].count
-            raise BagError(f'{path}: no message on {topic}' + (
-                f' could be read (the bag lists {listed})' if listed else ' (it was recorded empty)'))
+            why = (f' could be read (the bag lists {listed}): {loss.describe()}' if listed
+                   else ' (it was recorded empty)')
+            raise BagError(f'{path}: no message on {topic}{why}')
     if not odom:
         raise BagError(f'{path}: none of the {received[odom_topic]} messages on {odom_topic} is a valid '
                        f'odometry ({first_refusal.get(odom_topic)})')
