@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import pytest
 import yaml
 
-from fish_record.bag import BagIncomplete, BagReader, BagWriter
+from fish_record.bag import BagError, BagIncomplete, BagReader, BagWriter
 from fish_record.bag_dataset import main as dataset_main
 from fish_record.report import main as report_main
 from synthetic_bags import LATCHED, RELIABLE, TS, T, command_cdr, odom_cdr, path_cdr, sent_cdr
@@ -340,6 +340,40 @@ def test_a_damaged_chunk_costs_exactly_its_messages(tmp_path):
         got = [(m.topic, m.timestamp_ns) for m in reader.messages()]
     assert sorted(got) == sorted(set(everything) - set(lost)) and len(got) == len(everything) - len(lost)
     assert [ns for _, ns in got] == sorted(ns for _, ns in got)
+
+
+@pytest.mark.parametrize('crcs', [True, False], ids=['with CRCs', 'without CRCs'])
+def test_random_damage_never_crashes_and_with_crcs_never_delivers_a_wrong_message(tmp_path, crcs):
+    """60 seeded random damages (cuts, 1 to 2000 bytes anywhere): the reader raises only BagError, and
+    with CRCs every message it delivers is one of the good bag's, byte for byte. Without CRCs a damaged
+    payload that still parses is delivered (counted here, documented in docs/recording.md)."""
+    good_bag = str(tmp_path / 'good')
+    write_session(good_bag)
+    if not crcs:
+        zero_crcs(good_bag)
+    with BagReader(good_bag) as reader:
+        good = {(m.topic, m.timestamp_ns): m.data for m in reader.messages()}
+    size = os.path.getsize(storage_file(good_bag))
+    r, wrong, refused = random.Random(7), 0, 0
+    for trial in range(60):
+        bag = str(tmp_path / f'bag{trial}')
+        shutil.copytree(good_bag, bag)
+        if r.random() < 0.15:
+            cut(storage_file(bag), r.randrange(size))
+        else:
+            damage(storage_file(bag), r.randrange(size), r.choice([1, 4, 16, 200, 2000]), seed=trial)
+        try:
+            with BagReader(bag, allow_partial=True) as reader:
+                got = [(m.topic, m.timestamp_ns, m.data) for m in reader.messages(check=True)]
+        except BagError:
+            refused += 1
+            continue
+        finally:
+            shutil.rmtree(bag)
+        wrong += sum(good.get((t, ns)) != data for t, ns, data in got)
+    assert refused < 60
+    if crcs:
+        assert wrong == 0
 
 
 def test_a_partial_data_set_says_what_was_skipped(tmp_path, capsys):
