@@ -133,3 +133,17 @@ def test_an_unconfirmed_shutdown_stop_is_an_error_and_a_non_zero_exit(bridge, ho
     if how == 'the port vanishes':
         assert 'port down' in tail
     assert executed(emu) == [(500, 500)]
+
+
+def test_a_flood_of_invalid_commands_is_refused_each_with_a_status_and_logged_rate_limited(bridge):  # noqa: F811
+    probe, emu, node = bridge()
+    refused = lambda: len([e for e in probe.errors() if 'NaN or infinite' in e])  # noqa: E731
+    t0 = time.monotonic()
+    for burst in range(10):             # bursts well inside the topics' depth (10): DDS keeps every message
+        for _ in range(5):
+            probe.publish([float('nan'), 0.5])
+        assert probe.spin(20, lambda: refused() >= 5 * (burst + 1)), refused()
+    elapsed = time.monotonic() - t0
+    assert probe.send(0.5, 0.5)['result'] == 'acked' and executed(emu) == [(500, 500)]
+    lines = [ln for ln in node.log_tail(400).splitlines() if 'ERROR' in ln and 'rejected command' in ln]
+    assert 1 <= len(lines) <= 2 + int(elapsed // LOG_EVERY_S), (elapsed, lines)

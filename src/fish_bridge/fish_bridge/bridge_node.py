@@ -63,14 +63,14 @@ class BridgeNode(Node):
         try:
             left_ms, right_ms, says = self.reports.prepare(data, *coil_command_to_on_times(msg))
         except (MessageError, CommandError, ValueError) as e:
-            self.say(self.reports.rejected(data, f'{e}; not forwarded'))
+            self.say(self.reports.rejected(data, f'{e}; not forwarded', time.monotonic()))
             return
         for s in says:
             self.say(s)
         try:
             self.link.command(left_ms, right_ms)
         except LinkRefused as e:
-            self.say(self.reports.rejected(data, e))
+            self.say(self.reports.rejected(data, e, time.monotonic()))
 
     # --- outcomes out (link threads) --------------------------------------------------------
     def on_outcome(self, o):
@@ -130,7 +130,7 @@ class BridgeNode(Node):
             log.warning(s.text)
         elif s.log == 'info':
             log.info(s.text)
-        else:
+        elif s.log == 'debug':
             log.debug(s.text)
         if s.status is not None:
             self.publish_status(*s.status)

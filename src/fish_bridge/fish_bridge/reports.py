@@ -32,7 +32,7 @@ LOG_EVERY_S = 5.0        # an error or warning of one kind is logged at most thi
 
 @dataclass(frozen=True)
 class Say:
-    log: str                      # 'debug' | 'info' | 'warning' | 'error'
+    log: str | None               # 'debug' | 'info' | 'warning' | 'error'; None: no log line, only the status
     text: str
     status: tuple | None = None   # (name, level, message, values) for /diagnostics, or None
     throttle_s: float = 0.0       # > 0: log it at most this often
@@ -97,11 +97,14 @@ class BridgeReports:
                             throttle_s=10.0))
         return left_ms, right_ms, says
 
-    def rejected(self, data, why):
-        """The ERROR of a command that is not sent (invalid, or refused by the link)."""
+    def rejected(self, data, why, mono_now=None):
+        """The ERROR of a command that is not sent (invalid, or refused by the link): its status every time, its log
+        line at most every LOG_EVERY_S for one kind of reason (given the monotonic time now; None: always)."""
         self.counts['rejected'] += 1
         text = f'rejected command {data}: {why}'
-        return Say('error', text, (COMMAND, 'ERROR', text, {'rejected': self.counts['rejected']}))
+        status = (COMMAND, 'ERROR', text, {'rejected': self.counts['rejected']})
+        line = text if mono_now is None else self.throttle(('rejected', kind_of(str(why))), mono_now, text)
+        return Say(None if line is None else 'error', text if line is None else line, status)
 
     # --- outcomes out -----------------------------------------------------------------------
     def outcome(self, o, mono_now, ros_now_ns):

@@ -85,6 +85,18 @@ def test_a_rejected_command_is_an_error_with_its_count():
     assert r.rejected(data, 'e-stop is latched').status[3] == {'rejected': 2}
 
 
+def test_a_flood_of_rejected_commands_keeps_every_status_but_logs_one_line_per_kind_and_period():
+    r = reports()
+    says = [r.rejected([float('nan'), 0.5], f'on-times must be finite, got [nan, {v}]', 10.0 + 0.01 * v)
+            for v in range(100)]
+    assert [s.log for s in says] == ['error'] + [None] * 99
+    assert all(s.status[1] == 'ERROR' for s in says) and says[-1].status[3] == {'rejected': 100}
+    other = r.rejected([0.5, 2.0], 'right on-time 2.0 s outside [0.0, 1.5] s', 10.5)
+    assert other.log == 'error'                                 # another kind of reason: its own line
+    later = r.rejected([float('nan'), 0.5], 'on-times must be finite, got [nan, 0.5]', 15.0)
+    assert later.log == 'error' and '[and 99 more like it' in later.text
+
+
 def test_an_acked_outcome_is_stamped_when_sent_on_the_ros_clock_and_keeps_the_round_trip():
     r = reports()
     log, sent, failure = r.outcome(outcome(), 20.0, 1_000_000_000_000)
