@@ -85,6 +85,28 @@ def test_pty_endpoint_acks_and_unplugs_like_a_dongle(tmp_path):
     assert not os.path.lexists(link)
 
 
+def test_reply_answers_in_place_of_the_firmware_and_none_restores_it(tmp_path):
+    link = str(tmp_path / 'robot')
+    with RobotEmulator(link) as emu:
+        port = serial.serial_for_url(link, timeout=0.05)
+        emu.reply = lambda ack: protocol.encode(Ack(ack.seq, 99)) * 2
+        port.write(protocol.encode(Command(1, 300, 300)))
+        assert read_acks(port, Receiver(), 2) == [Ack(1, 99)] * 2
+        emu.reply = lambda ack: protocol.raw_frame(protocol.PROTOCOL_VERSION, protocol.FrameType.ACK, ack.seq, b'')
+        port.write(protocol.encode(Command(2, 300, 300)))
+        (got,) = read_acks(port, Receiver(), 1)
+        assert got == protocol.Unreadable(2, 'length', 'ACK payload of 0 bytes, expected 1')
+        emu.reply = lambda ack: b''                      # nothing at all
+        port.write(protocol.encode(Command(3, 300, 300)))
+        assert read_acks(port, Receiver(), 1, timeout=0.3) == []
+        emu.reply = None
+        port.write(protocol.encode(Command(4, 300, 300)))
+        assert read_acks(port, Receiver(), 1) == [Ack(4, AckStatus.OK)]
+        port.close()
+    # the firmware still decided (and ran) each command; only its answers were replaced
+    assert [s for _, s, _, _ in emu.executed()] == [1, 2, 3, 4] and emu.count('ack_replaced') == 3
+
+
 def test_faults_on_the_pty_drop_corrupt_and_delay(tmp_path):
     link = str(tmp_path / 'robot')
     for faults, what in ((Faults(drop=1.0), 'dropped'), (Faults(corrupt=1.0, seed=3), 'corrupted')):
