@@ -234,3 +234,45 @@ def test_a_broken_model_file_ends_the_node_with_fatal(ros_env, tmp_path, kind, p
     fatal = [line for line in log.splitlines() if line.startswith('[fatal]')]
     assert len(fatal) == 1 and f in fatal[0] and WORDS[kind] in fatal[0], log
     assert 'Traceback' not in log
+
+
+@pytest.mark.parametrize('mode', ['fast', 'faithful'])
+def test_gmpc_node_with_a_model_that_overflows_sends_no_command_and_says_why(tmp_path, ros_env, mode):
+    """The campaign's FDM with huge weights (finite: it loads): every solve overflows, which gave 'solved, cost
+    nan' or a ValueError from int(round(nan)) on every later step. Now: no command, an ERROR log and status
+    naming what was not finite, and the node stays up and answers the next odometry the same way."""
+    from fish_bringup import runner
+    from ros_probe import ControllerProbe
+    torch.manual_seed(0)
+    m = fdm.FDM()
+    with torch.no_grad():
+        for p in m.net.parameters():
+            p.copy_(torch.sign(torch.randn_like(p)) * 1e20)
+    f = str(tmp_path / 'huge.pt')
+    m.save(f, {})
+    params = tmp_path / 'p.yaml'
+    params.write_text(yaml.safe_dump({'gmpc_node': {'ros__parameters': {
+        'fdm_file': f, 'mode': mode, 'iterations': 5}}}))
+    probe = ControllerProbe(ros_env)
+    from diagnostic_msgs.msg import DiagnosticArray
+    errors = []                 # gmpc_node's own ERROR statuses (another test's graph may share the domain)
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+        s.message for s in m.status if s.name == 'gmpc_node: controller' and level(s) == 2), probe.reliable)
+    try:
+        with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
+            node = graph.start('fish_gmpc', 'gmpc_node')
+            # the first start of a fresh install compiles the fast kernels: minutes on a loaded machine
+            assert probe.spin(600, lambda: probe.odom_pub.get_subscription_count() > 0
+                              and probe.path_pub.get_subscription_count() > 0), node.log_tail()
+            probe.publish_path()
+            for _ in range(3):
+                n = len(errors)
+                probe.publish_odometry()
+                assert probe.spin(30, lambda: any('non-finite solve' in e for e in errors[n:])), \
+                    (errors, node.log_tail())
+                assert probe.spin(1.5, lambda: len(errors) > n + 3) is False   # one per state, not a flood
+            log = node.log_tail(200)
+            assert node.alive() and 'Traceback' not in log and 'ValueError' not in log
+            assert 'control step failed: NonFiniteStep' in log and 'solved' not in log, log
+    finally:
+        probe.close()
