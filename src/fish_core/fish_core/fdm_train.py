@@ -6,7 +6,6 @@ A seeded share of the tuples is held out; the validation MSE (on standardised ou
 per-component RMSE in the paper's units are printed and saved in the model file.
 """
 
-import argparse
 import os
 import sys
 
@@ -14,7 +13,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import dataset
+from . import dataset, startup
 from .fdm import FDM, UNITS, normalize_action
 
 COMPONENTS = ('x', 'y', 'theta', 'v_x', 'v_y', 'omega')
@@ -91,20 +90,21 @@ def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fracti
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--data', required=True, nargs='+', help='one or more data set files (.npz)')
-    ap.add_argument('--out', required=True, help='model file to write (.pt)')
-    ap.add_argument('--epochs', type=int, default=100)
-    ap.add_argument('--batch-size', type=int, default=8)
-    ap.add_argument('--lr', type=float, default=1e-3)
-    ap.add_argument('--weight-decay', type=float, default=0.01)
-    ap.add_argument('--val-fraction', type=float, default=0.2)
-    ap.add_argument('--seed', type=int, default=0)
+    ap = startup.parser(__doc__)
+    ap.add_argument('--data', required=True, nargs='+', type=startup.existing_file,
+                    help='one or more data set files (.npz)')
+    ap.add_argument('--out', required=True, type=startup.writable_file, help='model file to write (.pt)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=100)
+    ap.add_argument('--batch-size', type=startup.number(int, lo=1), default=8)
+    ap.add_argument('--lr', type=startup.number(above=0.0), default=1e-3)
+    ap.add_argument('--weight-decay', type=startup.number(lo=0.0), default=0.01)
+    ap.add_argument('--val-fraction', type=startup.number(lo=0.0, below=1.0), default=0.2)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     args = ap.parse_args(argv)
     try:
         loaded = [dataset.load(f) for f in args.data]
     except dataset.DatasetError as e:
-        ap.error(str(e))
+        ap.error(f'--data {e}')
     data = {k: np.concatenate([d[k] for d, _ in loaded]) for k in dataset.ARRAYS}
     model, report = train(data, args.epochs, args.batch_size, args.lr, args.weight_decay,
                           args.val_fraction, args.seed)

@@ -10,6 +10,7 @@ ROS-free: the nodes' shell (fish_ros.ros_node.run) and the plain CLIs both use i
 """
 
 import argparse
+import math
 import os
 import sys
 
@@ -25,10 +26,35 @@ def fatal_line(message):
     return '[fatal] ' + ' '.join(str(message).split())
 
 
-def fatal(message, status=EXIT_STATUS):
-    """Print the one [fatal] line on stderr; return the exit status (2) for main() to return."""
+def fatal(message, status=EXIT_STATUS, details=''):
+    """Print the one [fatal] line on stderr (then `details`, e.g. a log tail, as they are); return the exit
+    status (2) for main() to return."""
     print(fatal_line(message), file=sys.stderr, flush=True)
+    if details:
+        print(details.rstrip('\n'), file=sys.stderr, flush=True)
     return status
+
+
+def number(kind=float, lo=None, hi=None, above=None, below=None):
+    """argparse type: a finite int or float, at least `lo`, at most `hi`, more than `above`, less than
+    `below`."""
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'needs {"an integer" if kind is int else "a number"}, got {text!r}') \
+                from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f'needs a finite number, got {text!r}')
+        for bad, words, bound in ((lo is not None and value < lo, 'at least', lo),
+                                  (above is not None and value <= above, 'more than', above),
+                                  (hi is not None and value > hi, 'at most', hi),
+                                  (below is not None and value >= below, 'less than', below)):
+            if bad:
+                raise argparse.ArgumentTypeError(f'must be {words} {bound:g}, got {text}')
+        return value
+    parse.__name__ = kind.__name__
+    return parse
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -62,18 +88,22 @@ def file_problem(path, kind='file'):
     return None
 
 
-def output_problem(path):
-    """Why a file cannot be written at `path` (None if it can): its directory missing or not writable,
-    or the path is a directory."""
+def output_problem(path, makes_folders=False, kind='file'):
+    """Why `path` cannot be written (None if it can): a file where a folder is needed or the other way
+    round, its folder missing (unless the tool makes it: makes_folders) or not writable."""
     if not path:
-        return 'no file given'
-    if os.path.isdir(path):
+        return f'no {kind} given'
+    if kind == 'file' and os.path.isdir(path):
         return 'is a directory'
+    if kind == 'dir' and os.path.exists(path) and not os.path.isdir(path):
+        return 'is a file, not a directory'
     folder = os.path.dirname(os.path.abspath(path))
-    while not os.path.exists(folder):        # a missing folder is made by the tool (os.makedirs)
+    if not makes_folders and kind == 'file' and not os.path.isdir(folder):
+        return f'folder {folder} does not exist' if not os.path.exists(folder) else f'{folder} is not a directory'
+    while not os.path.exists(folder):
         folder = os.path.dirname(folder)
     if not os.path.isdir(folder):
-        return f'{folder} is not a directory'
+        return f'{folder} is a file, not a directory'
     if not os.access(folder, os.W_OK | os.X_OK):
         return f'cannot write in {folder}'
     return None
@@ -88,8 +118,16 @@ def existing_file(path):
 
 
 def writable_file(path):
-    """argparse type: a file that can be written (its folder is made if missing)."""
+    """argparse type: a file that can be written, in a folder that exists."""
     problem = output_problem(path)
+    if problem:
+        raise argparse.ArgumentTypeError(f'{path!r}: {problem}')
+    return path
+
+
+def writable_dir(path):
+    """argparse type: a folder that exists or can be made."""
+    problem = output_problem(path, makes_folders=True, kind='dir')
     if problem:
         raise argparse.ArgumentTypeError(f'{path!r}: {problem}')
     return path

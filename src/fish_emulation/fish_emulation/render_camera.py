@@ -20,32 +20,36 @@ ground-truth recorder) has connected, so none is lost. Ctrl-C (SIGINT) or SIGTER
 status 0.
 """
 
-import argparse
 import math
 import os
 import sys
+
+from fish_core import startup
+from fish_core.tank import TANK_SIZE_M
 
 from .camera_run import make_camera, render_files, write_side_files
 from .synthetic import write_truth
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(prog='render_camera', description=__doc__.split('\n\n')[0])
-    p.add_argument('--out', help='output folder (required unless --topic)')
-    p.add_argument('--seconds', type=float, default=20.0, help='length of the run (s); 0 with --topic: forever')
-    p.add_argument('--seed', type=int, default=0, help='seed of the trajectory, the noise and the events')
-    p.add_argument('--fps', type=float, default=30.0, help='frame rate (Hz)')
+    p = startup.ArgumentParser(prog='render_camera', description=__doc__.split('\n\n')[0])
+    p.add_argument('--out', type=startup.writable_dir, help='output folder (required unless --topic)')
+    p.add_argument('--seconds', type=startup.number(lo=0.0), default=20.0,
+                   help='length of the run (s); 0 with --topic: forever')
+    p.add_argument('--seed', type=startup.number(int, lo=0), default=0,
+                   help='seed of the trajectory, the noise and the events')
+    p.add_argument('--fps', type=startup.number(above=0.0), default=30.0, help='frame rate (Hz)')
     p.add_argument('--format', choices=('video', 'images'), default='video')
     p.add_argument('--codec', choices=('FFV1', 'MJPG'), default='FFV1', help='video codec: FFV1 lossless, MJPG lossy')
     p.add_argument('--start', help='start pose x,y,yaw (m, m, rad); default: seeded random near the centre')
     p.add_argument('--clean', action='store_true', help='an ideal camera: no blur, noise, lighting or occlusions')
     p.add_argument('--no-occlusions', action='store_true', help='no hand or shadow passes')
     p.add_argument('--topic', action='store_true', help='publish live on image_raw instead of writing files')
-    p.add_argument('--rate', type=float, default=1.0, help='--topic: pace at this multiple of real time '
-                   '(0: unpaced, every frame as fast as it renders)')
-    p.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
+    p.add_argument('--rate', type=startup.number(lo=0.0), default=1.0, help='--topic: pace at this multiple of '
+                   'real time (0: unpaced, every frame as fast as it renders)')
+    p.add_argument('--wait-subscribers', type=startup.number(int, lo=0), default=0, metavar='N',
                    help='--topic: before the first frame, wait (up to 30 s) for N subscribers on image_raw')
-    p.add_argument('--wait-truth-subscribers', type=int, default=0, metavar='N',
+    p.add_argument('--wait-truth-subscribers', type=startup.number(int, lo=0), default=0, metavar='N',
                    help='--topic: ... and for N subscribers on fish/ground_truth')
     a = p.parse_args(argv)
     if not a.topic and not a.out:
@@ -62,6 +66,8 @@ def parse_args(argv):
             assert len(a.start) == 3 and all(math.isfinite(v) for v in a.start)
         except (ValueError, AssertionError):
             p.error(f'--start must be x,y,yaw, got {a.start!r}')
+        if not all(0.0 < v < TANK_SIZE_M for v in a.start[:2]):
+            p.error(f'--start {a.start[0]:g},{a.start[1]:g}: outside the {TANK_SIZE_M:g} m tank (x and y in m)')
     return a
 
 

@@ -9,15 +9,16 @@ tuples whose step touched a wall are dropped. Output: the data set format of fis
 """
 
 import argparse
+import math
 import sys
 
 import numpy as np
 from tqdm import tqdm
 
-from fish_core import dataset
+from fish_core import dataset, startup
 from fish_core.frames import body_twist_to_world_state, relative_state, world_to_robot
 from fish_core.limits import check_on_time_range
-from fish_core.tank import near_wall, random_pose_away_from_walls
+from fish_core.tank import TANK_SIZE_M, near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
 from .plant import Plant, PlantParams
@@ -70,26 +71,29 @@ def _range(text):
         lo, hi = (float(v) for v in text.split(','))
     except ValueError:
         raise argparse.ArgumentTypeError(f'expected MIN,MAX in seconds, got {text!r}') from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise argparse.ArgumentTypeError(f'expected finite MIN,MAX in seconds, got {text!r}')
     return lo, hi
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', required=True, help='data set file to write (.npz)')
-    ap.add_argument('--tuples', type=int, default=300, help='number of (s, a, s\') tuples (default 300)')
+    ap = startup.parser(__doc__)
+    ap.add_argument('--out', required=True, type=startup.writable_file, help='data set file to write (.npz)')
+    ap.add_argument('--tuples', type=startup.number(int, lo=1), default=300,
+                    help='number of (s, a, s\') tuples (default 300)')
     ap.add_argument('--on-time-range', type=_range, default=(0.2, 0.9), metavar='MIN,MAX',
                     help='uniform on-time range per coil in seconds (default 0.2,0.9)')
-    ap.add_argument('--seed', type=int, default=0)
-    ap.add_argument('--wall-margin', type=float, default=0.08, help='restart closer than this to a wall (m)')
-    ap.add_argument('--max-episode-steps', type=int, default=60)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
+    # a restart pose is drawn at least wall_margin + 5 cm from every wall (tank.random_pose_away_from_walls)
+    ap.add_argument('--wall-margin', type=startup.number(lo=0.0, below=TANK_SIZE_M / 2 - 0.05), default=0.08,
+                    help='restart closer than this to a wall (m)')
+    ap.add_argument('--max-episode-steps', type=startup.number(int, lo=1), default=60)
     args = ap.parse_args(argv)
-    if args.tuples < 1:
-        ap.error('--tuples must be at least 1')
     try:
         arrays, meta = collect(args.tuples, args.on_time_range, args.seed, args.wall_margin,
                                args.max_episode_steps)
-    except ValueError as e:
-        ap.error(str(e))
+    except ValueError as e:          # the on-time range (empty, or beyond the plant's limit)
+        ap.error(f'--on-time-range {e}')
     dataset.save(args.out, arrays, meta)
     print(f'wrote {len(arrays["state"])} tuples from {meta["episodes"]} episodes to {args.out} '
           f'(sha256 {dataset.file_sha256(args.out)[:12]}, {meta["dropped_wall_contact"]} dropped at walls)')

@@ -15,7 +15,6 @@ Writes DIR/demonstrations.npz (BC data), DIR/dagger_demonstrations.npz (everythi
 gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report.
 """
 
-import argparse
 import os
 import sys
 import time
@@ -24,7 +23,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from fish_core import assets, dataset, fdm
+from fish_core import assets, dataset, fdm, startup
 from fish_core.path import bezier_path
 from fish_gmpc.controller import GMPC
 
@@ -80,26 +79,33 @@ def rollout_states(policy, starts, model, path_m, settings):
     return [ep.states[:len(ep.steps)] for _, ep in runs], [s for s, _ in runs]
 
 
+def _schema_number(name):
+    """argparse type of a G-MPC parameter: a finite number in its schema's range."""
+    return startup.number(lo=GMPC[name].lo, hi=GMPC[name].hi)
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out-dir', required=True)
-    ap.add_argument('--fdm', default=assets.shipped(assets.FDM), help='FDM of the simulation (default: shipped)')
+    ap = startup.parser(__doc__)
+    ap.add_argument('--out-dir', required=True, type=startup.writable_dir)
+    ap.add_argument('--fdm', default=assets.shipped(assets.FDM), type=startup.existing_file,
+                    help='FDM of the simulation (default: shipped)')
     expert = GMPC.check(demos.EXPERT_GMPC)
     ap.add_argument('--mode', choices=GMPC['mode'].choices, default=expert['mode'],
                     help='G-MPC mode that demonstrates')
-    ap.add_argument('--lookahead', type=float, default=expert['lookahead'], help='G-MPC look-ahead L (m); the '
-                    'default is within one step of this robot, see docs/results.md')
-    ap.add_argument('--heading-weight', type=float, default=expert['heading_weight'],
+    ap.add_argument('--lookahead', type=_schema_number('lookahead'), default=expert['lookahead'],
+                    help='G-MPC look-ahead L (m); the default is within one step of this robot, see docs/results.md')
+    ap.add_argument('--heading-weight', type=_schema_number('heading_weight'), default=expert['heading_weight'],
                     help='w_h of GetRef (m^2/rad^2)')
-    ap.add_argument('--workers', type=int, default=2, help='worker processes for G-MPC episodes')
-    ap.add_argument('--rounds', type=int, default=6, help='DAgger rounds (0: BC only)')
-    ap.add_argument('--epochs', type=int, default=1000)
-    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--workers', type=startup.number(int, lo=1), default=2,
+                    help='worker processes for G-MPC episodes')
+    ap.add_argument('--rounds', type=startup.number(int, lo=0), default=6, help='DAgger rounds (0: BC only)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=1000)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     args = ap.parse_args(argv)
     try:
         model = fdm.load(args.fdm)
     except fdm.ModelError as e:
-        ap.error(str(e))
+        ap.error(f'--fdm {e}')
     os.makedirs(args.out_dir, exist_ok=True)
     settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
         **demos.EXPERT_GMPC, 'mode': args.mode, 'lookahead': args.lookahead, 'heading_weight': args.heading_weight})

@@ -15,11 +15,12 @@ another height (--corner-height) or the corner markers (on the rim) need --camer
 Exit status 0 on success, 2 with a one-line reason otherwise.
 """
 
-import argparse
 import sys
 
 import cv2
 import numpy as np
+
+from fish_core import startup
 
 from . import calibration as calib
 from .camera_model import CameraParamsError, load_intrinsics
@@ -30,24 +31,33 @@ DEFAULT_PLANE_HEIGHT_M = 0.105
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(prog='calibrate_camera', description=__doc__.split('\n\n')[0])
+    p = startup.ArgumentParser(prog='calibrate_camera', description=__doc__.split('\n\n')[0])
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument('--image', help='image file')
     src.add_argument('--video', help='video file (first frame, or --frame)')
     src.add_argument('--camera', help='camera device index or /dev/videoN')
-    p.add_argument('--frame', type=int, default=0, help='--video: frame index to use')
+    p.add_argument('--frame', type=startup.number(int, lo=0), default=0, help='--video: frame index to use')
     how = p.add_mutually_exclusive_group(required=True)
     how.add_argument('--aruco', action='store_true', help='use the corner ArUco markers')
     how.add_argument('--corners', help='pixels "u,v u,v u,v u,v" of the tank corners (0,0) (L,0) (L,L) (0,L)')
     p.add_argument('--layout', help='corner-marker layout YAML (default: ids 1-4, 30 mm, on the rim; docs/tracker.md)')
     p.add_argument('--camera-info', help='camera intrinsics (ROS camera_info YAML or OpenCV FileStorage)')
-    p.add_argument('--plane-height', type=float, default=DEFAULT_PLANE_HEIGHT_M,
+    p.add_argument('--plane-height', type=startup.number(lo=0.0), default=DEFAULT_PLANE_HEIGHT_M,
                    help=f'height of the robot marker above the tank floor (m, default {DEFAULT_PLANE_HEIGHT_M})')
-    p.add_argument('--corner-height', type=float, help='--corners: height of the points (m, default: the plane)')
-    p.add_argument('--tank-size', type=float, default=0.6, help='inner side of the square tank (m)')
-    p.add_argument('--out', required=True, help='calibration YAML to write')
-    p.add_argument('--check', help='write the frame with the calibrated tank outline and grid drawn on it')
-    return p.parse_args(argv)
+    p.add_argument('--corner-height', type=startup.number(), help='--corners: height of the points (m, default: '
+                   'the plane)')
+    p.add_argument('--tank-size', type=startup.number(above=0.0), default=0.6, help='inner side of the square tank (m)')
+    p.add_argument('--out', required=True, type=startup.writable_file, help='calibration YAML to write')
+    p.add_argument('--check', type=startup.writable_file,
+                   help='write the frame with the calibrated tank outline and grid drawn on it')
+    args = p.parse_args(argv)
+    for option in ('image', 'camera_info', 'layout'):
+        problem = getattr(args, option) and startup.file_problem(getattr(args, option))
+        if problem:
+            p.error(f'--{option.replace("_", "-")} {getattr(args, option)!r}: {problem}')
+    if args.check and not cv2.haveImageWriter(args.check):
+        p.error(f'--check {args.check!r}: not an image file name OpenCV can write (.png, .jpg, ...)')
+    return args
 
 
 def grab_frame(args):
@@ -113,8 +123,7 @@ def main(argv=None):
             cal = calib.from_points(parse_corners(args.corners), tank, args.plane_height, size, intrinsics,
                                     'corners', args.tank_size)
     except (calib.CalibrationError, CameraParamsError, SourceError) as e:
-        print(f'calibrate_camera: {e}', file=sys.stderr)
-        return 2
+        return startup.fatal(f'calibrate_camera: {e}')
     cal.save(args.out)
     corners = cal.tank_to_pixels(np.array([[0, 0], [args.tank_size, 0], [args.tank_size, args.tank_size],
                                            [0, args.tank_size]], dtype=float))
