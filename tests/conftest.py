@@ -27,7 +27,14 @@ def colcon_install(tmp_path_factory):
            '--build-base', str(base / 'build'), '--install-base', str(base / 'install')]
     r = subprocess.run(cmd, cwd=WS, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, f'colcon build failed:\n{r.stdout[-4000:]}\n{r.stderr[-4000:]}'
-    return str(base / 'install')
+    install = str(base / 'install')
+    # compile the G-MPC/GetRef kernels into the install's Numba cache once, as a node's first start would (a
+    # minute or more on a loaded machine): the tests then wait for behaviour, not for the compiler
+    from fish_bringup.runner import ros_env
+    r = subprocess.run([sys.executable, '-c', 'from fish_gmpc.gmpc_fast import warm_up; print(warm_up())'],
+                       env=ros_env(install), capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, f'warming the kernel cache failed:\n{r.stderr[-4000:]}'
+    return install
 
 
 @pytest.fixture

@@ -107,7 +107,7 @@ def run(args):
     # the emulated robot's pty: the bridge opens it once it exists, as it would a dongle
     return run_episode('run_real.py', args, spec, params, info,
                        f'{args.controller}, {spec.name} lab graph, start {tuple(args.start)}', out,
-                       controller_timeout=120.0, waits={'link': wait_for_file(link)}, env=env)
+                       waits={'link': wait_for_file(link)}, env=env)
 
 
 def main(argv=None):

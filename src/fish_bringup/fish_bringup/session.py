@@ -76,10 +76,13 @@ def open_gate(node, spec, graph, timeout_s):
     return None
 
 
-def run_episode(script, args, spec, params, info, title, out, controller_timeout=60.0, waits=None, env=None):
+def run_episode(script, args, spec, params, info, title, out, waits=None, env=None):
     """Run `spec` for one episode with `params` (the complete params-file dict); returns the summary.
 
-    `waits` holds the conditions the graph's `after` names (e.g. 'link'); `info` goes into summary.json."""
+    `waits` holds the conditions the graph's `after` names (e.g. 'link'); `info` goes into summary.json.
+    The controller is waited for within --timeout as long as it runs: its topics appear once it is ready,
+    and a first start compiles its kernels (a minute or more on a loaded machine). --stall-timeout counts
+    from then."""
     from .graphs import CONTROLLERS
     env = env or ros_env(args.install, args.domain_id)
     use_env_here(env)
@@ -99,8 +102,8 @@ def run_episode(script, args, spec, params, info, title, out, controller_timeout
         node = rclpy.create_node(f'{script.removesuffix(".py")}_monitor', namespace=args.namespace)
         monitor = EpisodeMonitor.for_controller(node, controller_params, args.max_steps)
         monitor.end_reason = started
-        if monitor.end_reason is None and wait_for_controller(node, monitor, graph, controller_timeout) is None:
-            monitor.end_reason = open_gate(node, spec, graph, controller_timeout) if spec.held() else None
+        if monitor.end_reason is None and wait_for_controller(node, monitor, graph, args.timeout) is None:
+            monitor.end_reason = open_gate(node, spec, graph, args.timeout) if spec.held() else None
             if monitor.end_reason is None:
                 wait_for_episode(node, monitor, graph, args.timeout, args.stall_timeout)
         show_exited_logs(graph, monitor.end_reason or '')

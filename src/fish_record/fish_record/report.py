@@ -91,7 +91,7 @@ def main(argv=None):
         return startup.fatal(f'--out {out} is a file, not a directory')
     if is_bag_like(args.bag) and inside(out, args.bag):
         return startup.fatal(f'--out {out} is inside the bag {args.bag}: write the report elsewhere')
-    problem = startup.output_problem(os.path.join(out, 'report.json'))
+    problem = startup.output_problem(os.path.join(out, 'report.json'), makes_folders=True)   # --out is made
     if problem:
         return startup.fatal(f'--out {out}: {problem}')
     try:

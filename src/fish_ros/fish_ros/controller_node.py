@@ -43,9 +43,7 @@ class ControllerNode(Node):
         self.accepted = {}                      # run-time changes accepted so far (queued or applied)
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self.running = None                     # the Future of the step being computed
-        self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
-        self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE) if self.follows_path else None
-        self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE) if self.publishes_plan else None
+        self.cmd_pub = self.ref_pub = self.plan_pub = None      # made by start(), once the controller is ready
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.hold_timer = self.create_timer(HOLD_POLL_S, self.on_hold_timer, clock=steady, autostart=False)
@@ -56,6 +54,13 @@ class ControllerNode(Node):
     def start(self, controller):
         """Run `controller`: its parameters change at run time through configure(); then subscribe."""
         self.controller = controller
+        # the topics appear when the node can serve them: a graph that waits for the controller's publishers
+        # (run_sim.py, the tests) does not start its clocks while the controller still compiles its kernels
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
+        if self.follows_path:
+            self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
+        if self.publishes_plan:
+            self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE)
         self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes))
         if self.follows_path:
             # raw: the pose count is checked before rclpy builds a Python message of each pose
@@ -86,7 +91,7 @@ class ControllerNode(Node):
         # running is read before the clock: a step finishing on the worker moves the step end before it is done
         running = self.running is not None and not self.running.done()
         return Moment(self.get_clock().now().nanoseconds, time.monotonic(), running,
-                      self.cmd_pub.get_subscription_count())
+                      self.cmd_pub.get_subscription_count() if self.cmd_pub is not None else 0)
 
     def on_path(self, raw):
         try:
