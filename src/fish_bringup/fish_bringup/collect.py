@@ -24,6 +24,7 @@ import os
 import sys
 import time
 
+from fish_core import startup
 from fish_core.limits import check_on_time_range
 
 from . import cli
@@ -45,13 +46,15 @@ def on_time_range(text):
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument('--steps', type=int, default=300, help='commands of the collection session')
-    ap.add_argument('--seed', type=int, default=0, help='seed of the on-times, placements and plant noise')
+    ap.add_argument('--steps', type=startup.number(int, lo=1), default=300, help='commands of the collection session')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0,
+                    help='seed of the on-times, placements and plant noise')
     ap.add_argument('--on-time-range', type=on_time_range, default=(0.2, 0.9), metavar='MIN,MAX',
                     help='on-times in s (Sec. 4.1; default 0.2,0.9)')
     ap.add_argument('--bags', nargs='+', default=None, help='extract from these bags instead of collecting')
-    ap.add_argument('--epochs', type=int, default=100, help='FDM training epochs (Table 1: 100)')
-    ap.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit of the collection (s)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=100, help='FDM training epochs (Table 1: 100)')
+    ap.add_argument('--timeout', type=startup.number(above=0.0), default=1800.0,
+                    help='wall-clock limit of the collection (s)')
     cli.add_graph_options(ap, 'out/collect', 'excitation_node.wall_margin=0.1', 'no progress bars')
     return ap
 
@@ -184,15 +187,14 @@ def run(args):
 
 
 def main(argv=None):
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.steps < 1 or args.epochs < 1:
-        parser.error('--steps and --epochs must be at least 1')
+    args = build_parser().parse_args(argv)
     try:
         run(args)
+    except startup.Fatal as e:
+        return startup.fatal(f'run_collect.py: {e}')
     except LaunchError as e:
-        print(f'run_collect.py: {e}', file=sys.stderr)
-        return 2
+        first, _, rest = str(e).partition('\n')
+        return startup.fatal(f'run_collect.py: {first}', details=rest)
     return 0
 
 

@@ -165,12 +165,14 @@ def exited(monitor, graph):
 
 def show_exited_logs(graph, reason):
     """After an episode that ended because a node exited: the log tails of the failed ones
-    (or of every exited one, when none failed) on stderr."""
+    (or of every exited one, when none failed) on stderr, indented (a node's `[fatal]` line is its own;
+    the script's start-up error is the one line that starts with it)."""
     if not reason.startswith('node exited'):
         return
     dead = graph.dead()
     for n in [n for n in dead if n.proc.returncode] or dead:
-        sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{n.log_tail()}\n')
+        tail = ''.join('  ' + line for line in n.log_tail().splitlines(True))
+        sys.stderr.write(f'--- {n.name} log ({n.log_path}) ---\n{tail}\n')
 
 
 def other_graph(node):

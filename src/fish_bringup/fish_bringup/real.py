@@ -24,6 +24,8 @@ import os
 import sys
 import time
 
+from fish_core import startup
+
 from . import cli
 from .graphs import CONTROLLERS, graph_params, lab_graph, load_params, put_param
 from .paths import params_file
@@ -39,7 +41,8 @@ def build_parser():
     ap.add_argument('--camera', help='tracker_node source (lab), e.g. camera:0 or a video file')
     ap.add_argument('--calibration', help='calibration YAML for tracker_node (with --emulate: skip the set-up)')
     ap.add_argument('--port', help='bridge_node serial port (lab), e.g. /dev/ttyUSB0')
-    ap.add_argument('--seed', type=int, default=None, help='--emulate: seed of the plant and camera noise')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=None,
+                    help='--emulate: seed of the plant and camera noise')
     cli.add_graph_options(ap, 'out/real', 'gmpc_node.lookahead=0.02')
     return ap
 
@@ -100,7 +103,7 @@ def run(args):
     link = os.path.join(out, 'robot_link')
     params = merged_params(args, spec, calibration, link)
     if not params.get('tracker_node', {}).get('ros__parameters', {}).get('calibration_file'):
-        raise SystemExit('run_real.py: tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
+        raise startup.Fatal('tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
     info = {'controller': args.controller, 'graph': spec.name,
             'model': 'emulated plant' if args.emulate else 'robot', 'start': list(args.start),
             'path': args.path or 'paper_bezier'}

@@ -16,7 +16,6 @@
 A section not asked for keeps its last results (out/results/results.json).
 """
 
-import argparse
 import concurrent.futures
 import json
 import os
@@ -28,9 +27,11 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from fish_core import startup
 from fish_ilc.assets import shipped as ilc_file
 
 from . import verdicts
+from .cli import MAX_DOMAIN_ID
 from .runner import ros_env, use_env_here
 
 RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
@@ -416,13 +417,16 @@ def previous_header(doc):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = startup.parser(__doc__)
     ap.add_argument('--sections', default='gmpc,ilc,real,live', help='comma-separated: gmpc, ilc, real, live')
-    ap.add_argument('--jobs', type=int, default=2, help='episodes run at once (default 2: one per core)')
-    ap.add_argument('--out', default=os.path.join('out', 'results'))
-    ap.add_argument('--doc', default=os.path.join('docs', 'results.md'))
+    ap.add_argument('--jobs', type=startup.number(int, lo=1), default=2,
+                    help='episodes run at once (default 2: one per core)')
+    ap.add_argument('--out', default=os.path.join('out', 'results'), type=startup.writable_dir)
+    ap.add_argument('--doc', default=os.path.join('docs', 'results.md'), type=startup.writable_file)
     ap.add_argument('--only', default='', help='run only graph cases whose name contains this text')
-    ap.add_argument('--domain-base', type=int, default=60, help='first ROS_DOMAIN_ID used')
+    # the cases take domains domain_base + 0 .. ~55 (the lab graph's from + 40)
+    ap.add_argument('--domain-base', type=startup.number(int, lo=0, hi=MAX_DOMAIN_ID - 60), default=60,
+                    help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
     ap.add_argument('--no-run', action='store_true',
                     help='run nothing: rewrite --doc from --out/results.json and the bench JSON (the text, with '
@@ -433,6 +437,9 @@ def main(argv=None):
     if unknown:
         ap.error(f'unknown sections {sorted(unknown)}')
     results_file = os.path.join(args.out, 'results.json')
+    if args.no_run and not os.path.isfile(results_file):
+        ap.error(f'--no-run rewrites --doc from {results_file}, which does not exist (run without --no-run, or '
+                 'give --out)')
     results = {'graph': {}, 'ilc': None}
     if os.path.exists(results_file):
         with open(results_file) as f:

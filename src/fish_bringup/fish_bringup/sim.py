@@ -14,6 +14,8 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 import os
 import sys
 
+from fish_core import startup
+
 from . import cli
 from .graphs import CONTROLLERS, graph_params, load_params, put_param, sim_graph
 from .paths import params_file
@@ -26,8 +28,10 @@ def build_parser():
                             'three starts)', timeout=3600.0, stall_timeout=120.0)
     ap.add_argument('--model', choices=('fdm', 'plant'), default='fdm',
                     help='robot stand-in: the learned FDM (paper) or the reference plant')
-    ap.add_argument('--seed', type=int, default=None, help='plant noise seed (default: params file)')
-    ap.add_argument('--real-time-factor', type=float, default=None, help='0: fast as possible; 1: live')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=None,
+                    help='plant noise seed (default: params file)')
+    ap.add_argument('--real-time-factor', type=startup.number(lo=0.0), default=None,
+                    help='0: fast as possible; 1: live')
     cli.add_graph_options(ap, 'out/sim', 'gmpc_node.iterations=100')
     return ap
 

@@ -27,11 +27,11 @@ def fatal_line(message):
 
 
 def fatal(message, status=EXIT_STATUS, details=''):
-    """Print the one [fatal] line on stderr (then `details`, e.g. a log tail, as they are); return the exit
-    status (2) for main() to return."""
+    """Print the one [fatal] line on stderr (then `details`, e.g. a log tail, indented, so that a node's own
+    [fatal] line in it does not start a line); return the exit status (2) for main() to return."""
     print(fatal_line(message), file=sys.stderr, flush=True)
-    if details:
-        print(details.rstrip('\n'), file=sys.stderr, flush=True)
+    for line in details.splitlines():
+        print('  ' + line, file=sys.stderr, flush=True)
     return status
 
 
