@@ -10,6 +10,7 @@ import json
 import math
 import os
 import re
+import sys
 
 from fish_core import startup
 
@@ -120,6 +121,19 @@ def check_files(script, **files):
         problem = path and startup.file_problem(path)
         if problem:
             raise startup.Fatal(f'--{option.replace("_", "-")} {path!r}: {problem}')
+
+
+def check_sets(spec, sets):
+    """startup.Fatal for a --set of a node the project does not have (a typo would be dropped without a
+    word); a node of another graph (results.py gives every case the same --set) is dropped with a note."""
+    from .interfaces_doc import NODES
+    names = spec.names()
+    for node, param, _ in sets:
+        if node in names or node == '/**':
+            continue
+        if node not in NODES:
+            raise startup.Fatal(f'--set {node}.{param}: no node {node} (this graph\'s nodes: {", ".join(names)})')
+        print(f'note: --set {node}.{param}: {node} is not in this graph; ignored', file=sys.stderr)
 
 
 def node_start_failure(summary, out):

@@ -189,6 +189,7 @@ def run(args):
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
+        cli.check_sets(collect_graph(), args.set)
         run(args)
     except startup.Fatal as e:
         return startup.fatal(f'run_collect.py: {e}')

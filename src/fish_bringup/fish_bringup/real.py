@@ -89,6 +89,8 @@ def wait_for_file(path, timeout_s=120.0):
 
 def run(args):
     cli.check_files('run_real.py', path=args.path, calibration=args.calibration)
+    spec = lab_graph(args.controller, args.emulate, args.record)
+    cli.check_sets(spec, args.set)
     env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
@@ -99,7 +101,6 @@ def run(args):
             print('calibrating the emulated camera (lens from checkerboard views, then the corner markers) ...')
         calibration, _ = emulated_calibration(os.path.join(out, 'calibration'),
                                               seed=args.seed if args.seed is not None else 0)
-    spec = lab_graph(args.controller, args.emulate, args.record)
     link = os.path.join(out, 'robot_link')
     params = merged_params(args, spec, calibration, link)
     if not params.get('tracker_node', {}).get('ros__parameters', {}).get('calibration_file'):

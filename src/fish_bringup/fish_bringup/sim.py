@@ -62,6 +62,7 @@ def merged_params(args, spec):
 def run(args):
     cli.check_files('run_sim.py', path=args.path)
     spec = sim_graph(args.controller, args.record)
+    cli.check_sets(spec, args.set)
     info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
             'path': args.path or 'paper_bezier'}
     return run_episode('run_sim.py', args, spec, merged_params(args, spec), info,
