@@ -114,7 +114,8 @@ NODES = {
     'camera_emulator': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), DIAGNOSTICS, sub('fish/ground_truth', ODOM)),
         services=(('~/occlude', TRIGGER),),
-        statuses=(Status('camera_emulator: camera', ('frames', 'skipped', 'hidden', 'rejected', 'render_ms', 'robot_hidden')),)),
+        statuses=(Status('camera_emulator: camera',
+                         ('frames', 'skipped', 'hidden', 'rejected', 'render_ms', 'robot_hidden')),)),
     'render_camera': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), pub('fish/ground_truth', ODOM), DIAGNOSTICS),
         statuses=(Status('render_camera: camera', ('frames', 'skipped', 'render_ms_median', 'lag_ms', 'fps')),)),
