@@ -1,0 +1,234 @@
+"""Start-up errors, every node and every command-line tool: a bad start-up input (a parameter out of range
+or of the wrong type, on the command line or in a params file; a params file that is missing, a folder or
+not YAML; an unknown parameter name; a --ros-args syntax error; a file the node or tool cannot use) ends it
+with exit status 2 and exactly one line `[fatal] ...` that names the parameter, option or file, never a
+Traceback.
+
+Nodes start alone on a domain of their own (ros_probe.exit_of_lone_node, the colcon install); the plain
+Python CLIs are called in-process (main(argv), SystemExit caught), and once each as a process. What is
+refused and why: fish_ros.ros_node.run, fish_ros.params (nodes), fish_core.startup (the CLIs), and
+fish_core.path / fish_core.validation for path_publisher's path file (its rules: src/fish_gmpc/test/
+test_path_file.py).
+"""
+
+import glob
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from ros_probe import exit_of_lone_node
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TRANSITIONS = os.path.join(ROOT, 'src', 'fish_core', 'fish_core', 'data', 'transitions.npz')
+
+BINARY = bytes(range(256)) * 8
+BEZIER_MM = 'x,y\n50,400\n350,400\n500,350\n500,100\n'      # the paper's turn, in mm instead of m
+FILES = {       # name -> content, written into the test's tmp_path; '{tmp}' in arguments is that folder
+    'binary.bin': BINARY,
+    'mm.csv': BEZIER_MM,
+    'outside.csv': 'x,y\n0.10,0.10\n0.90,0.10\n',
+    'header.csv': 'x,y\n',
+    'three.csv': 'x,y\n0.1,0.1,0\n0.2,0.2,0\n',
+    'huge.csv': 'x,y\n' + '0.1,0.2\n0.3,0.2\n' * 40000,     # 640 kB: more rows than max_path_poses
+    'notyaml.yaml': 'a: [unclosed\n',
+    'text.txt': 'a text file, not a folder\n',
+    'list.yaml': '- 1\n- 2\n',
+}
+
+
+def params(executable, **values):
+    """A params file (its content) setting `values` for `executable`."""
+    return {f'/**/{executable}': {'ros__parameters': values}}
+
+
+# (executable's package, executable, ros args ('{params}': the params file of `given`), given params, fragment
+#  the [fatal] line must contain)
+NODE_CASES = [
+    # --- path_publisher: every class of argument error once (ros_node.run does them before any node code)
+    ('fish_gmpc', 'path_publisher', ['-p', 'spacing:=1.0'], None, 'spacing must be in [0.0001, 0.05]'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{params}'], params('path_publisher', spacing='dense'),
+     'spacing must be a number'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{params}'], params('path_publisher', tank_margin=1),
+     'tank_margin must be a floating-point number (write 1.0, not 1)'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{params}'], params('path_publisher', spacng=0.002),
+     'unknown parameter(s) spacng'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/missing.yaml'], None, 'missing.yaml: no such file'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/notyaml.yaml'], None, 'notyaml.yaml: not YAML'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/binary.bin'], None, 'binary.bin: not YAML'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}'], None, 'is a directory'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/list.yaml'], None, 'list.yaml: not a params file'),
+    ('fish_gmpc', 'path_publisher', ['-p'], None, 'trailing -p flag'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'spacing'], None, "parameter override rule: '-p spacing'"),
+    ('fish_gmpc', 'path_publisher', ['--no-such-flag'], None, 'unknown ROS argument(s) --no-such-flag'),
+    ('fish_gmpc', 'path_publisher', ['--', 'spacing:=0.002'], None, 'unexpected argument(s) spacing:=0.002'),
+    # --- path_publisher's path file: checked before anything is built from it
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/mm.csv'], None, 'look like millimetres'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/binary.bin'], None, 'binary.bin: a binary file'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/huge.csv'], None, 'huge.csv: larger than'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/outside.csv'], None, 'outside the 0.6 m tank'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/header.csv'], None, 'at least two x,y rows'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/three.csv'], None, 'row 2 is not "x,y"'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/missing.csv'], None, 'missing.csv: cannot read'),
+    ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}'], None, 'a directory, not a CSV file'),
+    # --- every other node: a parameter rclpy refuses (range or type) and the files it reads
+    ('fish_gmpc', 'gmpc_node', ['-p', 'horizon:=0'], None, 'horizon must be in [1, 100]'),
+    ('fish_gmpc', 'gmpc_node', ['--params-file', '{params}'], params('gmpc_node', lookahead='far'),
+     'lookahead must be a number'),
+    ('fish_gmpc', 'gmpc_node', ['--params-file', '{params}'], params('gmpc_node', horizn=12),
+     'unknown parameter(s) horizn'),
+    ('fish_gmpc', 'gmpc_node', ['-p', 'fdm_file:={tmp}/missing.pt'], None, 'missing.pt'),
+    ('fish_ilc', 'ilc_node', ['--params-file', '{params}'], params('ilc_node', lookahead=[0.05]),
+     'lookahead must be a number'),
+    ('fish_ilc', 'ilc_node', ['-p', 'model_file:={tmp}/missing.pt'], None, 'missing.pt'),
+    ('fish_record', 'excitation_node', ['--params-file', '{params}'], params('excitation_node', steps=-1),
+     'steps must be in [0, 10000000]'),
+    ('fish_record', 'excitation_node', ['--params-file', '{params}'], params('excitation_node', sead=3),
+     'unknown parameter(s) sead'),
+    ('fish_fdm_sim', 'fdm_sim_node', ['--params-file', '{params}'], params('fdm_sim_node', initial_pose=[1, 2, 3]),
+     'initial_pose must be a list of floating-point numbers'),
+    ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'fdm_file:={tmp}'], None, '{tmp}'),
+    ('fish_tracker', 'tracker_node', ['--params-file', '{params}'], params('tracker_node', fps=0.0),
+     'fps must be in [1, 240]'),
+    ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/binary.bin'], None, "'{tmp}/binary.bin'"),
+    ('fish_bridge', 'bridge_node', ['--params-file', '{params}'], params('bridge_node', port=''), 'port is empty'),
+    ('fish_bridge', 'bridge_node', ['--params-file', '{params}'], params('bridge_node', baudrate='fast'),
+     'baudrate must be a number'),
+    ('fish_emulation', 'robot_emulator', ['--params-file', '{params}'], params('robot_emulator', link_path=''),
+     "link_path '': empty"),
+    ('fish_emulation', 'robot_emulator', ['-p', 'link_path:={tmp}/text.txt/link'], None, 'link_path'),
+    ('fish_emulation', 'robot_emulator', ['-p', 'drop_rate:=2.0'], None, 'drop_rate must be in [0, 1]'),
+    ('fish_emulation', 'camera_emulator', ['--params-file', '{params}'],
+     params('camera_emulator', image_reliability='sometimes'), 'image_reliability must be one of'),
+    ('fish_viz', 'live_view', ['--params-file', '{params}'], params('live_view', rate=0.0), 'rate must be in'),
+    ('fish_viz', 'live_view', ['--params-file', '{params}'], params('live_view', use_sim_time='yes'),
+     'use_sim_time'),
+    ('fish_viz', 'foxglove_relay', ['--params-file', '{params}'], params('foxglove_relay', port=70000),
+     'port must be in [0, 65535]'),
+]
+
+
+def write_files(tmp_path):
+    for name, content in FILES.items():
+        (tmp_path / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+
+
+def fill(items, tmp_path):
+    return [a.replace('{tmp}', str(tmp_path)).replace('{params}', str(tmp_path / 'params.yaml')) for a in items]
+
+
+def assert_one_fatal(status, text, fragment):
+    """Exit status 2, exactly one line that starts with [fatal] and contains `fragment`, no Traceback."""
+    fatal = [line for line in text.splitlines() if line.startswith('[fatal]')]
+    assert status == 2 and len(fatal) == 1 and fragment in fatal[0] and 'Traceback' not in text, \
+        f'status {status}, expected one [fatal] line with {fragment!r}:\n{text}'
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize('package, executable, args, given, fragment', NODE_CASES,
+                         ids=[f'{c[1]}-{i}' for i, c in enumerate(NODE_CASES)])
+def test_a_bad_start_up_input_ends_the_node_with_one_fatal_line(ros_env, tmp_path, package, executable, args,
+                                                                given, fragment):
+    write_files(tmp_path)
+    if given is not None:
+        (tmp_path / 'params.yaml').write_text(yaml.safe_dump(given))
+    status, log = exit_of_lone_node(ros_env, tmp_path, package, executable, fill(args, tmp_path))
+    assert_one_fatal(status, log, fragment.replace('{tmp}', str(tmp_path)))
+
+
+def test_a_good_start_is_not_refused(ros_env, tmp_path):
+    """The other side: path_publisher with a CSV in metres and a params file of known names keeps running."""
+    from fish_bringup.runner import Graph
+    (tmp_path / 'm.csv').write_text('x,y\n0.05,0.40\n0.35,0.40\n0.50,0.10\n')
+    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(params('path_publisher', spacing=0.002, tank_margin=0.05)))
+    with Graph(ros_env, str(tmp_path / 'logs')) as graph:
+        node = graph.start('fish_gmpc', 'path_publisher',
+                           ros_args=['--params-file', str(tmp_path / 'params.yaml'), '-p',
+                                     f'path_file:={tmp_path / "m.csv"}'])
+        deadline = time.monotonic() + 60.0
+        while 'published' not in node.log_tail() and node.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert 'published' in node.log_tail() and node.alive(), node.log_tail()
+        codes = graph.stop()
+    assert codes['path_publisher'] == 0 and '[fatal]' not in node.log_tail()
+
+
+# (module whose main(argv) runs the tool, argv ('{tmp}': the test's folder), fragment of the [fatal] line)
+CLI_CASES = [
+    ('fish_core.fdm_train', ['--data', '{tmp}/missing.npz', '--out', '{tmp}/m.pt'], "--data: '{tmp}/missing.npz': "
+     'no such file'),
+    ('fish_core.fdm_train', ['--data', '{tmp}/binary.bin', '--out', '{tmp}/m.pt'], 'binary.bin'),
+    ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/m.pt', '--batch-size', '0'],
+     '--batch-size: must be at least 1, got 0'),
+    ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/m.pt', '--lr', 'nan'], '--lr: needs a finite'),
+    ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/text.txt/m.pt'], 'is not a directory'),
+    ('fish_core.fdm_train', ['--out', '{tmp}/m.pt'], 'the following arguments are required: --data'),
+    ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--fdm', '{tmp}/binary.bin'], '--fdm cannot load FDM'),
+    ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--workers', '0'], '--workers: must be at least 1'),
+    ('fish_ilc.train', ['--out-dir', '{tmp}/text.txt'], 'is a file, not a directory'),
+    ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--lookahead', '5'], '--lookahead: must be at most 1'),
+    ('fish_fdm_sim.collect', ['--out', '{tmp}/d.npz', '--wall-margin', 'nan'], '--wall-margin: needs a finite'),
+    ('fish_fdm_sim.collect', ['--out', '{tmp}/d.npz', '--wall-margin', '0.25'], '--wall-margin: must be less than'),
+    ('fish_fdm_sim.collect', ['--out', '{tmp}/d.npz', '--on-time-range', '0.9,0.2'], 'on-time range is empty'),
+    ('fish_fdm_sim.collect', ['--out', '{tmp}/text.txt/d.npz'], 'is not a directory'),
+    ('fish_tracker.calibrate_camera', ['--image', '{tmp}/missing.png', '--aruco', '--out', '{tmp}/c.yaml'],
+     "--image '{tmp}/missing.png': no such file"),
+    ('fish_tracker.calibrate_camera', ['--image', '{tmp}/binary.bin', '--aruco', '--out', '{tmp}/c.yaml'],
+     'cannot be read'),
+    ('fish_tracker.calibrate_camera', ['--image', '{tmp}/binary.bin', '--aruco', '--tank-size', '-1', '--out',
+                                       '{tmp}/c.yaml'], '--tank-size: must be more than 0'),
+    ('fish_emulation.render_camera', ['--out', '{tmp}/r', '--seconds', 'nan'], '--seconds: needs a finite'),
+    ('fish_emulation.render_camera', ['--out', '{tmp}/r', '--start', '5,5,0'], 'outside the 0.6 m tank'),
+    ('fish_emulation.render_camera', ['--out', '{tmp}/text.txt'], 'is a file, not a directory'),
+    ('fish_bringup.sim', ['--params', '{tmp}/missing.yaml', '--out', '{tmp}/o'], "--params '{tmp}/missing.yaml'"),
+    ('fish_bringup.sim', ['--params', '{tmp}/notyaml.yaml', '--out', '{tmp}/o'], 'not YAML'),
+    ('fish_bringup.sim', ['--params', '{tmp}/list.yaml', '--out', '{tmp}/o'], 'its top level is a list'),
+    ('fish_bringup.sim', ['--path', '{tmp}/missing.csv', '--out', '{tmp}/o'], "--path '{tmp}/missing.csv'"),
+    ('fish_bringup.sim', ['--set', 'gmpc_node.horizon=[1', '--out', '{tmp}/o'], 'the value is not YAML'),
+    ('fish_bringup.sim', ['--set', 'gmpc_nod.horizon=5', '--out', '{tmp}/o'], 'no node gmpc_nod'),
+    ('fish_bringup.sim', ['--domain-id', '233', '--out', '{tmp}/o'], '--domain-id: must be at most 232'),
+    ('fish_bringup.sim', ['--max-steps', '0', '--out', '{tmp}/o'], '--max-steps: must be at least 1'),
+    ('fish_bringup.sim', ['--out', '{tmp}/text.txt'], 'is a file, not a directory'),
+    ('fish_bringup.real', ['--calibration', '{tmp}/missing.yaml', '--out', '{tmp}/o'], '--calibration'),
+    ('fish_bringup.real', ['--timeout', '-1', '--out', '{tmp}/o'], '--timeout: must be more than 0'),
+    ('fish_bringup.collect', ['--steps', '0', '--out', '{tmp}/o'], '--steps: must be at least 1'),
+    ('fish_bringup.results', ['--no-run', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], 'results.json, which '
+     'does not exist'),
+    ('fish_bringup.results', ['--jobs', '0', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], '--jobs: must be at least'),
+]
+
+
+@pytest.mark.parametrize('module, argv, fragment', CLI_CASES, ids=[f'{c[0].split(".")[-1]}-{i}'
+                                                                   for i, c in enumerate(CLI_CASES)])
+def test_a_bad_start_up_input_ends_the_tool_with_one_fatal_line(tmp_path, capsys, module, argv, fragment):
+    import importlib
+    write_files(tmp_path)
+    main = importlib.import_module(module).main
+    try:
+        status = main(fill(argv, tmp_path))
+    except SystemExit as e:
+        status = e.code
+    assert_one_fatal(status, capsys.readouterr().err, fragment.replace('{tmp}', str(tmp_path)))
+
+
+def test_a_tool_run_as_a_process_gives_the_fatal_line_too(tmp_path):
+    source = os.pathsep.join(glob.glob(os.path.join(ROOT, 'src', 'fish_*')))
+    r = subprocess.run([sys.executable, '-m', 'fish_core.fdm_train', '--data', TRANSITIONS, '--out',
+                        str(tmp_path / 'm.pt'), '--batch-size', '0'], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, 'PYTHONPATH': source})
+    assert_one_fatal(r.returncode, r.stderr, '--batch-size: must be at least 1')
+
+
+@pytest.mark.integration
+def test_a_node_that_cannot_start_is_the_start_scripts_fatal_line(ros_env, colcon_install, domain_id, tmp_path):
+    """run_sim.py with a path in mm: path_publisher refuses it ([fatal], 2); the script says so in its one
+    [fatal] line and exits 2 (the node's own line is in its indented log tail)."""
+    write_files(tmp_path)
+    r = subprocess.run([sys.executable, '-m', 'fish_bringup.sim', '--path', str(tmp_path / 'mm.csv'), '--out',
+                        str(tmp_path / 'out'), '--no-record', '--install', colcon_install, '--domain-id',
+                        str(domain_id), '--timeout', '120'], capture_output=True, text=True, timeout=300, env=ros_env)
+    assert_one_fatal(r.returncode, r.stderr, 'path_publisher could not start')
+    assert 'millimetres' in r.stderr
