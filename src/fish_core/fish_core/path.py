@@ -102,7 +102,8 @@ def load_waypoints_csv(filename, max_rows=None):
     rows = [(n, r) for n, r in enumerate(csv.reader(io.StringIO(text, newline='')), 1)
             if r and ''.join(r).strip() and not r[0].lstrip().startswith('#')]
     if max_rows is not None and len(rows) > max_rows + 1:
-        raise PathError(f'{filename}: {len(rows)} rows, more than max_path_poses {max_rows}')
+        raise PathError(f'{filename}: {len(rows)} lines of values, more than max_path_poses {max_rows} rows of x,y '
+                        '(and a header)')
     points = []
     for k, (line, row) in enumerate(rows):
         cells = [c.strip() for c in row]
