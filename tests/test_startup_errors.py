@@ -61,7 +61,7 @@ NODE_CASES = [
     ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/binary.bin'], None, 'binary.bin: not YAML'),
     ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}'], None, 'is a directory'),
     ('fish_gmpc', 'path_publisher', ['--params-file', '{tmp}/list.yaml'], None, 'list.yaml: not a params file'),
-    ('fish_gmpc', 'path_publisher', ['-p'], None, 'trailing -p flag'),
+    ('fish_gmpc', 'path_publisher', ['-p'], None, 'cannot start ROS: Failed to parse ROS arguments'),
     ('fish_gmpc', 'path_publisher', ['-p', 'spacing'], None, "parameter override rule: '-p spacing'"),
     ('fish_gmpc', 'path_publisher', ['--no-such-flag'], None, 'unknown ROS argument(s) --no-such-flag'),
     ('fish_gmpc', 'path_publisher', ['--', 'spacing:=0.002'], None, 'unexpected argument(s) spacing:=0.002'),
@@ -137,6 +137,14 @@ def test_a_bad_start_up_input_ends_the_node_with_one_fatal_line(ros_env, tmp_pat
         (tmp_path / 'params.yaml').write_text(yaml.safe_dump(given))
     status, log = exit_of_lone_node(ros_env, tmp_path, package, executable, fill(args, tmp_path))
     assert_one_fatal(status, log, fragment.replace('{tmp}', str(tmp_path)))
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize('domain', ['233', 'abc', '-1'])
+def test_a_ros_domain_id_fast_dds_cannot_take_ends_the_node_with_one_fatal_line(ros_env, tmp_path, domain):
+    # Fast DDS would print its own error and exit with 1 for 233 (port numbers overflow)
+    status, log = exit_of_lone_node({**ros_env, 'ROS_DOMAIN_ID': domain}, tmp_path, 'fish_viz', 'live_view', [])
+    assert_one_fatal(status, log, f'ROS_DOMAIN_ID={domain}: must be an integer from 0 to 232')
 
 
 def test_a_good_start_is_not_refused(ros_env, tmp_path):

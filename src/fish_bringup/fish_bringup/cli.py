@@ -17,7 +17,7 @@ from fish_core import startup
 from .graphs import CONTROLLERS, load_params
 from .runner import LaunchError
 
-MAX_DOMAIN_ID = 232      # Fast DDS: a higher ROS_DOMAIN_ID overflows its port numbers
+MAX_DOMAIN_ID = startup.MAX_DOMAIN_ID
 
 STARTS = {'above': (0.10, 0.45, 0.0), 'on': (0.10, 0.40, 0.0), 'below': (0.10, 0.35, 0.0)}  # Sec. 4.2
 

@@ -33,8 +33,9 @@ def _rcl_text(e):
 
 def check_ros_args(argv):
     """ConfigError for start-up arguments rcl would refuse with a Traceback, or silently ignore:
-    a --params-file that is missing, a directory, unreadable or not YAML; an argument outside
-    --ros-args (a node takes none: parameters are `--ros-args -p NAME:=VALUE`)."""
+    a --params-file that is missing, a directory, unreadable or not YAML; a ROS_DOMAIN_ID that is not
+    0..232 (Fast DDS would exit with 1); an argument outside --ros-args (a node takes none: parameters
+    are `--ros-args -p NAME:=VALUE`)."""
     import yaml
     from rclpy.utilities import remove_ros_args
     tokens = list(argv[1:])
@@ -58,6 +59,10 @@ def check_ros_args(argv):
         if data is not None and not isinstance(data, dict):
             raise ConfigError(f'--params-file {path}: not a params file (a mapping of node name to '
                               f'ros__parameters), its top level is a {type(data).__name__}')
+    from fish_core.startup import MAX_DOMAIN_ID
+    domain = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if domain and not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
+        raise ConfigError(f'ROS_DOMAIN_ID={domain}: must be an integer from 0 to {MAX_DOMAIN_ID}')
     stray = remove_ros_args(['node'] + tokens)[1:]
     if stray:
         raise ConfigError(f'unexpected argument(s) {" ".join(stray)}: a node takes only ROS arguments '
@@ -162,7 +167,7 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
         unknown = ' '.join(re.findall(r"'([^']*)'", str(e))) or str(e)
         return _leave(fatal(f'unknown ROS argument(s) {unknown} (see --ros-args --help)'), exit_now)
     except _rclpy.RCLError as e:             # a --ros-args syntax error, a params file rcl cannot parse
-        return _leave(fatal(f'bad ROS arguments: {_rcl_text(e)}'), exit_now)
+        return _leave(fatal(f'cannot start ROS: {_rcl_text(e)}'), exit_now)
 
     def spin(executor):
         try:
