@@ -47,7 +47,7 @@ BAD_PATHS = [
     ('another frame', make_path(PAPER, frame_id='map'), 'header.frame_id'),
     ('outside the tank', make_path(PAPER + [0.3, 0.0, 0.0]), 'outside the 0.6 m tank'),
     ('too many poses', make_path(bezier_path(spacing=1e-4)), 'max_path_poses'),
-    ('too sparse', make_path(PAPER[::100]), 'max_path_spacing'),
+    ('too sparse', make_path(PAPER[::200]), 'max_path_spacing'),
     ('one pose', make_path(PAPER[:1]), 'at least 2 poses'),
 ]
 

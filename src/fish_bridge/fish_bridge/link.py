@@ -79,7 +79,7 @@ def check_bridge(values):
         raise ValueError(f'watchdog_lead {v["watchdog_lead"]} s must be shorter than watchdog_period '
                          f'{v["watchdog_period"]} s')
     check_on_time_range(v['on_time_min'], v['on_time_max'], controller=False)
-    if not v['dry_run'] and not v['port']:
+    if not v['dry_run'] and not v['port'].strip():
         raise ValueError('port is empty: give the dongle (e.g. /dev/ttyUSB0) or set dry_run: true')
     if not v['dry_run']:
         try:                                        # the URL's form only: a missing device is retried, not refused

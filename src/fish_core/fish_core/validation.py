@@ -86,8 +86,9 @@ PATH_RULES = Schema('path_rules', [
     _MARGIN,
     Param('max_path_poses', 5000, 'refuse a path of more poses (5 m at the default 1 mm spacing)', lo=2,
           hi=1_000_000, read_only=True),
-    Param('max_path_spacing', 0.05, 'refuse a path whose consecutive poses are farther apart (path_publisher '
-          'spacing is at most this)', unit='m', lo=1e-4, hi=1.0, read_only=True),
+    Param('max_path_spacing', 0.1, 'refuse a path whose consecutive poses are farther apart (twice '
+          "path_publisher's largest spacing: densifying may stretch a gap by up to half)", unit='m', lo=1e-4,
+          hi=1.0, read_only=True),
 ])
 
 # every rule's parameters once: what a node that takes both odometry and paths declares
@@ -162,7 +163,7 @@ def check_path(rules, points, frame_id=None):
         i = int(np.argmax(outside))
         _check_inside(f'poses[{i}].position', pts[i, :2], margin, looks_mm=_looks_mm(pts[:, :2], margin))
     gaps = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
-    if gaps.max() > rules['max_path_spacing']:
+    if gaps.max() > rules['max_path_spacing'] * (1.0 + 1e-9):          # a gap of exactly the limit passes
         i = int(np.argmax(gaps))
         raise Refusal(f'poses[{i + 1}].position', tuple(pts[i + 1, :2]), f'{gaps[i]:.4g} m from the pose before, '
                       f'more than max_path_spacing {rules["max_path_spacing"]:g} m (densify the path)')

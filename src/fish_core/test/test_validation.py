@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_core.path import bezier_path
+from fish_core.path import PATH, bezier_path, polyline_path
 from fish_core.tank import TANK_SIZE_M
 from fish_core.validation import (
     INPUT_RULES,
@@ -155,8 +155,10 @@ PATH_CASES = [
     ('a point past the margin', with_point(PAPER, 3, (0.05, -MARGIN - 1e-4)), 'tank', 'poses[3].position'),
     ('a point inside the margin', np.vstack([[0.06, -MARGIN + EPS, 0.0], line(3, 0.01, (0.06, 0.0))]), 'tank',
      None),
-    ('spacing at max', line(3, SPACING_MAX - EPS), 'tank', None),
-    ('spacing past max', line(3, SPACING_MAX + 1e-4), 'tank', 'poses[1].position'),
+    ('spacing just under max', line(3, SPACING_MAX - EPS), 'tank', None),
+    ('spacing exactly max', line(3, SPACING_MAX), 'tank', None),
+    ('spacing past max', np.vstack([line(2, SPACING_MAX + 1e-4), [[0.1 + SPACING_MAX + 0.01, 0.3, 0.0]]]), 'tank',
+     'poses[1].position'),
     ('all on one spot', np.tile([[0.3, 0.3, 0.0]], (10, 1)), 'tank', 'poses'),
     ('2-column points', PAPER[:, :2], 'tank', None),
     ('1-column points', PAPER[:, :1], 'tank', 'poses'),
@@ -177,6 +179,14 @@ def test_path_refusals_say_what_to_do():
     with pytest.raises(Refusal, match='millimetres: topics are in metres'):
         check_path(RULES, PAPER * [1000.0, 1000.0, 1.0])
     with pytest.raises(Refusal, match='densify'):
-        check_path(RULES, line(3, 0.1))
+        check_path(RULES, line(3, 1.5 * SPACING_MAX))
     with pytest.raises(Refusal, match='more than max_path_poses 5000'):
         check_path(RULES, line(5001, 1e-4))
+
+
+def test_every_path_path_publisher_can_make_passes():
+    """Densified at path_publisher's largest spacing, a gap can stretch to 1.5x it: still inside the rule."""
+    widest = PATH['spacing'].hi
+    for points in (bezier_path(spacing=widest), polyline_path([(0.1, 0.3), (0.174, 0.3)], widest),
+                   polyline_path([(0.1, 0.1), (0.5, 0.1), (0.5, 0.5)], widest)):
+        check_path(RULES, points)
