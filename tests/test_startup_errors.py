@@ -37,6 +37,10 @@ FILES = {       # name -> content, written into the test's tmp_path; '{tmp}' in 
     'notyaml.yaml': 'a: [unclosed\n',
     'text.txt': 'a text file, not a folder\n',
     'list.yaml': '- 1\n- 2\n',
+    'nomatch.yaml': 'nobody_node:\n  ros__parameters:\n    use_sim_time: true\n',
+    # the simulation graph's sections, one key a typo
+    'typo.yaml': ''.join(f'{k}:\n  ros__parameters:\n    use_sim_time: true\n' for k in (
+        '/**/fdm_sim_node', '/**/path_publisher', '/gmpc_nod', '/**/recorder_node')),
 }
 
 
@@ -65,6 +69,17 @@ NODE_CASES = [
     ('fish_gmpc', 'path_publisher', ['-p', 'spacing'], None, "parameter override rule: '-p spacing'"),
     ('fish_gmpc', 'path_publisher', ['--no-such-flag'], None, 'unknown ROS argument(s) --no-such-flag'),
     ('fish_gmpc', 'path_publisher', ['--', 'spacing:=0.002'], None, 'unexpected argument(s) spacing:=0.002'),
+    # a params file with no section for the node (rcl would start it on its defaults, use_sim_time false)
+    ('fish_gmpc', 'gmpc_node', ['--params-file', '{params}'], {'nobody_node': {'ros__parameters': {'horizon': 5}}},
+     '{tmp}/params.yaml: no section applies to /gmpc_node (its sections: /nobody_node)'),
+    ('fish_gmpc', 'gmpc_node', ['--params-file', '{params}'], {'/gmpc_nod': {'ros__parameters': {'horizon': 5}}},
+     'no section applies to /gmpc_node (its sections: /gmpc_nod)'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{params}'], {'/*/path_publisher': {'ros__parameters': {}}},
+     'no section applies to /path_publisher'),          # * is one namespace token: not the root namespace
+    ('fish_gmpc', 'path_publisher', ['-r', '__ns:=/fish2', '--params-file', '{params}'],
+     {'path_publisher': {'ros__parameters': {}}}, 'no section applies to /fish2/path_publisher'),
+    ('fish_gmpc', 'path_publisher', ['--params-file', '{params}', '--params-file', '{tmp}/nomatch.yaml'],
+     params('path_publisher', spacing=0.002), 'nomatch.yaml: no section applies to /path_publisher'),
     # --- path_publisher's path file: checked before anything is built from it
     ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/mm.csv'], None, 'look like millimetres'),
     ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/binary.bin'], None, 'binary.bin: a binary file'),
@@ -147,15 +162,27 @@ def test_a_ros_domain_id_fast_dds_cannot_take_ends_the_node_with_one_fatal_line(
     assert_one_fatal(status, log, f'ROS_DOMAIN_ID={domain}: must be an integer from 0 to 232')
 
 
-def test_a_good_start_is_not_refused(ros_env, tmp_path):
-    """The other side: path_publisher with a CSV in metres and a params file of known names keeps running."""
+GOOD_VALUES = {'ros__parameters': {'spacing': 0.002, 'tank_margin': 0.05}}
+# (params file content, namespace): sections that do apply to path_publisher there
+GOOD_STARTS = [
+    ({'/**/path_publisher': GOOD_VALUES}, '/'),
+    ({'/*/path_publisher': GOOD_VALUES}, '/fish2'),
+    ({'fish2': {'path_publisher': GOOD_VALUES}, 'other_node': {'ros__parameters': {'x': 1}}}, '/fish2'),
+]
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize('content, namespace', GOOD_STARTS, ids=[f'{i}-{c[1]}' for i, c in enumerate(GOOD_STARTS)])
+def test_a_good_start_is_not_refused(ros_env, tmp_path, content, namespace):
+    """The other side: path_publisher with a CSV in metres and a params file of known names, whose section
+    applies to it, keeps running."""
     from fish_bringup.runner import Graph
     (tmp_path / 'm.csv').write_text('x,y\n0.05,0.40\n0.35,0.40\n0.50,0.10\n')
-    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(params('path_publisher', spacing=0.002, tank_margin=0.05)))
+    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(content))
     with Graph(ros_env, str(tmp_path / 'logs')) as graph:
         node = graph.start('fish_gmpc', 'path_publisher',
-                           ros_args=['--params-file', str(tmp_path / 'params.yaml'), '-p',
-                                     f'path_file:={tmp_path / "m.csv"}'])
+                           ros_args=['-r', f'__ns:={namespace}', '--params-file', str(tmp_path / 'params.yaml'),
+                                     '-p', f'path_file:={tmp_path / "m.csv"}'])
         deadline = time.monotonic() + 60.0
         while 'published' not in node.log_tail() and node.alive() and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -195,6 +222,14 @@ CLI_CASES = [
     ('fish_bringup.sim', ['--params', '{tmp}/notyaml.yaml', '--out', '{tmp}/o'], 'not YAML'),
     ('fish_bringup.sim', ['--params', '{tmp}/list.yaml', '--out', '{tmp}/o'], 'its top level is a list'),
     ('fish_bringup.sim', ['--path', '{tmp}/missing.csv', '--out', '{tmp}/o'], "--path '{tmp}/missing.csv'"),
+    ('fish_bringup.sim', ['--params', '{tmp}/nomatch.yaml', '--out', '{tmp}/o'], "--params '{tmp}/nomatch.yaml': "
+     'no section for recorder_node, path_publisher, gmpc_node, fdm_sim_node (its sections: nobody_node)'),
+    ('fish_bringup.sim', ['--params', '{tmp}/typo.yaml', '--out', '{tmp}/o'], 'no section for gmpc_node (its '
+     'sections: fdm_sim_node, path_publisher, gmpc_nod, recorder_node)'),
+    ('fish_bringup.sim', ['--params', '{tmp}/typo.yaml', '--controller', 'ilc', '--out', '{tmp}/o'],
+     'no section for ilc_node'),
+    ('fish_bringup.real', ['--params', '{tmp}/nomatch.yaml', '--emulate', '--out', '{tmp}/o'], 'no section for '
+     'recorder_node, robot_emulator, camera_emulator, tracker_node, path_publisher, gmpc_node, bridge_node'),
     ('fish_bringup.sim', ['--set', 'gmpc_node.horizon=[1', '--out', '{tmp}/o'], 'the value is not YAML'),
     ('fish_bringup.sim', ['--set', 'gmpc_nod.horizon=5', '--out', '{tmp}/o'], 'no node gmpc_nod'),
     ('fish_bringup.sim', ['--domain-id', '233', '--out', '{tmp}/o'], '--domain-id: must be at most 232'),

@@ -2,8 +2,9 @@
 parse, run, print the summary, exit 0 when the episode ended well, 2 for a start-up error.
 
 A start-up error is one `[fatal] SCRIPT: ...` line and status 2 (fish_core.startup): a bad option, a
-params file that is missing or not a params file, a --path or --calibration that is not there, and a
-node of the graph that could not start (its own [fatal] line, e.g. `--set gmpc_node.horizon=0`)."""
+params file that is missing, not a params file or without a section for a node of the graph, a --path or
+--calibration that is not there, and a node of the graph that could not start (its own [fatal] line, e.g.
+`--set gmpc_node.horizon=0`)."""
 
 import argparse
 import json
@@ -84,6 +85,18 @@ def read_params(option, path):
         return load_params(path)
     except ValueError as e:
         raise startup.Fatal(f'{option} {path!r}: {e}') from None
+
+
+def check_sections(option, path, spec):
+    """startup.Fatal when the params file `path` has no section for a node of `spec` (and no /**): that node
+    would start on its defaults without a word (use_sim_time false in the simulation: it would stall).
+    Keys as load_params reads them: NODE, /NODE, /**/NODE."""
+    params = read_params(option, path)
+    missing = [n for n in spec.names() if n not in params] if '/**' not in params else []
+    if missing:
+        raise startup.Fatal(f'{option} {path!r}: no section for {", ".join(missing)} (its sections: '
+                            f'{", ".join(params) or "none"}); a section for a node of the {spec.name} graph is '
+                            'NODE, /NODE, /**/NODE or /**')
 
 
 def add_graph_options(ap, out, set_example, quiet_help='do not print the summary'):

@@ -91,6 +91,7 @@ def run(args):
     cli.check_files('run_real.py', path=args.path, calibration=args.calibration)
     spec = lab_graph(args.controller, args.emulate, args.record)
     cli.check_sets(spec, args.set)
+    cli.check_sections('--params', args.params, spec)
     env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)

@@ -63,6 +63,7 @@ def run(args):
     cli.check_files('run_sim.py', path=args.path)
     spec = sim_graph(args.controller, args.record)
     cli.check_sets(spec, args.set)
+    cli.check_sections('--params', args.params, spec)
     info = {'controller': args.controller, 'model': args.model, 'start': list(args.start),
             'path': args.path or 'paper_bezier'}
     return run_episode('run_sim.py', args, spec, merged_params(args, spec), info,

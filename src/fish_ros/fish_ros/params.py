@@ -17,7 +17,7 @@ from rclpy.exceptions import (
 )
 from rclpy.parameter import Parameter
 
-from .ros_node import ROS_OWN_PREFIXES, ConfigError
+from .ros_node import ROS_OWN_PREFIXES, ConfigError, check_params_files_apply
 
 
 def descriptor(param):
@@ -91,7 +91,9 @@ def check_given_names(node, schema):
 def declare_schema(node, schema, complete=True):
     """Declare every parameter of `schema` on `node`; return the checked values by name. With
     complete=True (a node's whole set of parameters in one schema) a given parameter the schema does not
-    name is a ConfigError too."""
+    name is a ConfigError too, and so is a --params-file with no section for this node (checked here, before
+    the node builds anything; fish_ros.ros_node.run checks it again for a node without a schema)."""
+    check_params_files_apply(node)
     if complete:
         check_given_names(node, schema)
     values = {}

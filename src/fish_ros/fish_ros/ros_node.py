@@ -31,14 +31,67 @@ def _rcl_text(e):
     return re.sub(r',? at /\S+:\d+', '', str(e)).replace('failed to initialize rcl: ', '').strip()
 
 
+def params_sections(data, prefix=''):
+    """The node names of a params file's sections, as rcl reads them: each key path down to a mapping with
+    ros__parameters, joined with '/' (a nested key is a namespace: fish2: {gmpc_node: ...} is
+    /fish2/gmpc_node), and absolute (gmpc_node is /gmpc_node)."""
+    names = []
+    if not isinstance(data, dict):
+        return names
+    for key, body in data.items():
+        if key == 'ros__parameters':
+            continue
+        name = (prefix.rstrip('/') + '/' + str(key).strip('/')) if prefix else '/' + str(key).strip('/')
+        if isinstance(body, dict) and 'ros__parameters' in body:
+            names.append(name)
+        names += params_sections(body, name)
+    return names
+
+
+def section_applies(name, fqn):
+    """Whether a params-file section `name` (params_sections' form) applies to the node whose fully qualified
+    name is `fqn` (/ns/node): rcl's wildcards, a token `*` for exactly one name, `**` for any number (none
+    too); /** applies to every node, /**/gmpc_node to gmpc_node in any namespace, /*/gmpc_node to it in a
+    namespace of one token."""
+    pattern = ''.join('(?:/[^/]+)*' if t == '**' else '/[^/]+' if t == '*' else '/' + re.escape(t)
+                      for t in name.strip('/').split('/'))
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def section_forms(fqn):
+    """The section names that apply to `fqn`, for a message: /ns/node (node for the root namespace too),
+    /**/node, /**."""
+    node = fqn.rsplit('/', 1)[-1]
+    own = [node, fqn] if fqn.count('/') == 1 else [fqn]
+    return ', '.join(own + [f'/**/{node}']) + ' or /**'
+
+
+# the params files of this process's --params-file arguments (path -> content), read by check_ros_args
+_params_files = {}
+
+
+def check_params_files_apply(node, files=None):
+    """ConfigError when a --params-file holds no section that applies to `node` (a typo in its key, a file
+    of another node): rcl would start the node on its defaults without a word (use_sim_time among them).
+    `files` (path -> content) defaults to those of this process's arguments (run() reads them)."""
+    fqn = node.get_fully_qualified_name()
+    for path, data in (_params_files if files is None else files).items():
+        names = params_sections(data)
+        if not any(section_applies(n, fqn) for n in names):
+            raise ConfigError(f'--params-file {path}: no section applies to {fqn} (its sections: '
+                              f'{", ".join(names) or "none"}); a section for this node is {section_forms(fqn)}')
+
+
 def check_ros_args(argv):
     """ConfigError for start-up arguments rcl would refuse with a Traceback, or silently ignore:
     a --params-file that is missing, a directory, unreadable or not YAML; a ROS_DOMAIN_ID that is not
     0..232 (Fast DDS would exit with 1); an argument outside --ros-args (a node takes none: parameters
-    are `--ros-args -p NAME:=VALUE`)."""
+    are `--ros-args -p NAME:=VALUE`). Returns the params files read (path -> content), for
+    check_params_files_apply once the node has its name."""
     import yaml
     from rclpy.utilities import remove_ros_args
     tokens = list(argv[1:])
+    files = {}
     for i, token in enumerate(tokens):
         if token != '--params-file':
             continue
@@ -59,6 +112,7 @@ def check_ros_args(argv):
         if data is not None and not isinstance(data, dict):
             raise ConfigError(f'--params-file {path}: not a params file (a mapping of node name to '
                               f'ros__parameters), its top level is a {type(data).__name__}')
+        files[path] = data
     from fish_core.startup import MAX_DOMAIN_ID
     domain = os.environ.get('ROS_DOMAIN_ID', '').strip()
     if domain and not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
@@ -67,6 +121,7 @@ def check_ros_args(argv):
     if stray:
         raise ConfigError(f'unexpected argument(s) {" ".join(stray)}: a node takes only ROS arguments '
                           '(--ros-args -p NAME:=VALUE, --params-file FILE, -r FROM:=TO)')
+    return files
 
 
 def check_no_unknown_parameters(node):
@@ -121,7 +176,8 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
     (e.g. 1 for a source that failed), else 0.
 
     Start-up errors are one `[fatal] ...` line and status 2, never a Traceback: a missing or non-YAML
-    --params-file, an argument outside --ros-args, a --ros-args syntax error, an unknown parameter name
+    --params-file, one that holds no section for this node, an argument outside --ros-args, a --ros-args
+    syntax error, an unknown parameter name
     (rclpy would ignore it: a typo would leave the default in force), a parameter rclpy refuses (wrong
     type, out of its descriptor's range: fish_ros.params words it from the schema), a ConfigError of the
     node, and any other exception while the node is being built (FISH_TRACEBACK=1 lets it through).
@@ -159,7 +215,8 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
     node = None
     status = 0
     try:
-        check_ros_args(argv)
+        _params_files.clear()
+        _params_files.update(check_ros_args(argv))
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except ConfigError as e:
         return _leave(fatal(e), exit_now)
@@ -188,6 +245,7 @@ def run(node_factory, args=None, multithreaded=False, exit_now=True):
         try:
             node = node_factory()
             starting.clear()
+            check_params_files_apply(node)
             check_no_unknown_parameters(node)
         except (InvalidParameterValueException, InvalidParameterTypeException) as e:
             raise ConfigError(str(e)) from None
