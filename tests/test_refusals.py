@@ -58,7 +58,22 @@ def zero_orientation(msg, i):
     return msg
 
 
-BAD_PATHS.append(('a pose without orientation', zero_orientation(make_path(PAPER), 3), 'poses[3].pose.orientation'))
+def upside_down(msg):
+    for ps in msg.poses:
+        q = ps.pose.orientation
+        q.x, q.y, q.z, q.w = 1.0, 0.0, 0.0, 0.0
+    return msg
+
+
+def pose_frame(msg, i, frame):
+    from std_msgs.msg import Header
+    msg.poses[i].header = Header(stamp=msg.header.stamp, frame_id=frame)    # make_path shares one header
+    return msg
+
+
+BAD_PATHS += [('a pose without orientation', zero_orientation(make_path(PAPER), 3), 'poses[3].pose.orientation'),
+              ('upside down', upside_down(make_path(PAPER)), 'tilted'),
+              ('a pose in another frame', pose_frame(make_path(PAPER), 9, 'map'), 'poses[9].header.frame_id')]
 
 CONTROLLERS = [
     pytest.param(None, marks=pytest.mark.controller('fish_gmpc', 'gmpc_node', {'iterations': 5}), id='gmpc'),
@@ -114,3 +129,23 @@ def test_bad_odometry_gives_no_command_and_the_next_good_one_does(lone_controlle
     assert probe.spin(10, lambda: any(int(s[2].get('rejected', 0)) >= len(BAD_ODOMETRY) for s in probe.statuses)), \
         counts
     assert not graph.dead()
+
+
+@pytest.mark.controller('fish_ilc', 'ilc_node', {'max_state_age': 0.0})
+def test_a_state_predicted_out_of_the_tank_gives_no_command(lone_controller):
+    """max_state_age 0 (no bound): odometry 1000 s old at 0.4 m/s is predicted ~400 m away: refused."""
+    probe, graph = lone_controller
+    probe.publish_path()
+    assert probe.spin(10, lambda: probe.status_since(0, lambda s: s[1] == 'running'))
+    probe.publish_odometry(age=1000.0, twist=(0.4, 0.0, 0.0))
+    assert refused(probe, 0, 'odometry', 'predicted state position'), probe.errors
+    assert not probe.commands
+    stamp = probe.publish_odometry()
+    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
+    assert int(probe.solves[0][2]['state_stamp_ns']) == stamp
+
+
+def test_an_empty_frame_rule_ends_a_controller_with_fatal(ros_env, tmp_path):
+    from ros_probe import exit_of_lone_node
+    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_ilc', 'ilc_node', ['-p', "world_frame:=''"])
+    assert status == 2 and '[fatal] world_frame is empty' in log and 'Traceback' not in log, log

@@ -21,7 +21,8 @@ Path (nav_msgs/Path, poses in world_frame):
   frame          header.frame_id == world_frame
   size           2 <= poses <= max_path_poses
   finite         every coordinate is a finite number (orientation too)
-  orientation    every pose's quaternion of norm 1 within quaternion_tolerance
+  orientation    every pose's quaternion of norm 1 within quaternion_tolerance, tilted at most max_tilt
+  frames         a pose's own header.frame_id empty or the path's
   position       every pose inside the tank widened by tank_margin; values that are 10-1000x too
                  large for the tank get the hint that they look like millimetres (topics are in m)
   spacing        consecutive poses at most max_path_spacing apart; a path at least
@@ -67,12 +68,14 @@ _MARGIN = Param('tank_margin', 0.05, f'positions up to this far outside the {TAN
 _QTOL = Param('quaternion_tolerance', 0.01, 'refuse an orientation whose quaternion norm differs from 1 by more',
               lo=0.0, hi=0.5, read_only=True)
 
+_TILT = Param('max_tilt', 0.2, 'refuse an orientation tilted more than this out of the horizontal plane', unit='rad',
+              lo=0.0, hi=math.pi, read_only=True)
+
 ODOMETRY_RULES = Schema('odometry_rules', [
     _WORLD,
     Param('body_frame', BODY_FRAME, 'child_frame_id odometry must have (the frame of its twist)', read_only=True),
     _QTOL,
-    Param('max_tilt', 0.2, 'refuse an orientation tilted more than this out of the horizontal plane', unit='rad',
-          lo=0.0, hi=math.pi, read_only=True),
+    _TILT,
     _MARGIN,
     Param('max_speed', 0.5, 'refuse odometry faster than this (about 10x the fastest robot)', unit='m/s', lo=0.0,
           hi=100.0, read_only=True),
@@ -83,6 +86,7 @@ ODOMETRY_RULES = Schema('odometry_rules', [
 PATH_RULES = Schema('path_rules', [
     _WORLD,
     _QTOL,
+    _TILT,
     _MARGIN,
     Param('max_path_poses', 5000, 'refuse a path of more poses (5 m at the default 1 mm spacing)', lo=2,
           hi=1_000_000, read_only=True),
@@ -110,12 +114,8 @@ def check_odometry(rules, frame_id, child_frame_id, position, quaternion, twist)
             raise Refusal(field, tuple(values), 'not finite')
     check_frame('header.frame_id', frame_id, rules['world_frame'])
     check_frame('child_frame_id', child_frame_id, rules['body_frame'])
+    check_orientation(rules, 'pose.orientation', quaternion)
     qx, qy, qz, qw = quaternion
-    norm = check_quaternion_norm(rules, 'pose.orientation', quaternion)
-    tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy) / norm))
-    if tilt > rules['max_tilt']:
-        raise Refusal('pose.orientation', tuple(quaternion),
-                      f'tilted {tilt:.3g} rad out of the plane (max_tilt {rules["max_tilt"]:g} rad)')
     _check_inside('pose.position', position, rules['tank_margin'])
     speed = math.hypot(twist[0], twist[1])
     if speed > rules['max_speed']:
@@ -127,14 +127,38 @@ def check_odometry(rules, frame_id, child_frame_id, position, quaternion, twist)
     return (float(position[0]), float(position[1]), yaw), tuple(float(v) for v in twist)
 
 
-def check_quaternion_norm(rules, field, quaternion):
-    """The quaternion's norm, or Refusal when it is not 1 within quaternion_tolerance (a zero quaternion
-    has no heading)."""
-    norm = math.sqrt(sum(float(v) * float(v) for v in quaternion))
+def check_orientation(rules, field, quaternion):
+    """Refusal unless the quaternion (x, y, z, w) has norm 1 within quaternion_tolerance (a zero quaternion
+    has no heading) and tilts at most max_tilt out of the horizontal plane."""
+    qx, qy, qz, qw = (float(v) for v in quaternion)
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if not abs(norm - 1.0) <= rules['quaternion_tolerance']:
         raise Refusal(field, tuple(quaternion),
                       f'quaternion norm {norm:.4g} is not 1 (tolerance {rules["quaternion_tolerance"]:g})')
-    return norm
+    tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy) / norm))
+    if tilt > rules['max_tilt']:
+        raise Refusal(field, tuple(quaternion),
+                      f'tilted {tilt:.3g} rad out of the plane (max_tilt {rules["max_tilt"]:g} rad)')
+
+
+def check_state(rules, field, state):
+    """Refusal unless a world state (x, y, theta, v_x, v_y, omega), e.g. one predicted from odometry, is inside
+    the tank plus margin and within the speed and turn-rate bounds (ODOMETRY_RULES values)."""
+    x, y, _, vx, vy, omega = (float(v) for v in state)
+    if not all(math.isfinite(v) for v in (x, y, vx, vy, omega)):
+        raise Refusal(field, tuple(state), 'not finite')
+    _check_inside(f'{field} position', (x, y), rules['tank_margin'])
+    if math.hypot(vx, vy) > rules['max_speed'] or abs(omega) > rules['max_turn_rate']:
+        raise Refusal(f'{field} twist', (vx, vy, omega), f'beyond max_speed {rules["max_speed"]:g} m/s or '
+                      f'max_turn_rate {rules["max_turn_rate"]:g} rad/s')
+
+
+def check_rule_values(values):
+    """ValueError for rule values no message could pass: an empty frame name."""
+    for name in ('world_frame', 'body_frame'):
+        if name in values and not str(values[name]).strip():
+            raise ValueError(f'{name} is empty: give the frame id messages must have ({_WORLD.default!r}, '
+                             f'{BODY_FRAME!r})')
 
 
 def check_path_size(rules, count):

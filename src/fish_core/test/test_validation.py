@@ -190,3 +190,44 @@ def test_every_path_path_publisher_can_make_passes():
     for points in (bezier_path(spacing=widest), polyline_path([(0.1, 0.3), (0.174, 0.3)], widest),
                    polyline_path([(0.1, 0.1), (0.5, 0.1), (0.5, 0.5)], widest)):
         check_path(RULES, points)
+
+
+@pytest.mark.parametrize('state, field', [
+    ((0.3, 0.3, 0.0, 0.01, 0.0, 0.1), None),
+    ((0.3, -MARGIN + EPS, 0.0, 0.0, 0.0, 0.0), None),
+    ((0.3, -MARGIN - 1e-4, 0.0, 0.0, 0.0, 0.0), 'predicted state position'),
+    ((400.0, 0.3, 0.0, 0.4, 0.0, 0.0), 'predicted state position'),
+    ((0.3, 0.3, 0.0, V_MAX + 1e-4, 0.0, 0.0), 'predicted state twist'),
+    ((0.3, 0.3, 0.0, 0.0, 0.0, -W_MAX - 1e-4), 'predicted state twist'),
+    ((0.3, math.nan, 0.0, 0.0, 0.0, 0.0), 'predicted state'),
+])
+def test_a_predicted_state_is_held_to_the_same_bounds(state, field):
+    from fish_core.validation import check_state
+    if field is None:
+        check_state(RULES, 'predicted state', state)
+        return
+    with pytest.raises(Refusal) as refused:
+        check_state(RULES, 'predicted state', state)
+    assert refused.value.field == field
+
+
+@pytest.mark.parametrize('values, ok', [({}, True), ({'world_frame': 'tank', 'body_frame': 'fish'}, True),
+                                        ({'world_frame': ''}, False), ({'body_frame': '  '}, False)])
+def test_rule_values_no_message_could_pass_are_refused(values, ok):
+    from fish_core.validation import check_rule_values
+    if ok:
+        check_rule_values(values)
+    else:
+        with pytest.raises(ValueError, match='is empty'):
+            check_rule_values(values)
+
+
+@pytest.mark.parametrize('quaternion, ok', [(tilt_q(TILT - 1e-3), True), (tilt_q(TILT + 1e-3), False),
+                                            ((1.0, 0.0, 0.0, 0.0), False), (yaw_q(2.0), True)])
+def test_path_pose_orientations_are_checked_like_odometry(quaternion, ok):
+    from fish_core.validation import check_orientation
+    if ok:
+        check_orientation(PATH_RULES.defaults(), 'poses[0].pose.orientation', quaternion)
+    else:
+        with pytest.raises(Refusal, match='tilted'):
+            check_orientation(PATH_RULES.defaults(), 'poses[0].pose.orientation', quaternion)

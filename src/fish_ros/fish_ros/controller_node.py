@@ -20,12 +20,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.planning import HOLD, INFO, PLAN, WARNING, Moment, Planner
-from fish_core.validation import ODOMETRY_RULES, PATH_RULES
+from fish_core.validation import ODOMETRY_RULES, PATH_RULES, Refusal, check_rule_values, check_state
 
 from . import msg_conv
 from .diagnostics import status_name
 from .params import checked_changes, declare_schema
-from .ros_node import LATCHED, RELIABLE, diagnostic_array
+from .ros_node import LATCHED, RELIABLE, ConfigError, diagnostic_array
 
 HOLD_POLL_S = 0.005        # how often odometry held for the clock is looked at again (wall s)
 
@@ -37,6 +37,10 @@ class ControllerNode(Node):
     def __init__(self, name, parameters):
         super().__init__(name)
         self.params = declare_schema(self, parameters)      # ConfigError: [fatal], exit 2
+        try:
+            check_rule_values(self.params)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.odometry_rules = {n: self.params[n] for n in ODOMETRY_RULES.names()}
         self.path_rules = {n: self.params[n] for n in PATH_RULES.names()} if self.follows_path else None
         self.planner = Planner(self.params, time.monotonic(), self.follows_path)
@@ -134,6 +138,12 @@ class ControllerNode(Node):
         try:
             t0 = time.perf_counter()
             state, ahead_s = self.planner.planning_state(*plan)
+            try:
+                check_state(self.odometry_rules, 'predicted state', state)
+            except Refusal as e:
+                self.report_error(f'rejected odometry: predicted {ahead_s:.3f} s ahead to the command time, {e}; '
+                                  'no command')
+                return
             step = self.controller.step(state, path_si)
             if step is None:
                 self.on_no_command(plan[0])

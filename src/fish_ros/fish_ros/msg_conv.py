@@ -106,7 +106,9 @@ def path_to_points(msg, rules=None):
     validation.check_path_size(rules, len(msg.poses))
     for i, ps in enumerate(msg.poses):
         q = ps.pose.orientation
-        validation.check_quaternion_norm(rules, f'poses[{i}].pose.orientation', (q.x, q.y, q.z, q.w))
+        validation.check_orientation(rules, f'poses[{i}].pose.orientation', (q.x, q.y, q.z, q.w))
+        if ps.header.frame_id not in ('', msg.header.frame_id):
+            validation.check_frame(f'poses[{i}].header.frame_id', ps.header.frame_id, msg.header.frame_id)
     pts = np.array([(ps.pose.position.x, ps.pose.position.y, quaternion_to_yaw(ps.pose.orientation))
                     for ps in msg.poses], dtype=float)
     validation.check_path(rules, pts)
