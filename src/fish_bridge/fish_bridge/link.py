@@ -25,7 +25,10 @@ The rules, in docs/protocol.md:
 
 import collections
 import math
+import os
+import re
 from dataclasses import dataclass, replace
+from urllib.parse import parse_qs, urlsplit
 
 import serial
 
@@ -82,13 +85,87 @@ def check_bridge(values):
     if not v['dry_run'] and not v['port'].strip():
         raise ValueError('port is empty: give the dongle (e.g. /dev/ttyUSB0) or set dry_run: true')
     if not v['dry_run']:
-        try:                                        # the URL's form only: a missing device is retried, not refused
-            serial.serial_for_url(v['port'], do_not_open=True)
-        except ValueError as e:
-            raise ValueError(f'port {v["port"]!r} is not a pyserial URL: {e}') from None
-        except serial.SerialException:              # e.g. hwgrep:// finds no such port yet: the reader retries
-            pass
+        check_port(v['port'])
     return v
+
+
+LOG_LEVELS = ('debug', 'info', 'warning', 'error')
+URL_OPTIONS = {    # scheme -> {option: its values (None: a flag, any value; 'number': > 0; 'text': not empty)}
+    'socket': {'logging': LOG_LEVELS},
+    'rfc2217': {'logging': LOG_LEVELS, 'ign_set_control': None, 'poll_modem': None, 'timeout': 'number'},
+    'loop': {'logging': LOG_LEVELS},
+    'spy': {'file': 'text', 'color': None, 'raw': None, 'all': None},
+    'alt': {'class': 'text'},
+}
+URL_EXAMPLES = {'socket': 'socket://localhost:7777', 'rfc2217': 'rfc2217://localhost:7777', 'loop': 'loop://',
+                'spy': 'spy:///dev/ttyUSB0', 'alt': 'alt:///dev/ttyUSB0?class=PosixPollSerial',
+                'hwgrep': 'hwgrep://USB&n=2', 'cp2110': 'cp2110:///dev/hidraw0'}
+
+
+def check_port(port):
+    """The form of bridge_node's port, all that can be told without opening it (pyserial 3.5 reads a URL only
+    when it opens it, and then some forms fail with odd messages, retried for ever); ValueError says what is
+    wrong. socket:// and rfc2217:// need HOST:PORT with a port number 1-65535 and nothing after it; every scheme
+    takes only its own options (URL_OPTIONS) with valid values; spy://, alt:// and cp2110:// need the device
+    they stand for, hwgrep:// a regular expression. A device path that is not there yet passes (the reader
+    retries it: a dongle plugged in later); one that is a folder or a regular file does not."""
+    if '://' not in port:
+        for test, what in ((os.path.isdir, 'a directory'), (os.path.isfile, 'a regular file')):
+            if test(port):
+                raise ValueError(f'port {port!r} is {what}, not a serial device (e.g. /dev/ttyUSB0 or a pty)')
+        return
+    scheme, rest = port.split('://', 1)
+    scheme = scheme.lower()
+    bad = f'port {port!r}: {scheme}://' + ' {}' + f', e.g. {URL_EXAMPLES.get(scheme, "")}'
+    parts = urlsplit(port)
+    if scheme in ('socket', 'rfc2217'):
+        try:
+            number = parts.port
+        except ValueError:                        # not a number, or outside 0-65535
+            number = -1
+        if not parts.hostname or number is None or not 1 <= number <= 65535:
+            raise ValueError(bad.format('needs HOST:PORT with a port number from 1 to 65535'))
+        if parts.path not in ('', '/') or parts.fragment:
+            raise ValueError(bad.format(f'takes HOST:PORT and options only, not {parts.path + parts.fragment!r}'))
+    elif scheme == 'loop' and (parts.netloc or parts.path not in ('', '/') or parts.fragment):
+        raise ValueError(bad.format(f'takes options only, not {parts.netloc + parts.path + parts.fragment!r}'))
+    elif scheme in ('spy', 'alt', 'cp2110') and not (parts.netloc + parts.path):
+        raise ValueError(bad.format('needs the device it stands for'))
+    elif scheme == 'hwgrep':
+        regexp, *options = rest.split('&')
+        try:
+            re.compile(regexp)
+        except re.error as e:
+            raise ValueError(bad.format(f'needs a regular expression, {regexp!r} is not one ({e})')) from None
+        if not regexp:
+            raise ValueError(bad.format('needs a regular expression of the port to find'))
+        for opt in options:
+            name, _, value = opt.partition('=')
+            if name not in ('n', 'skip_busy') or (name == 'n' and not (value.isdigit() and int(value) >= 2)):
+                raise ValueError(bad.format(f'option {opt!r}: takes n=N (N >= 2) and skip_busy'))
+    if scheme in URL_OPTIONS:
+        allowed = URL_OPTIONS[scheme]
+        for name, values in parse_qs(parts.query, keep_blank_values=True).items():
+            if name not in allowed:
+                raise ValueError(bad.format(f'has no option {name!r} (it takes {", ".join(allowed)})'))
+            ok = allowed[name]
+            v = values[-1]
+            if isinstance(ok, tuple) and v not in ok or ok == 'text' and not v or ok == 'number' and not _positive(v):
+                want = '|'.join(ok) if isinstance(ok, tuple) else 'a number > 0' if ok == 'number' else 'a value'
+                raise ValueError(bad.format(f'option {name}={v!r}: needs {want}'))
+    try:                                          # the scheme: pyserial has a handler for it
+        serial.serial_for_url(port, do_not_open=True)
+    except ValueError as e:
+        raise ValueError(f'port {port!r} is not a pyserial URL: {e}') from None
+    except serial.SerialException:                # e.g. hwgrep:// finds no such port yet: the reader retries
+        pass
+
+
+def _positive(text):
+    try:
+        return math.isfinite(float(text)) and float(text) > 0
+    except ValueError:
+        return False
 
 
 def link_core(values):
