@@ -32,7 +32,8 @@ GMPC = Schema('gmpc', [
     Param('weight_decay', 0.01, 'AdamW weight decay', lo=0.0, hi=1.0),
     Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
     Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
-    Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2)'),
+    Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2); '
+          'not all zero', lo=0.0),
     Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=CONTROL_ON_TIME_MIN_S,
           hi=FIRMWARE_ON_TIME_MAX_S),
     Param('on_time_max', 0.9, "longest on-time the solver may choose (at most the firmware's limit)", unit='s',

@@ -46,6 +46,9 @@ class GmpcConfig:
             raise ValueError('lookahead and learning rate must be positive')
         if len(self.cost_weights) != 3 or len(self.initial_on_time_ms) != 2:
             raise ValueError('cost_weights needs 3 values, initial_on_time_ms 2')
+        if not any(self.cost_weights):
+            raise ValueError(f'cost_weights {list(self.cost_weights)} are all zero: the cost would not depend on '
+                             'the tracking error (at least one weight must be positive)')
 
 
 @dataclass

@@ -85,3 +85,30 @@ def test_closed_loop_gives_the_make_sim_episode(model):
     assert summary['reached_end'] and summary['steps'] == 25
     assert summary['rmse_mm'] == pytest.approx(19.188, abs=0.01)
     assert [s.action for s in ep.steps] == ep.actions
+
+
+# cost_weights: each at least 0, not all zero (a zero cost would not depend on the tracking error)
+COST_WEIGHTS = [
+    ([5.0, 5.0, 1.0], None),
+    ([0.0, 0.0, 1.0], None),
+    ([0.0, 1e-9, 0.0], None),
+    ([0.0, 0.0, 0.0], 'cost_weights .* are all zero'),
+    ([-0.0, 0.0, 0.0], 'cost_weights .* are all zero'),
+    ([-5.0, 5.0, 1.0], r'cost_weights must be in >= 0, got -5.0'),
+    ([5.0, 5.0, -1e-9], r'cost_weights must be in >= 0'),
+    ([float('nan'), 1.0, 1.0], 'cost_weights must be finite'),
+]
+
+
+@pytest.mark.parametrize('weights, refused', COST_WEIGHTS)
+def test_cost_weights_are_not_negative_and_not_all_zero(model, weights, refused):
+    if refused is None:
+        assert gmpc_config({'cost_weights': weights}).cost_weights == tuple(weights)
+        GmpcController(model).configure({'cost_weights': weights})
+        return
+    with pytest.raises(ValueError, match=refused):
+        gmpc_config({'cost_weights': weights})
+    controller = GmpcController(model)
+    with pytest.raises(ValueError, match=refused):          # at run time too (a parameter change)
+        controller.configure({'cost_weights': weights})
+    assert controller.values['cost_weights'] == [5.0, 5.0, 1.0]
