@@ -89,6 +89,11 @@ NODE_CASES = [
     ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/three.csv'], None, 'row 2 is not "x,y"'),
     ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}/missing.csv'], None, 'missing.csv: cannot read'),
     ('fish_gmpc', 'path_publisher', ['-p', 'path_file:={tmp}'], None, 'a directory, not a CSV file'),
+    # --- path_publisher's frame: the controllers refuse a path in any frame but their world_frame
+    ('fish_gmpc', 'path_publisher', ['-p', "frame_id:=''"], None, "frame_id '': the controllers take a path only "
+     "in their world_frame 'tank'"),
+    ('fish_gmpc', 'path_publisher', ['-p', 'frame_id:=map'], None, "frame_id 'map': the controllers"),
+    ('fish_gmpc', 'path_publisher', ['-p', 'frame_id:=/tank'], None, "frame_id '/tank': the controllers"),
     # --- every other node: a parameter rclpy refuses (range or type) and the files it reads
     ('fish_gmpc', 'gmpc_node', ['-p', 'horizon:=0'], None, 'horizon must be in [1, 100]'),
     ('fish_gmpc', 'gmpc_node', ['--params-file', '{params}'], params('gmpc_node', lookahead='far'),

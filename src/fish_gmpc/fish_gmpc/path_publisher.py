@@ -7,7 +7,7 @@ What it publishes passes the rules the controllers apply to a path (fish_core.va
 parameters tank_margin, max_path_poses, max_path_spacing): a path file is checked before anything
 is built from it (size, text, two numbers a row, finite, inside the tank, the size it would have
 once densified), so a file in mm, a huge, binary or far-away one ends the node at once with one
-`[fatal] path_file ...` line and status 2.
+`[fatal] path_file ...` line and status 2; so does a frame_id other than the controllers' world_frame.
 """
 
 from nav_msgs.msg import Path
@@ -22,12 +22,21 @@ from fish_ros.ros_node import LATCHED, ConfigError, run
 
 RULES = PATH_RULES.subset(['tank_margin', 'max_path_poses', 'max_path_spacing'])
 PARAMETERS = PATH + RULES
+WORLD_FRAME = PATH_RULES['world_frame'].default      # the frame_id the controllers take a path in
+
+
+def check_frame_id(frame_id):
+    """ConfigError unless `frame_id` is the controllers' world_frame: they refuse a path in any other frame."""
+    if frame_id != WORLD_FRAME:
+        raise ConfigError(f'frame_id {frame_id!r}: the controllers take a path only in their world_frame '
+                          f'{WORLD_FRAME!r} (fish_core.validation.PATH_RULES) and would refuse every path')
 
 
 class PathPublisher(Node):
     def __init__(self):
         super().__init__('path_publisher')
         p = declare_schema(self, PARAMETERS)
+        check_frame_id(p['frame_id'])
         try:
             points = path_from(p, {n: p[n] for n in RULES.names()})
         except PathError as e:
