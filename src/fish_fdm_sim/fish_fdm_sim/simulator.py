@@ -26,7 +26,7 @@ from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
 from fish_core.validation import ODOMETRY_RULES, check_odometry
 
 from .plant import Plant, PlantParams
-from .walls import BODY_RADIUS_M, inner_range, keep_inside
+from .walls import BODY_RADIUS_M, keep_inside, validate_start
 
 STATE_FIELDS = ('x', 'y', 'yaw', 'v_x', 'v_y', 'omega')     # pose (tank frame) and body twist, as published
 MAX_QUEUED_COMMANDS = 10     # commands waiting behind a running step; more are rejected (a flood, not a controller)
@@ -155,23 +155,6 @@ class PlantRobot:
             self.plant.state, self.plant.time_s = before, time_s
             raise _non_finite('plant', left_s, right_s, bad)
         return SimStep(r.duration_s, r.measured_pose, r.measured_twist, r.pose, r.twist, r.wall_contact)
-
-
-def validate_start(pose, twist):
-    """ValueError unless the start pose is finite with its centre inside the walls (fish_fdm_sim.walls) and the
-    start twist finite and within the odometry rules' speed limits (so no controller refuses the first state)."""
-    values = list(pose) + list(twist)
-    if len(pose) != 3 or len(twist) != 3 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f'start pose/twist must be 3 finite values each, got {list(pose)}, {list(twist)}')
-    lo, hi = inner_range()
-    for axis, v in zip('xy', pose[:2]):
-        if not lo <= v <= hi:
-            raise ValueError(f'start position {axis} = {v} m is outside [{lo}, {hi:g}] m: the {TANK_SIZE_M} m '
-                             f'tank, less the body radius {BODY_RADIUS_M} m at each wall')
-    speed = math.hypot(twist[0], twist[1])
-    if speed > _RULES['max_speed'] or abs(twist[2]) > _RULES['max_turn_rate']:
-        raise ValueError(f'start twist {list(twist)} is faster than the odometry rules allow (max_speed '
-                         f'{_RULES["max_speed"]} m/s, max_turn_rate {_RULES["max_turn_rate"]} rad/s)')
 
 
 def check_placement(frame_id, position, quaternion):

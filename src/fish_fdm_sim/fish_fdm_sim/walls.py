@@ -10,8 +10,10 @@ the component along the wall, and one pointing away from it, are kept. A corner 
 import math
 
 from fish_core.tank import TANK_SIZE_M
+from fish_core.validation import ODOMETRY_RULES
 
 BODY_RADIUS_M = 0.025      # the centre stays this far from each wall (a ~5 cm robot)
+_ODOMETRY = ODOMETRY_RULES.check({})    # the defaults every controller applies to the odometry it is given
 
 
 def inner_range(tank_size_m=TANK_SIZE_M, body_radius_m=BODY_RADIUS_M):
@@ -44,3 +46,20 @@ def keep_inside_body(x, y, yaw, u, v, tank_size_m=TANK_SIZE_M, body_radius_m=BOD
     if contact:
         u, v = c * vx + s * vy, -s * vx + c * vy
     return x, y, u, v, contact
+
+
+def validate_start(pose, twist):
+    """ValueError unless the start pose is finite with its centre inside the walls (fish_fdm_sim.walls) and the
+    start twist finite and within the odometry rules' speed limits (so no controller refuses the first state)."""
+    values = list(pose) + list(twist)
+    if len(pose) != 3 or len(twist) != 3 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f'start pose/twist must be 3 finite values each, got {list(pose)}, {list(twist)}')
+    lo, hi = inner_range()
+    for axis, v in zip('xy', pose[:2]):
+        if not lo <= v <= hi:
+            raise ValueError(f'start position {axis} = {v} m is outside [{lo}, {hi:g}] m: the {TANK_SIZE_M} m '
+                             f'tank, less the body radius {BODY_RADIUS_M} m at each wall')
+    speed = math.hypot(twist[0], twist[1])
+    if speed > _ODOMETRY['max_speed'] or abs(twist[2]) > _ODOMETRY['max_turn_rate']:
+        raise ValueError(f'start twist {list(twist)} is faster than the odometry rules allow (max_speed '
+                         f'{_ODOMETRY["max_speed"]} m/s, max_turn_rate {_ODOMETRY["max_turn_rate"]} rad/s)')
