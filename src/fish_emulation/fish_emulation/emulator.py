@@ -19,9 +19,11 @@ receipt, each with its receipt time), so no ACK ever waits for the robot's react
 import collections
 import copy
 import functools
+import itertools
 import math
 import os
 import random
+import re
 import select
 import socket
 import threading
@@ -34,11 +36,15 @@ from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, Command, Stop
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_MS, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
+from fish_core.tank import TANK_SIZE_M
+from fish_fdm_sim.walls import BODY_RADIUS_M, validate_start
 
 # robot_emulator's parameters: the firmware and its link, then the plant it swims (PlantDriver)
 EMULATOR = Schema('robot emulator', [
     Param('link_path', '/tmp/fish_robot', 'path of the pty symlink bridge_node opens as its port (created here, '
-          'removed on exit); give bridge_node this as port', unit='path', read_only=True),
+          'removed on exit); give bridge_node this as port. Nothing may be there but a symlink to a pty (/dev/pts/N, '
+          'e.g. left by a killed emulator): a file, folder, device or other link is refused, never replaced',
+          unit='path', read_only=True),
     Param('max_on_time', FIRMWARE_ON_TIME_MAX_S, 'firmware limit: longer on-times get ACK OUT_OF_RANGE (lower it to '
           'emulate a stricter robot)', unit='s', lo=0.0, hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
     Param('drop_rate', 0.0, 'probability that a frame is lost, each frame, each direction', lo=0.0, hi=1.0,
@@ -55,10 +61,11 @@ DRIVER = Schema('emulated plant', [
     Param('plant', True, 'run accepted commands on the reference plant in wall-clock time and publish its state',
           read_only=True),
     Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
-    Param('initial_pose', [0.10, 0.45, 0.0], 'start pose x, y, yaw in the tank frame', unit='m, m, rad',
+    Param('initial_pose', [0.10, 0.45, 0.0], f'start pose x, y, yaw in the tank frame (x, y in [{BODY_RADIUS_M}, '
+          f'{TANK_SIZE_M - BODY_RADIUS_M}]: the centre stays the body radius from the walls)', unit='m, m, rad',
           read_only=True),
-    Param('initial_twist', [0.0, 0.0, 0.0], 'start body twist v_x, v_y, omega', unit='m/s, m/s, rad/s',
-          read_only=True),
+    Param('initial_twist', [0.0, 0.0, 0.0], "start body twist v_x, v_y, omega, within the odometry rules' "
+          'max_speed and max_turn_rate', unit='m/s, m/s, rad/s', read_only=True),
     Param('idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry this often: with its stamp '
           'after a step, with the current time before the first (the robot is at rest)', unit='s', lo=0.05, hi=60.0,
           read_only=True),
@@ -72,6 +79,34 @@ DRIVER = Schema('emulated plant', [
 ])
 
 
+PTY_TARGET = re.compile(r'/dev/pts/[0-9]+')     # what a pty slave is called: the only link the emulator replaces
+
+
+def check_link_path(path):
+    """ValueError unless `path` can be the emulator's link: a path in a folder that exists where nothing is, or
+    only a symlink to a pty (/dev/pts/N: left by an emulator that was killed, so it never removed it). A regular
+    file, a folder, a device, a fifo or a symlink to anything else is refused: the emulator would replace it with
+    its link, and remove that on exit, destroying what was there."""
+    if not path.strip():
+        raise ValueError(f'link_path {path!r}: empty; give the path of the link bridge_node opens as its port, '
+                         'e.g. /tmp/fish_robot')
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f'link_path {path!r}: folder {folder} ' + ('is not a folder' if os.path.lexists(folder)
+                                                                    else 'does not exist'))
+    if not os.path.lexists(path):
+        return
+    keep = 'the emulator replaces only a symlink to a pty; give a path where nothing is, or remove it yourself'
+    if os.path.islink(path):
+        target = os.readlink(path)
+        if not PTY_TARGET.fullmatch(target):
+            raise ValueError(f'link_path {path!r} is a symlink to {target}, not to a pty (/dev/pts/N): {keep}')
+        return
+    what = ('a directory' if os.path.isdir(path) else 'a regular file' if os.path.isfile(path)
+            else 'a device or special file')
+    raise ValueError(f'link_path {path!r} is {what}: {keep}')
+
+
 def faults(values):
     """The Faults of checked EMULATOR values; ValueError when delay_min > delay_max."""
     if values['delay_min'] > values['delay_max']:
@@ -81,10 +116,13 @@ def faults(values):
 
 
 def plant_driver(values):
-    """The PlantDriver of checked DRIVER values (the reference plant), or None with plant: false."""
+    """The PlantDriver of checked DRIVER values (the reference plant), or None with plant: false; ValueError when
+    the start cannot be (fish_fdm_sim.walls.validate_start, fdm_sim_node's rule: finite, the centre inside the
+    walls, the twist within the odometry rules)."""
     if not values['plant']:
         return None
     from fish_fdm_sim.plant import Plant, PlantParams
+    validate_start(values['initial_pose'], values['initial_twist'])
     rate = values['truth_rate']
     return PlantDriver(Plant(PlantParams(), seed=values['seed']), values['initial_pose'], values['initial_twist'],
                        sample_period_s=1.0 / rate if rate > 0 else None)
@@ -243,6 +281,7 @@ class RobotEmulator:
         self.lock = threading.Lock()
         self.splitter = protocol.FrameSplitter()
         self.master = self.slave = None
+        self.link_target = None           # the pty link_path points at, while this emulator's link is there
         self.listener = self.conn = None
         self.plugged = False
         self.delayed = []                 # (due, bytes)
@@ -340,15 +379,18 @@ class RobotEmulator:
         if self.plugged:
             return
         if self.link_path is not None:
+            check_link_path(self.link_path)         # nothing of anyone else's is replaced (nor after an unplug)
             master, slave = os.openpty()
-            tty.setraw(slave)                       # no echo or line editing, as a serial port
-            os.set_blocking(master, False)          # never stall on a full buffer: such writes are lost
-            tmp = f'{self.link_path}.{os.getpid()}.tmp'
-            if os.path.lexists(tmp):
-                os.remove(tmp)
-            os.symlink(os.ttyname(slave), tmp)
-            os.replace(tmp, self.link_path)
-            self.master, self.slave = master, slave
+            try:
+                tty.setraw(slave)                   # no echo or line editing, as a serial port
+                os.set_blocking(master, False)      # never stall on a full buffer: such writes are lost
+                target = os.ttyname(slave)
+                self._link(target)
+            except BaseException:
+                os.close(master)
+                os.close(slave)
+                raise
+            self.master, self.slave, self.link_target = master, slave, target
         else:
             sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -359,15 +401,35 @@ class RobotEmulator:
         self.splitter.reset()
         self.plugged = True
 
+    def _link(self, target):
+        """Make link_path a symlink to target: created where nothing is; a stale pty link (check_link_path) is
+        replaced atomically through a temporary link of a name nobody has."""
+        try:
+            os.symlink(target, self.link_path)
+            return
+        except FileExistsError:
+            check_link_path(self.link_path)         # it appeared since the check: still only a pty link
+        for i in itertools.count():
+            tmp = f'{self.link_path}.{os.getpid()}.{i}.tmp'
+            try:
+                os.symlink(target, tmp)
+                break
+            except FileExistsError:
+                continue
+        os.replace(tmp, self.link_path)
+
     def _unplug(self):
         if not self.plugged:
             return
         self.plugged = False
         if self.link_path is not None:
+            # only the link this emulator made: whatever has taken its place since is not its to remove
             try:
-                os.remove(self.link_path)
+                if os.path.islink(self.link_path) and os.readlink(self.link_path) == self.link_target:
+                    os.remove(self.link_path)
             except FileNotFoundError:
                 pass
+            self.link_target = None
         for attr in ('master', 'slave'):
             fd = getattr(self, attr)
             if fd is not None:
@@ -381,15 +443,18 @@ class RobotEmulator:
         self.delayed.clear()
 
     def _call(self, fn):
+        """Run fn on the I/O thread (now, when there is none); what it raises is raised here."""
         if self.thread is None:
             fn()
             return
-        done = threading.Event()
+        done, raised = threading.Event(), []
         with self.lock:
-            self.calls.append((fn, done))
+            self.calls.append((fn, done, raised))
         os.write(self.wake_w, b'x')
         if not done.wait(timeout=5.0):
             raise RuntimeError('robot emulator thread did not respond')
+        if raised:
+            raise raised[0]
 
     def _io_fd(self):
         if self.master is not None:
@@ -417,8 +482,11 @@ class RobotEmulator:
                     os.read(self.wake_r, 1024)
                     with self.lock:
                         calls, self.calls = self.calls, []
-                    for fn, done in calls:
-                        fn()
+                    for fn, done, raised in calls:
+                        try:
+                            fn()
+                        except Exception as e:  # e.g. replug: link_path taken meanwhile; the caller gets it
+                            raised.append(e)
                         done.set()
                     continue                        # the descriptors may have changed
                 if self.listener is not None and self.listener.fileno() in ready:

@@ -17,7 +17,6 @@ accepted commands and stops to the PlantDriver (each with its receipt time); the
 timer reports the steps that ended and keeps the plant coasting up to the present between them.
 """
 
-import os
 import time
 
 from nav_msgs.msg import Odometry
@@ -30,7 +29,7 @@ from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, make_odometry
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import RELIABLE, ConfigError, run
 
-from .emulator import DRIVER, EMULATOR, Firmware, RobotEmulator, faults, plant_driver
+from .emulator import DRIVER, EMULATOR, Firmware, RobotEmulator, check_link_path, faults, plant_driver
 
 POLL_PERIOD_S = 0.002      # a step's end and a camera sample go out at most this late
 PARAMETERS = EMULATOR + DRIVER
@@ -44,11 +43,11 @@ class RobotEmulatorNode(Node):
             fault_plan = faults(p)
         except ValueError as e:
             raise ConfigError(str(e)) from None
-        folder = os.path.dirname(os.path.abspath(p['link_path'])) if p['link_path'].strip() else ''
-        if not os.path.isdir(folder):
-            raise ConfigError(f'link_path {p["link_path"]!r}: ' + (f'folder {folder} does not exist' if folder else
-                              'empty; give the path of the link bridge_node opens as its port, e.g. /tmp/fish_robot'))
-        self.driver = plant_driver(p)
+        try:
+            check_link_path(p['link_path'])     # before anything: a file at link_path is not replaced
+            self.driver = plant_driver(p)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.idle_period, self.min_subscribers, self.publish_odom = (p['idle_publish_period'], p['min_subscribers'],
                                                                      p['publish_odom'])
         firmware = Firmware(max_on_time_ms=protocol.on_time_ms(p['max_on_time']),
@@ -66,6 +65,8 @@ class RobotEmulatorNode(Node):
         self.updater = Updater(self, 'firmware', self.emulator.link_path, self.firmware_status)
         try:
             self.emulator.start()
+        except ValueError as e:                 # link_path was taken since the check
+            raise ConfigError(str(e)) from None
         except OSError as e:
             raise ConfigError(f'link_path {p["link_path"]!r}: cannot make the link: {e.strerror}') from None
         self.get_logger().info(f'robot emulator on {p["link_path"]}; faults drop {p["drop_rate"]}, corrupt '
@@ -128,7 +129,12 @@ class RobotEmulatorNode(Node):
         return response
 
     def on_replug(self, request, response):
-        self.emulator.replug()
+        try:
+            self.emulator.replug()
+        except (ValueError, OSError) as e:      # link_path was taken while unplugged: not replaced
+            response.success, response.message = False, f'not replugged: {e}'
+            self.get_logger().error(response.message)
+            return response
         response.success, response.message = True, f'replugged: {self.emulator.link_path} is back'
         self.get_logger().info(response.message)
         return response

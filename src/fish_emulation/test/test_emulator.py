@@ -11,7 +11,7 @@ import serial
 
 from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, Command, Receiver, Stop
-from fish_emulation.emulator import Faults, Firmware, PlantDriver, RobotEmulator
+from fish_emulation.emulator import DRIVER, Faults, Firmware, PlantDriver, RobotEmulator, check_link_path, plant_driver
 from fish_fdm_sim.plant import Plant, PlantParams
 
 
@@ -85,6 +85,101 @@ def test_pty_endpoint_acks_and_unplugs_like_a_dongle(tmp_path):
     assert not os.path.lexists(link)
 
 
+def _file(path):
+    path.write_text('the lab notes\n')
+
+
+def _folder(path):
+    path.mkdir()
+    (path / 'inside.txt').write_text('kept\n')
+
+
+def _link_to_file(path):
+    (path.parent / 'target.txt').write_text('the lab notes\n')
+    path.symlink_to(path.parent / 'target.txt')
+
+
+# (what is at link_path before the emulator starts, words of the refusal (None: taken, the link replaced))
+LINK_PATHS = [
+    ('a regular file', _file, 'is a regular file: the emulator replaces only a symlink to a pty'),
+    ('an empty file', lambda p: p.write_bytes(b''), 'is a regular file'),
+    ('a folder', _folder, 'is a directory'),
+    ('a fifo', lambda p: os.mkfifo(p), 'is a device or special file'),
+    ('a symlink to a regular file', _link_to_file, 'is a symlink to'),
+    ('a symlink to /dev/null', lambda p: p.symlink_to('/dev/null'), 'is a symlink to /dev/null, not to a pty'),
+    ('a dangling symlink elsewhere', lambda p: p.symlink_to('/nonexistent/robot'), 'not to a pty'),
+    ('a relative symlink to a pts name', lambda p: p.symlink_to('pts/3'), 'not to a pty'),
+    ('a stale pty link (killed emulator)', lambda p: p.symlink_to('/dev/pts/99999'), None),
+    ('nothing', lambda p: None, None),
+]
+
+
+def _snapshot(path):
+    """What is at path (and under it), to tell that a refusal left it as it was."""
+    if os.path.islink(path):
+        return ('link', os.readlink(path), _snapshot(os.path.realpath(path)) if os.path.exists(path) else None)
+    if os.path.isdir(path):
+        return ('dir', sorted((n, _snapshot(os.path.join(path, n))) for n in os.listdir(path)))
+    if os.path.isfile(path):
+        return ('file', open(path, 'rb').read())
+    return ('other', os.path.exists(path))
+
+
+@pytest.mark.parametrize('what, make, words', LINK_PATHS, ids=[c[0] for c in LINK_PATHS])
+def test_link_path_is_refused_unless_nothing_or_a_pty_link_is_there(tmp_path, what, make, words):
+    link = tmp_path / 'robot'
+    make(link)
+    before = _snapshot(str(link))
+    if words is not None:
+        with pytest.raises(ValueError) as e:
+            check_link_path(str(link))
+        assert str(e.value).startswith(f'link_path {str(link)!r}') and words in str(e.value), str(e.value)
+        with pytest.raises(ValueError, match='link_path'):
+            RobotEmulator(str(link)).start()
+        assert _snapshot(str(link)) == before                    # left exactly as it was
+        return
+    check_link_path(str(link))
+    with RobotEmulator(str(link)) as emu:
+        assert os.readlink(link) == emu.link_target and emu.link_target.startswith('/dev/pts/')
+        port = serial.serial_for_url(str(link), timeout=0.05)
+        port.write(protocol.encode(Command(1, 200, 200)))
+        assert read_acks(port, Receiver(), 1) == [Ack(1, AckStatus.OK)]
+        port.close()
+    assert not os.path.lexists(link)                              # its own link, removed on exit
+    assert [p.name for p in tmp_path.iterdir()] == []             # and no temporary link left behind
+
+
+@pytest.mark.parametrize('path, words', [('', 'empty; give the path of the link'),
+                                         ('{tmp}/missing/robot', 'missing does not exist'),
+                                         ('{tmp}/file.txt/robot', 'file.txt is not a folder')])
+def test_link_path_needs_a_folder(tmp_path, path, words):
+    (tmp_path / 'file.txt').write_text('x\n')
+    with pytest.raises(ValueError, match='link_path') as e:
+        check_link_path(path.replace('{tmp}', str(tmp_path)))
+    assert words in str(e.value)
+
+
+def test_the_emulator_removes_only_its_own_link(tmp_path):
+    link = tmp_path / 'robot'
+    emu = RobotEmulator(str(link)).start()
+    link.unlink()
+    link.write_text('a file someone put there meanwhile\n')
+    emu.close()                                                    # not its link any more: left alone
+    assert link.read_text() == 'a file someone put there meanwhile\n'
+    link.unlink()
+    with RobotEmulator(str(link)) as emu:
+        emu.unplug()
+        assert not os.path.lexists(link)
+        link.write_text('taken while unplugged\n')
+        with pytest.raises(ValueError, match='is a regular file'):
+            emu.replug()                                           # raised in the caller, the I/O thread lives
+        assert link.read_text() == 'taken while unplugged\n' and emu.thread.is_alive()
+        link.unlink()
+        emu.replug()
+        assert os.readlink(link) == emu.link_target
+    assert not os.path.lexists(link)
+
+
 def test_reply_answers_in_place_of_the_firmware_and_none_restores_it(tmp_path):
     link = str(tmp_path / 'robot')
     with RobotEmulator(link) as emu:
@@ -138,6 +233,36 @@ def test_tcp_endpoint_on_loopback():
 
 def plant():
     return Plant(PlantParams().noiseless(), seed=0)
+
+
+NAN, INF = float('nan'), float('inf')
+# robot_emulator's plant start (initial_pose, initial_twist), both sides of each wall (fdm_sim_node's rule,
+# fish_fdm_sim.walls.validate_start: the centre stays 0.025 m from the walls of the 0.6 m tank); None: taken
+PLANT_STARTS = [
+    ('the default', [0.10, 0.45, 0.0], [0.0, 0.0, 0.0], None),
+    ('on the low wall', [0.025, 0.025, 0.0], [0.0, 0.0, 0.0], None),
+    ('past the low wall', [0.0249, 0.3, 0.0], [0.0, 0.0, 0.0], 'x = 0.0249 m is outside [0.025, 0.575] m'),
+    ('on the high wall', [0.575, 0.575, 3.0], [0.0, 0.0, 0.0], None),
+    ('past the high wall', [0.3, 0.5751, 0.0], [0.0, 0.0, 0.0], 'y = 0.5751 m is outside'),
+    ('far outside (9, 9)', [9.0, 9.0, 0.0], [0.0, 0.0, 0.0], 'x = 9.0 m is outside'),
+    ('NaN x', [NAN, 0.3, 0.0], [0.0, 0.0, 0.0], 'initial_pose must be finite'),
+    ('infinite yaw', [0.3, 0.3, INF], [0.0, 0.0, 0.0], 'initial_pose must be finite'),
+    ('a fast start', [0.3, 0.3, 0.0], [0.5, 0.1, 0.0], 'faster than the odometry rules allow'),
+    ('a start at max_speed', [0.3, 0.3, 0.0], [0.5, 0.0, 0.0], None),
+    ('NaN twist', [0.3, 0.3, 0.0], [0.0, NAN, 0.0], 'initial_twist must be finite'),
+]
+
+
+@pytest.mark.parametrize('case, pose, twist, words', PLANT_STARTS, ids=[c[0] for c in PLANT_STARTS])
+def test_the_plant_start_is_checked_like_fdm_sim_nodes(case, pose, twist, words):
+    if words is None:
+        d = plant_driver(DRIVER.check({'initial_pose': pose, 'initial_twist': twist}))
+        assert d.true_pose == pytest.approx(tuple(pose))
+        return
+    with pytest.raises(ValueError) as e:
+        plant_driver(DRIVER.check({'initial_pose': pose, 'initial_twist': twist}))
+    assert words in str(e.value), str(e.value)
+    assert plant_driver(DRIVER.check({'plant': False, 'initial_pose': [0.3, 0.3, 0.0]})) is None
 
 
 def test_plant_driver_reports_a_step_when_it_ends():
