@@ -87,11 +87,33 @@ def wait_for_file(path, timeout_s=120.0):
     return wait
 
 
+def check_start(args, spec):
+    """startup.Fatal unless --start, and with --emulate the emulated robot's start after --params and --set, is
+    one fdm_sim_node would take (fish_fdm_sim.walls.validate_start: finite, the centre inside the walls): checked
+    before the emulated camera is calibrated (minutes) and before any node starts."""
+    from fish_emulation.emulator import DRIVER
+    from fish_fdm_sim.walls import validate_start
+    try:
+        validate_start(args.start, (0.0, 0.0, 0.0))
+    except ValueError as e:
+        raise startup.Fatal(f'--start {",".join(f"{v:g}" for v in args.start)}: {e}') from None
+    if not args.emulate:
+        return
+    given = merged_params(args, spec, None, '').get('robot_emulator', {}).get('ros__parameters', {})
+    try:
+        driver = DRIVER.check({k: v for k, v in given.items() if k in DRIVER.names()})
+        if driver['plant']:
+            validate_start(driver['initial_pose'], driver['initial_twist'])
+    except ValueError as e:
+        raise startup.Fatal(f"robot_emulator's plant start (--params, --set): {e}") from None
+
+
 def run(args):
     cli.check_files('run_real.py', path=args.path, calibration=args.calibration)
     spec = lab_graph(args.controller, args.emulate, args.record)
     cli.check_sets(spec, args.set)
     cli.check_sections('--params', args.params, spec)
+    check_start(args, spec)
     env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
