@@ -27,6 +27,9 @@ TRANSITIONS = os.path.join(ROOT, 'src', 'fish_core', 'fish_core', 'data', 'trans
 
 BINARY = bytes(range(256)) * 8
 BEZIER_MM = 'x,y\n50,400\n350,400\n500,350\n500,100\n'      # the paper's turn, in mm instead of m
+CALIBRATION = ('format: fish_tracker.calibration.v1\nimage_width: 640\nimage_height: 480\nplane_height_m: 0.01\n'
+               'homography: [[0.001, 0.0, 0.0], [0.0, 0.001, 0.0], [0.0, 0.0, 1.0]]\ncamera_matrix: null\n'
+               'distortion_coefficients: null\nmethod: points\nreprojection_rms_px: 0.1\n')
 FILES = {       # name -> content, written into the test's tmp_path; '{tmp}' in arguments is that folder
     'binary.bin': BINARY,
     'mm.csv': BEZIER_MM,
@@ -37,6 +40,12 @@ FILES = {       # name -> content, written into the test's tmp_path; '{tmp}' in 
     'notyaml.yaml': 'a: [unclosed\n',
     'text.txt': 'a text file, not a folder\n',
     'list.yaml': '- 1\n- 2\n',
+    # calibration files: one field each unusable (the others as calibrate_camera writes them)
+    **{f'cal_{name}.yaml': CALIBRATION.replace(old, new) for name, old, new in (
+        ('nan_k', 'camera_matrix: null', 'camera_matrix: [[.nan, 0, 320], [0, 500, 240], [0, 0, 1]]'),
+        ('zero_k', 'camera_matrix: null', 'camera_matrix: [[0, 0, 0], [0, 0, 0], [0, 0, 0]]'),
+        ('negsize', 'image_width: 640', 'image_width: -640'),
+        ('plane_nan', 'plane_height_m: 0.01', 'plane_height_m: .nan'))},
     'nomatch.yaml': 'nobody_node:\n  ros__parameters:\n    use_sim_time: true\n',
     # the simulation graph's sections, one key a typo
     'typo.yaml': ''.join(f'{k}:\n  ros__parameters:\n    use_sim_time: true\n' for k in (
@@ -117,6 +126,14 @@ NODE_CASES = [
     ('fish_tracker', 'tracker_node', ['--params-file', '{params}'], params('tracker_node', fps=0.0),
      'fps must be in [1, 240]'),
     ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/binary.bin'], None, "'{tmp}/binary.bin'"),
+    ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/cal_nan_k.yaml'], None,
+     "'{tmp}/cal_nan_k.yaml': camera_matrix has NaN or infinite values"),
+    ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/cal_zero_k.yaml'], None,
+     "'{tmp}/cal_zero_k.yaml': camera_matrix focal lengths fx = 0, fy = 0 px"),
+    ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/cal_negsize.yaml'], None,
+     "'{tmp}/cal_negsize.yaml': image_width = -640"),
+    ('fish_tracker', 'tracker_node', ['-p', 'calibration_file:={tmp}/cal_plane_nan.yaml'], None,
+     "'{tmp}/cal_plane_nan.yaml': plane_height_m = nan"),
     ('fish_bridge', 'bridge_node', ['--params-file', '{params}'], params('bridge_node', port=''), 'port is empty'),
     ('fish_bridge', 'bridge_node', ['--params-file', '{params}'], params('bridge_node', baudrate='fast'),
      'baudrate must be a number'),

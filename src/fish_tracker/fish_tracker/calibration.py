@@ -121,6 +121,9 @@ def load(path):
         raise CalibrationError(f'calibration file {path!r} is not valid YAML: {reason}') from e
     if not isinstance(d, dict) or d.get('format') != FORMAT:
         raise CalibrationError(f'calibration file {path!r} is not a {FORMAT} file')
+    problem = field_problem(d)
+    if problem:
+        raise CalibrationError(f'calibration file {path!r}: {problem}')
     try:
         h = np.array(d['homography'], dtype=float).reshape(3, 3)
         intr = None
@@ -137,9 +140,86 @@ def load(path):
                           str(d.get('created', '')), d.get('notes') or {})
     except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as e:
         raise CalibrationError(f'calibration file {path!r} is incomplete or malformed: {e}') from e
-    if not np.all(np.isfinite(cal.homography)):
-        raise CalibrationError(f'calibration file {path!r}: homography has NaN or infinite values')
     return cal
+
+
+DISTORTION_SIZES = (4, 5, 8, 12, 14)      # the distortion models OpenCV takes
+
+
+def field_problem(d):
+    """What is wrong with the fields of a calibration file's mapping `d` (None if nothing): each one that is
+    used must be there and usable. image_width/height: whole numbers of pixels above 0; plane_height_m finite;
+    homography 3x3, finite and invertible; camera_matrix (optional) 3x3, finite, positive focal lengths, last
+    row (0, 0, 1), so invertible; distortion_coefficients finite, 4, 5, 8, 12 or 14 of them;
+    reprojection_rms_px (optional) finite and not negative; reference pixels (N, 2) and tank (N, 3), finite."""
+    for name in ('image_width', 'image_height'):
+        if name not in d:
+            return f'incomplete or malformed: {name} is missing'
+        v = d[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v != int(v) or v < 1:
+            return f'{name} = {v!r}: must be a whole number of pixels above 0'
+    for name in ('plane_height_m', 'homography'):
+        if name not in d:
+            return f'incomplete or malformed: {name} is missing'
+    v = d['plane_height_m']
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        return f'plane_height_m = {v!r}: must be a finite height in metres'
+    h = _matrix(d['homography'], (3, 3))
+    if isinstance(h, str):
+        return f'homography {h}'
+    if abs(np.linalg.det(h)) <= 1e-12 * float(np.max(np.abs(h))) ** 3:
+        return 'homography is singular: it maps the image onto a line or a point'
+    if d.get('camera_matrix') is not None:
+        k = _matrix(d['camera_matrix'], (3, 3))
+        if isinstance(k, str):
+            return f'camera_matrix {k}'
+        if not (k[0, 0] > 0 and k[1, 1] > 0):
+            return f'camera_matrix focal lengths fx = {k[0, 0]:g}, fy = {k[1, 1]:g} px: both must be above 0'
+        if not np.allclose(k[2], (0.0, 0.0, 1.0), rtol=0, atol=1e-9):
+            return f'camera_matrix last row {[float(v) for v in k[2]]}: must be [0, 0, 1]'
+        dist = d.get('distortion_coefficients')
+        if dist is not None:
+            dist = _matrix(dist, None)
+            if isinstance(dist, str):
+                return f'distortion_coefficients {dist}'
+            if dist.size not in DISTORTION_SIZES:
+                return (f'distortion_coefficients has {dist.size} values: OpenCV takes '
+                        f'{", ".join(map(str, DISTORTION_SIZES[:-1]))} or {DISTORTION_SIZES[-1]}')
+    elif d.get('distortion_coefficients') is not None:
+        return 'distortion_coefficients without a camera_matrix'
+    rms = d.get('reprojection_rms_px')
+    if rms is not None and (isinstance(rms, bool) or not isinstance(rms, (int, float)) or not np.isfinite(rms)
+                            or rms < 0):
+        return f'reprojection_rms_px = {rms!r}: must be a finite number of pixels, at least 0 (or null)'
+    ref = d.get('reference')
+    if ref is not None:
+        if not isinstance(ref, dict):
+            return 'reference must be a mapping of pixels and tank points'
+        for name, cols in (('pixels', 2), ('tank', 3)):
+            if name in ref:
+                m = _matrix(ref[name], (-1, cols))
+                if isinstance(m, str):
+                    return f'reference {name} {m}'
+        if 'pixels' in ref and 'tank' in ref and len(ref['pixels']) != len(ref['tank']):
+            return f'reference has {len(ref["pixels"])} pixels and {len(ref["tank"])} tank points'
+    return None
+
+
+def _matrix(value, shape):
+    """`value` as a float array of `shape` (-1: any count; None: a flat list), or why not (a str)."""
+    try:
+        m = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        return f'is not a list of numbers: {value!r}'
+    if shape is None:
+        if m.ndim != 1:
+            return f'must be a flat list of numbers, got shape {m.shape}'
+    elif m.ndim != 2 or m.shape[1] != shape[1] or (shape[0] != -1 and m.shape[0] != shape[0]):
+        want = 'x'.join('N' if n == -1 else str(n) for n in shape)
+        return f'must be {want}, got shape {m.shape}'
+    if not np.all(np.isfinite(m)):
+        return 'has NaN or infinite values'
+    return m
 
 
 def from_points(pixels, tank_points, plane_height_m, image_size, intrinsics=None, method='points', tank_size_m=0.6):

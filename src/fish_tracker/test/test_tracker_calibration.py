@@ -112,3 +112,81 @@ def test_bad_calibration_files_are_refused(tmp_path):
     (tmp_path / 'broken.yaml').write_text(f'format: {calib.FORMAT}\nhomography: [1, 2, 3]\n')
     with pytest.raises(calib.CalibrationError, match='incomplete or malformed'):
         calib.load(str(tmp_path / 'broken.yaml'))
+
+
+def good_file():
+    """The fields of a calibration file with camera parameters, as calibrate_camera writes them."""
+    cam = SceneConfig().camera()
+    rim = CORNERS * 1.1 - 0.03
+    return calib.from_points(cam.project(on_plane(rim, 0.15)), on_plane(rim, 0.15), PLANE, (640, 480),
+                             cam.intrinsics).to_dict()
+
+
+NAN, INF = float('nan'), float('inf')
+K = [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]
+# (field, value (a function of the good value for a change inside it), fragment of the refusal or None: loads)
+FIELD_CASES = [
+    ('image_width', 640, None),
+    ('image_width', 1, None),
+    ('image_width', 640.0, None),
+    ('image_width', -640, 'image_width = -640: must be a whole number of pixels above 0'),
+    ('image_width', 0, 'image_width = 0'),
+    ('image_width', 640.5, 'image_width = 640.5'),
+    ('image_width', NAN, 'image_width = nan'),
+    ('image_width', 'wide', "image_width = 'wide'"),
+    ('image_width', True, 'image_width = True'),
+    ('image_height', -1, 'image_height = -1'),
+    ('image_height', None, 'image_height = None'),
+    ('plane_height_m', 0.0, None),
+    ('plane_height_m', -0.01, None),
+    ('plane_height_m', NAN, 'plane_height_m = nan: must be a finite height'),
+    ('plane_height_m', INF, 'plane_height_m = inf'),
+    ('plane_height_m', 'low', "plane_height_m = 'low'"),
+    ('homography', lambda h: [[v * 2 for v in row] for row in h], None),     # a homography's scale is free
+    ('homography', [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, NAN]], 'homography has NaN or infinite values'),
+    ('homography', [[0.0] * 3] * 3, 'homography is singular'),
+    ('homography', [[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]], 'homography is singular'),
+    ('homography', [[1.0, 0.0], [0.0, 1.0]], 'homography must be 3x3'),
+    ('camera_matrix', K, None),
+    ('camera_matrix', [[NAN, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]], 'camera_matrix has NaN'),
+    ('camera_matrix', [[0.0] * 3] * 3, 'camera_matrix focal lengths fx = 0, fy = 0 px: both must be above 0'),
+    ('camera_matrix', [[500.0, 0.0, 320.0], [0.0, -500.0, 240.0], [0.0, 0.0, 1.0]], 'fy = -500'),
+    ('camera_matrix', [[1e-9, 0.0, 320.0], [0.0, 1e-9, 240.0], [0.0, 0.0, 1.0]], None),
+    ('camera_matrix', [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 0.0]], 'camera_matrix last row'),
+    ('camera_matrix', [500.0, 500.0, 320.0, 240.0], 'camera_matrix must be 3x3'),
+    ('distortion_coefficients', [0.0] * 4, None),
+    ('distortion_coefficients', [0.1, -0.2, 0.0, 0.0, 0.01], None),
+    ('distortion_coefficients', [0.0] * 14, None),
+    ('distortion_coefficients', [0.0, NAN, 0.0, 0.0, 0.0], 'distortion_coefficients has NaN'),
+    ('distortion_coefficients', [0.0] * 3, 'distortion_coefficients has 3 values: OpenCV takes 4, 5, 8, 12 or 14'),
+    ('distortion_coefficients', [[0.0] * 5], 'distortion_coefficients must be a flat list'),
+    ('reprojection_rms_px', None, None),
+    ('reprojection_rms_px', 0.0, None),
+    ('reprojection_rms_px', -0.1, 'reprojection_rms_px = -0.1'),
+    ('reprojection_rms_px', NAN, 'reprojection_rms_px = nan'),
+    ('reference', lambda r: {**r, 'pixels': [[NAN, 1.0]] + r['pixels'][1:]}, 'reference pixels has NaN'),
+    ('reference', lambda r: {**r, 'tank': r['tank'][:-1]}, 'pixels and'),
+    ('reference', lambda r: {**r, 'tank': [p[:2] for p in r['tank']]}, 'reference tank must be Nx3'),
+]
+
+
+@pytest.mark.parametrize('name, value, refused', FIELD_CASES,
+                         ids=[f'{i}-{c[0]}' for i, c in enumerate(FIELD_CASES)])
+def test_every_field_of_a_calibration_file_is_checked(tmp_path, name, value, refused):
+    d = good_file()
+    d[name] = value(d[name]) if callable(value) else value
+    path = tmp_path / 'cal.yaml'
+    path.write_text(yaml.safe_dump(d))
+    if refused is None:
+        assert calib.load(str(path)).image_width == int(d['image_width'])
+        return
+    with pytest.raises(calib.CalibrationError) as e:
+        calib.load(str(path))
+    assert str(e.value).startswith(f'calibration file {str(path)!r}: ') and refused in str(e.value), e.value
+
+
+def test_a_calibration_without_camera_parameters_needs_no_distortion():
+    d = {**good_file(), 'camera_matrix': None, 'distortion_coefficients': None}
+    assert calib.field_problem(d) is None
+    assert 'distortion_coefficients without a camera_matrix' in calib.field_problem(
+        {**d, 'distortion_coefficients': [0.0] * 5})
