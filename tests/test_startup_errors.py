@@ -263,6 +263,16 @@ CLI_CASES = [
     ('fish_bringup.real', ['--calibration', '{tmp}/missing.yaml', '--out', '{tmp}/o'], '--calibration'),
     ('fish_bringup.real', ['--timeout', '-1', '--out', '{tmp}/o'], '--timeout: must be more than 0'),
     ('fish_bringup.collect', ['--steps', '0', '--out', '{tmp}/o'], '--steps: must be at least 1'),
+    # an output where nothing can be written (root passes os.access: writing is tried), before any work
+    ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '/proc/x.pt'], "--out: '/proc/x.pt': cannot make a "
+     'file in /proc'),
+    ('fish_fdm_sim.collect', ['--out', '/proc/x.npz'], "--out: '/proc/x.npz': cannot make a file in /proc"),
+    ('fish_fdm_sim.collect', ['--out', '/sys/x.npz'], "--out: '/sys/x.npz': cannot make a file in /sys"),
+    ('fish_ilc.train', ['--out-dir', '/proc/ilc_out', '--rounds', '0'], "--out-dir: '/proc/ilc_out': cannot make "
+     'a file in /proc'),
+    ('fish_bringup.sim', ['--out', '/proc/redteam_out'], "--out: '/proc/redteam_out': cannot make a file in /proc"),
+    ('fish_bringup.real', ['--out', '/proc/x/y'], 'cannot make a file in /proc'),
+    ('fish_bringup.collect', ['--out', '/proc/x'], 'cannot make a file in /proc'),
     ('fish_bringup.results', ['--no-run', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], 'results.json, which '
      'does not exist'),
     ('fish_bringup.results', ['--jobs', '0', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], '--jobs: must be at least'),
@@ -277,6 +287,62 @@ def test_a_bad_start_up_input_ends_the_tool_with_one_fatal_line(tmp_path, capsys
     main = importlib.import_module(module).main
     try:
         status = main(fill(argv, tmp_path))
+    except SystemExit as e:
+        status = e.code
+    assert_one_fatal(status, capsys.readouterr().err, fragment.replace('{tmp}', str(tmp_path)))
+
+
+def test_a_writable_output_passes_the_check(tmp_path):
+    """The other side: a file in an existing folder, an existing file (opened to append, not changed), a folder
+    to make below one that exists; the check leaves nothing behind."""
+    from fish_core.startup import output_problem
+    (tmp_path / 'old.npz').write_bytes(b'kept')
+    assert output_problem(str(tmp_path / 'new.npz')) is None
+    assert output_problem(str(tmp_path / 'old.npz')) is None
+    assert output_problem(str(tmp_path / 'a' / 'b'), makes_folders=True, kind='dir') is None
+    assert output_problem(str(tmp_path), kind='dir') is None
+    assert sorted(os.listdir(tmp_path)) == ['old.npz'] and (tmp_path / 'old.npz').read_bytes() == b'kept'
+
+
+def _no_space(*_args, **_kwargs):
+    raise OSError(28, 'No space left on device')
+
+
+def _tiny_demonstrations(starts, settings, workers):
+    import numpy as np
+    return {'state': np.zeros((2, 6)), 'features': np.zeros((2, 8)), 'action': np.full((2, 2), 500.0)}, \
+        [{'rmse_mm': 1.0, 'reached_end': True}]
+
+
+# (module whose main(argv) runs the tool, argv, what fails: (module, attribute, replacement), fragment): the
+# output could be made at the start, writing it after the work fails (a full disk): one [fatal] line naming it
+WRITE_FAILURES = [
+    ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/m.pt', '--epochs', '1'],
+     [('fish_core.fdm.FDM', 'save', _no_space)], "--out '{tmp}/m.pt': cannot write it: No space left on device"),
+    ('fish_fdm_sim.collect', ['--out', '{tmp}/d.npz', '--tuples', '3'], [('fish_core.dataset', 'save', _no_space)],
+     "--out '{tmp}/d.npz': cannot write it: No space left on device"),
+    ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--rounds', '0'],
+     [('fish_ilc.demonstrations', 'collect_demonstrations', _tiny_demonstrations),
+      ('fish_ilc.demonstrations', 'save', _no_space)],
+     "--out-dir '{tmp}/ilc/demonstrations.npz': cannot write it: No space left on device"),
+    ('fish_bringup.sim', ['--out', '{tmp}/o', '--no-record'],
+     [('fish_bringup.session', 'use_env_here', lambda env: None),      # leave this process's environment alone
+      ('fish_bringup.session', 'write_params', _no_space)],
+     "run_sim.py: --out '{tmp}/o': cannot write it: No space left on device"),
+]
+
+
+@pytest.mark.parametrize('module, argv, failing, fragment', WRITE_FAILURES,
+                         ids=[f'{c[0].split(".")[-1]}-{i}' for i, c in enumerate(WRITE_FAILURES)])
+def test_an_output_that_cannot_be_written_at_the_end_is_one_fatal_line(tmp_path, capsys, monkeypatch, module,
+                                                                       argv, failing, fragment):
+    import importlib
+    for owner, name, replacement in failing:
+        path, _, attr = owner.rpartition('.')
+        target = getattr(importlib.import_module(path), attr) if attr[0].isupper() else importlib.import_module(owner)
+        monkeypatch.setattr(target, name, replacement)
+    try:
+        status = importlib.import_module(module).main(fill(argv, tmp_path))
     except SystemExit as e:
         status = e.code
     assert_one_fatal(status, capsys.readouterr().err, fragment.replace('{tmp}', str(tmp_path)))

@@ -30,7 +30,7 @@ from . import cli
 from .graphs import CONTROLLERS, graph_params, lab_graph, load_params, put_param
 from .paths import params_file
 from .runner import ros_env
-from .session import run_episode
+from .session import run_episode, writing
 
 
 def build_parser():
@@ -116,7 +116,8 @@ def run(args):
     check_start(args, spec)
     env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
-    os.makedirs(out, exist_ok=True)
+    with writing(out):
+        os.makedirs(out, exist_ok=True)
     calibration = args.calibration
     if args.emulate and not calibration:
         from fish_emulation.lens import emulated_calibration

@@ -7,6 +7,7 @@ The processes start before this script imports rclpy and the monitor, so their s
 its own; a node publishes its first state only once its subscribers (the monitor among them) listen.
 """
 
+import contextlib
 import os
 import shutil
 import sys
@@ -14,7 +15,18 @@ import time
 
 import yaml
 
+from fish_core import startup
+
 from .runner import Graph, LaunchError, ros_env, use_env_here
+
+
+@contextlib.contextmanager
+def writing(out):
+    """An OSError while writing into --out `out` is the script's [fatal] line (startup.Fatal), not a Traceback."""
+    try:
+        yield
+    except OSError as e:
+        raise startup.Fatal(startup.write_error('--out', e.filename or out, e)) from None
 
 
 def prepare_bag(params, out_dir, storage=None):
@@ -86,9 +98,10 @@ def run_episode(script, args, spec, params, info, title, out, waits=None, env=No
     from .graphs import CONTROLLERS
     env = env or ros_env(args.install, args.domain_id)
     use_env_here(env)
-    os.makedirs(out, exist_ok=True)
-    bag = prepare_bag(params, out, args.storage) if args.record else None
-    params_file = write_params(params, out)
+    with writing(out):
+        os.makedirs(out, exist_ok=True)
+        bag = prepare_bag(params, out, args.storage) if args.record else None
+        params_file = write_params(params, out)
     controller_params = params[CONTROLLERS[args.controller][1]]['ros__parameters']
     t0 = time.monotonic()
     graph = Graph.for_spec(spec, env, os.path.join(out, 'logs'), params_file, args.namespace)
@@ -113,7 +126,8 @@ def run_episode(script, args, spec, params, info, title, out, waits=None, env=No
                     exit_codes={n.name: n.proc.returncode for n in graph.nodes})
         if bag:
             info['bag'] = {'path': bag, 'messages': bag_counts(bag)}
-        return write_outputs(out, monitor, info, time.monotonic() - t0, title)
+        with writing(out):
+            return write_outputs(out, monitor, info, time.monotonic() - t0, title)
     finally:
         graph.stop()
         if node is not None:

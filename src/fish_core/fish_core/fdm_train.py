@@ -110,7 +110,10 @@ def main(argv=None):
                           args.val_fraction, args.seed)
     report['datasets'] = [{'file': os.path.basename(f), 'sha256': dataset.file_sha256(f), 'count': m['count']}
                           for f, (_, m) in zip(args.data, loaded)]
-    model.save(args.out, report)
+    try:
+        model.save(args.out, report)
+    except (OSError, RuntimeError) as e:     # torch.save: RuntimeError 'open file failed' for a path it cannot open
+        return startup.fatal(f'{ap.prog}: {startup.write_error("--out", args.out, e)}')
     if 'val_mse' in report:
         rmse = ', '.join(f'{k} {v:.3g} {u}' for (k, v), u in zip(report['val_rmse'].items(), UNITS['state']))
         print(f'validation MSE {report["val_mse"]:.4f} (standardised; predicting the mean gives '

@@ -91,23 +91,56 @@ def file_problem(path, kind='file'):
 
 def output_problem(path, makes_folders=False, kind='file'):
     """Why `path` cannot be written (None if it can): a file where a folder is needed or the other way
-    round, its folder missing (unless the tool makes it: makes_folders) or not writable."""
+    round, its folder missing (unless the tool makes it: makes_folders) or not writable. Writable is
+    tried, not asked of os.access (root passes every access check, /proc and a read-only mount still
+    refuse): a temporary file is made and removed in the folder the output goes into (a dir output:
+    itself), or in the nearest existing folder above, where the tool would make the missing ones;
+    an existing output file is opened for appending (nothing written)."""
     if not path:
         return f'no {kind} given'
     if kind == 'file' and os.path.isdir(path):
         return 'is a directory'
     if kind == 'dir' and os.path.exists(path) and not os.path.isdir(path):
         return 'is a file, not a directory'
-    folder = os.path.dirname(os.path.abspath(path))
+    target = os.path.abspath(path)
+    folder = target if kind == 'dir' else os.path.dirname(target)
     if not makes_folders and kind == 'file' and not os.path.isdir(folder):
         return f'folder {folder} does not exist' if not os.path.exists(folder) else f'{folder} is not a directory'
     while not os.path.exists(folder):
         folder = os.path.dirname(folder)
     if not os.path.isdir(folder):
         return f'{folder} is a file, not a directory'
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return f'cannot write in {folder}'
+    problem = write_probe(folder)
+    if problem:
+        return f'cannot make a file in {folder} ({problem})'
+    if kind == 'file' and os.path.isfile(target):
+        try:
+            with open(target, 'ab'):
+                pass
+        except OSError as e:
+            return f'cannot write it: {e.strerror}'
     return None
+
+
+def write_probe(folder):
+    """None if a file can be made in `folder` (one is made and removed), else the system's reason."""
+    import tempfile
+    try:
+        fd, name = tempfile.mkstemp(dir=folder, prefix='.write-probe-')
+    except OSError as e:
+        return e.strerror or str(e)
+    os.close(fd)
+    try:
+        os.remove(name)
+    except OSError:
+        pass
+    return None
+
+
+def write_error(option, path, error):
+    """The [fatal] message of an OSError while writing the output `path` of `option`, after the work."""
+    reason = getattr(error, 'strerror', None) or ' '.join(str(error).split())
+    return f'{option} {path!r}: cannot write it: {reason}'
 
 
 def existing_file(path):

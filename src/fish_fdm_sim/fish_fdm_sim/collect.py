@@ -94,7 +94,10 @@ def main(argv=None):
                                args.max_episode_steps)
     except ValueError as e:          # the on-time range (empty, or beyond the plant's limit)
         ap.error(f'--on-time-range {e}')
-    dataset.save(args.out, arrays, meta)
+    try:
+        dataset.save(args.out, arrays, meta)
+    except OSError as e:
+        return startup.fatal(f'{ap.prog}: {startup.write_error("--out", args.out, e)}')
     print(f'wrote {len(arrays["state"])} tuples from {meta["episodes"]} episodes to {args.out} '
           f'(sha256 {dataset.file_sha256(args.out)[:12]}, {meta["dropped_wall_contact"]} dropped at walls)')
     return 0

@@ -106,7 +106,23 @@ def main(argv=None):
         model = fdm.load(args.fdm)
     except fdm.ModelError as e:
         ap.error(f'--fdm {e}')
-    os.makedirs(args.out_dir, exist_ok=True)
+    try:
+        return run(args, model)
+    except startup.Fatal as e:
+        return startup.fatal(f'{ap.prog}: {e}')
+
+
+def _write(path, save):
+    """save(path); an OSError (or torch's RuntimeError for a file it cannot open) is startup.Fatal naming it."""
+    try:
+        save(path)
+    except (OSError, RuntimeError) as e:
+        raise startup.Fatal(startup.write_error('--out-dir', path, e)) from None
+
+
+def run(args, model):
+    """Demonstrations, BC, DAgger rounds, writing each file into --out-dir as it is done."""
+    _write(args.out_dir, lambda p: os.makedirs(p, exist_ok=True))
     settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
         **demos.EXPERT_GMPC, 'mode': args.mode, 'lookahead': args.lookahead, 'heading_weight': args.heading_weight})
     path_m = bezier_path()
@@ -117,14 +133,14 @@ def main(argv=None):
     print(f'{len(data["state"])} demonstrations from {len(starts)} G-MPC episodes ({reached} reached the end), '
           f'median RMSE {np.median([s["rmse_mm"] for s in summaries]):.2f} mm')
     demo_meta = {'seed': args.seed, 'starts': 'paper grid (27)'}
-    demos.save(os.path.join(args.out_dir, 'demonstrations.npz'), data, starts, settings, demo_meta)
+    _write(os.path.join(args.out_dir, 'demonstrations.npz'), lambda p: demos.save(p, data, starts, settings, demo_meta))
     meta = {'expert': {'mode': settings.mode, 'lookahead_m': settings.lookahead_m,
                        'heading_weight_m2': settings.heading_weight_m2},
             'fdm_sha256': dataset.file_sha256(args.fdm)}
 
     net, report = train_bc(data['features'], data['action'], epochs=args.epochs, seed=args.seed)
-    net.save(os.path.join(args.out_dir, 'ilc_bc.pt'), {**meta, 'training': report, 'method': 'BC',
-                                                        'demonstrations': int(len(data['state']))})
+    bc_meta = {**meta, 'training': report, 'method': 'BC', 'demonstrations': int(len(data['state']))}
+    _write(os.path.join(args.out_dir, 'ilc_bc.pt'), lambda p: net.save(p, bc_meta))
     print(f'BC: imitation MSE train {report["train_mse"]:.4f} (from {report["initial_train_mse"]:.4f}), '
           f'val {report["val_mse"]:.4f}')
     gmpc_rmse = np.array([s['rmse_mm'] for s in summaries])
@@ -163,11 +179,12 @@ def main(argv=None):
         worst, mean, chosen, net, report = min(candidates, key=lambda c: (c[0], c[1]))
         print(f'DAgger keeps round {chosen}: worst RMSE ratio to G-MPC on the grid {worst:.2f}, mean {mean:.2f} mm '
               f'(rounds: ' + ', '.join(f'{x["round"]}: {x["grid_worst_ratio"]:.2f}' for x in rounds) + ')')
-        demos.save(os.path.join(args.out_dir, 'dagger_demonstrations.npz'), data, all_starts, settings,
-                   {**demo_meta, 'rounds': args.rounds, 'dagger_start_seed': DAGGER_START_SEED})
-        net.save(os.path.join(args.out_dir, 'ilc_dagger.pt'), {**meta, 'training': report, 'method': 'DAgger',
-                                                                'rounds': rounds, 'chosen_round': chosen,
-                                                                'demonstrations': rounds[chosen - 1]['total']})
+        dagger_meta = {**demo_meta, 'rounds': args.rounds, 'dagger_start_seed': DAGGER_START_SEED}
+        _write(os.path.join(args.out_dir, 'dagger_demonstrations.npz'),
+               lambda p: demos.save(p, data, all_starts, settings, dagger_meta))
+        model_meta = {**meta, 'training': report, 'method': 'DAgger', 'rounds': rounds, 'chosen_round': chosen,
+                      'demonstrations': rounds[chosen - 1]['total']}
+        _write(os.path.join(args.out_dir, 'ilc_dagger.pt'), lambda p: net.save(p, model_meta))
     print(f'wrote {args.out_dir} in {time.monotonic() - t0:.0f} s')
     return 0
 
