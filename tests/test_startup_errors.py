@@ -154,6 +154,11 @@ NODE_CASES = [
 def write_files(tmp_path):
     for name, content in FILES.items():
         (tmp_path / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    # data sets: one tuple of the shipped set; the shipped set with its on-times in us instead of ms
+    from fish_core import dataset
+    data, meta = dataset.load(TRANSITIONS)
+    dataset.save(str(tmp_path / 'one.npz'), {k: v[:1] for k, v in data.items()}, meta)
+    dataset.save(str(tmp_path / 'us.npz'), {**data, 'action': data['action'] * 1000.0}, meta)
 
 
 def fill(items, tmp_path):
@@ -226,6 +231,12 @@ CLI_CASES = [
     ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/m.pt', '--lr', 'nan'], '--lr: needs a finite'),
     ('fish_core.fdm_train', ['--data', TRANSITIONS, '--out', '{tmp}/text.txt/m.pt'], 'is not a directory'),
     ('fish_core.fdm_train', ['--out', '{tmp}/m.pt'], 'the following arguments are required: --data'),
+    ('fish_core.fdm_train', ['--data', '{tmp}/one.npz', '--out', '{tmp}/m.pt'], "--data {tmp}/one.npz: 1 tuple(s) "
+     'are too few: training needs at least 3 at val_fraction 0.2'),
+    ('fish_core.fdm_train', ['--data', '{tmp}/one.npz', '{tmp}/one.npz', '--out', '{tmp}/m.pt', '--val-fraction',
+                             '0.9'], '2 tuple(s) are too few: training needs at least 16 at val_fraction 0.9'),
+    ('fish_core.fdm_train', ['--data', '{tmp}/us.npz', '--out', '{tmp}/m.pt'], "--data {tmp}/us.npz: action of "
+     "tuple 0 = (769289, 838929) ms: outside the firmware's on-time range [0, 1500] ms"),
     ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--fdm', '{tmp}/binary.bin'], '--fdm cannot load FDM'),
     ('fish_ilc.train', ['--out-dir', '{tmp}/ilc', '--workers', '0'], '--workers: must be at least 1'),
     ('fish_ilc.train', ['--out-dir', '{tmp}/text.txt'], 'is a file, not a directory'),

@@ -169,7 +169,10 @@ def run(args):
     reasons = ', '.join(f'{r} {n}' for r, n in summary['dropped_by_reason'].items() if n) or 'none'
     print(f'{summary["commands"]} commands -> {summary["tuples"]} tuples in {meta["episodes"]} episodes; '
           f'dropped {summary["dropped"]} ({reasons})')
-    model, report = train(arrays, epochs=args.epochs, seed=args.seed, progress=not args.quiet)
+    try:
+        model, report = train(arrays, epochs=args.epochs, seed=args.seed, progress=not args.quiet)
+    except ValueError as e:          # too few tuples to train and validate on
+        raise LaunchError(f'{data_file}: {e}') from None
     report['datasets'] = [{'file': 'transitions.npz', 'sha256': dataset.file_sha256(data_file),
                            'count': summary['tuples'], 'bags': meta['bags']}]
     model_file = os.path.join(args.out, 'fdm.pt')

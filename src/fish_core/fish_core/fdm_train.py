@@ -26,6 +26,24 @@ def split_indices(n, val_fraction, seed):
     return order[n_val:], order[:n_val]
 
 
+# the standardisation of inputs and outputs (FDM.set_normalization) is fitted to the training tuples: a
+# spread needs two; and with val_fraction > 0 at least one tuple is held out to validate on
+MIN_TRAIN_TUPLES = 2
+
+
+def split_problem(n, val_fraction):
+    """Why `n` tuples are too few to train on with `val_fraction` held out (None if they are enough)."""
+    def enough(count):
+        train_idx, val_idx = split_indices(count, val_fraction, 0)
+        return len(train_idx) >= MIN_TRAIN_TUPLES and (len(val_idx) >= 1 or val_fraction == 0)
+    if enough(n):
+        return None
+    minimum = next(m for m in range(n + 1, 1_000_000) if enough(m))
+    held = 'at least 1 held out for validation' if val_fraction > 0 else 'none held out'
+    return (f'{n} tuple(s) are too few: training needs at least {minimum} at val_fraction {val_fraction:g} '
+            f'({MIN_TRAIN_TUPLES} to fit the standardisation to, {held})')
+
+
 def split(data, val_fraction=0.2, seed=0):
     """(training, held-out) tuples of a loaded data set: dicts of float32 tensors state, action,
     next_state, split as train() splits them (so a model's held-out tuples can be found again)."""
@@ -47,7 +65,11 @@ def evaluate(model, state, action, next_state):
 
 def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fraction=0.2, seed=0,
           progress=True):
-    """Train on a loaded data set dict; returns (model, report dict)."""
+    """Train on a loaded data set dict; returns (model, report dict). ValueError for too few tuples
+    (split_problem)."""
+    problem = split_problem(len(data['state']), val_fraction)
+    if problem:
+        raise ValueError(problem)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     tr, va = split(data, val_fraction, seed)
@@ -106,6 +128,9 @@ def main(argv=None):
     except dataset.DatasetError as e:
         ap.error(f'--data {e}')
     data = {k: np.concatenate([d[k] for d, _ in loaded]) for k in dataset.ARRAYS}
+    problem = split_problem(len(data['state']), args.val_fraction)
+    if problem:
+        ap.error(f'--data {" ".join(args.data)}: {problem}')
     model, report = train(data, args.epochs, args.batch_size, args.lr, args.weight_decay,
                           args.val_fraction, args.seed)
     report['datasets'] = [{'file': os.path.basename(f), 'sha256': dataset.file_sha256(f), 'count': m['count']}
