@@ -120,6 +120,7 @@ NODE_CASES = [
      'steps must be in [0, 10000000]'),
     ('fish_record', 'excitation_node', ['--params-file', '{params}'], params('excitation_node', sead=3),
      'unknown parameter(s) sead'),
+    ('fish_record', 'excitation_node', ['-p', 'tank_size:=0.3'], None, 'unknown parameter(s) tank_size'),  # TANK_SIZE_M
     ('fish_fdm_sim', 'fdm_sim_node', ['--params-file', '{params}'], params('fdm_sim_node', initial_pose=[1, 2, 3]),
      'initial_pose must be a list of floating-point numbers'),
     ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'fdm_file:={tmp}'], None, '{tmp}'),

@@ -6,7 +6,8 @@ after max_episode_steps steps of one chained episode, it holds (step() returns N
 the robot to be put back away from the walls: take_placement() gives the suggested pose (random,
 from the same seeded generator) once, and again every placement_retry s while the hold lasts. It
 resumes once the state shows the robot moved placement_move from where the hold began, away from
-the walls and at rest. After `steps` commands (0: no limit) it is done.
+the walls and at rest. The tank is fish_core.tank's (TANK_SIZE_M), as for the odometry rules. After
+`steps` commands (0: no limit) it is done.
 
 EXCITATION is the schema of its parameters; SHELL_PARAMETERS the controller shell's as
 excitation_node declares them (no path: no goal_tolerance, no path rules; a tighter max_state_age).
@@ -21,7 +22,7 @@ from fish_core.control import Step
 from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, check_on_time_range
 from fish_core.planning import SHELL
 from fish_core.schema import Param, Schema
-from fish_core.tank import TANK_SIZE_M, near_wall, random_pose_away_from_walls
+from fish_core.tank import near_wall, random_pose_away_from_walls
 from fish_core.validation import ODOMETRY_RULES, PATH_RULES
 
 EXCITATION = Schema('excitation', [
@@ -33,7 +34,6 @@ EXCITATION = Schema('excitation', [
     Param('steps', 0, 'stop after this many commands; 0: no limit', lo=0, hi=10**7, read_only=True),
     Param('wall_margin', 0.08, 'hold and ask for a placement closer than this to a wall', unit='m', lo=0.0,
           hi=0.3, read_only=True),
-    Param('tank_size', TANK_SIZE_M, 'inner side of the square tank', unit='m', lo=0.1, hi=10.0, read_only=True),
     Param('max_episode_steps', 0, 'ask for a placement after this many steps of one episode; 0: only at the '
           'walls', lo=0, hi=10**6, read_only=True),
     Param('placement_move', 0.03, 'resume only once the robot is this far from where the hold began: it was '
@@ -83,12 +83,12 @@ class ExcitationPolicy:
         xy = np.asarray(state_si[:2], dtype=float)
         if self.holding_at is not None:
             placed = (np.hypot(*(xy - self.holding_at)) >= v['placement_move']
-                      and not near_wall(xy, v['wall_margin'], v['tank_size'])
+                      and not near_wall(xy, v['wall_margin'])
                       and np.hypot(*state_si[3:5]) <= v['rest_speed'])
             if not placed:
                 return self._hold(None, 'waiting for the robot to be put back')
             self.holding_at = None
-        elif near_wall(xy, v['wall_margin'], v['tank_size']):
+        elif near_wall(xy, v['wall_margin']):
             return self._hold(xy, 'near a wall')
         elif v['max_episode_steps'] and self.in_episode >= v['max_episode_steps']:
             return self._hold(xy, f'{self.in_episode} steps in this episode')
@@ -108,7 +108,7 @@ class ExcitationPolicy:
         now = self.clock()
         if now - self.last_request >= self.values['placement_retry']:
             self.last_request = now
-            pose = random_pose_away_from_walls(self.rng, self.values['wall_margin'], self.values['tank_size'])
+            pose = random_pose_away_from_walls(self.rng, self.values['wall_margin'])
             self.placement = (pose, why)
         return None
 

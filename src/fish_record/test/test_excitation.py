@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fish_core.tank import near_wall
+from fish_core.tank import TANK_SIZE_M, near_wall
 from fish_record.excitation import EXCITATION, SHELL_PARAMETERS, ExcitationPolicy
 
 MIDDLE = (0.3, 0.3, 0.0, 0.0, 0.0, 0.0)
@@ -61,3 +61,20 @@ def test_the_schemas():
         ExcitationPolicy({'on_time_min': 0.8, 'on_time_max': 0.5})
     assert 'goal_tolerance' not in SHELL_PARAMETERS and SHELL_PARAMETERS['max_state_age'].default == 0.1
     assert all(p.read_only for p in EXCITATION)
+
+
+# the tank is fish_core.tank's, as the odometry rules' (no tank_size of its own): both sides of each wall's margin
+@pytest.mark.parametrize('x, y, holds', [
+    (0.08, 0.3, False), (0.0799, 0.3, True),
+    (TANK_SIZE_M - 0.08, 0.3, False), (TANK_SIZE_M - 0.0799, 0.3, True),
+    (0.3, TANK_SIZE_M - 0.08, False), (0.3, TANK_SIZE_M - 0.0799, True),
+    (0.3, 0.08, False), (0.3, 0.0799, True),
+])
+def test_the_walls_are_those_of_the_tank(x, y, holds):
+    assert (ExcitationPolicy({'wall_margin': 0.08}).step((x, y, 0.0, 0.0, 0.0, 0.0)) is None) == holds
+
+
+def test_the_tank_size_is_not_a_parameter():
+    assert 'tank_size' not in EXCITATION
+    with pytest.raises(ValueError, match='unknown parameter.*tank_size'):
+        ExcitationPolicy({'tank_size': 0.3})
