@@ -197,14 +197,31 @@ def test_watchdog_stops_the_robot_when_the_controller_goes_silent(bridge):
     (_, seq), = emu.stops()                                   # none while the controller was live
     assert [o['result'] for o in outs] == ['acked'] * 5
     assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked' and int(stop['seq']) == seq
-    # never early: submitted one period (less the lead) after the last command reached the bridge, on the
-    # bridge's clock (each report maps it to ROS time on its own: 20 ms allowed for that)
-    assert int(stop['submitted_ns']) - int(outs[-1]['submitted_ns']) >= (period - lead - 0.02) * 1e9
+    # never early: submitted one period (less the lead) after the end of the last command's step (0.4 s after it
+    # was written), on the bridge's clock (each report maps it to ROS time on its own: 20 ms allowed for that)
+    assert int(stop['submitted_ns']) - int(outs[-1]['sent_ns']) >= (0.4 + period - lead - 0.02) * 1e9
     # acknowledged, so sent once: still so in a link status stamped two periods later
     def later():
         return [d for d in probe.link_status() if d[4] >= int(stop['acked_ns']) + 2 * period * 1e9]
     assert probe.spin(10, later)
     assert later()[0][3]['watchdog_stops'] == '1' and len(emu.stops()) == 1
+
+
+def test_the_longest_legal_step_is_never_cut_short_by_the_watchdog(bridge):
+    # 1.5 + 1.5 s, the firmware's maximum each, against a watchdog of 1 s: the stop comes one period after the
+    # step's end (it came 2 s into a 3 s step with watchdog_period 2 s)
+    period, lead = 1.0, 0.025
+    probe, emu, node = bridge(watchdog_period=period, watchdog_lead=lead)
+    out = probe.send(1.5, 1.5)
+    assert out['result'] == 'acked'
+    assert probe.spin(20, lambda: any(s['kind'] == 'stop' for s in probe.sent)), probe.sent
+    (stop,) = [s for s in probe.sent if s['kind'] == 'stop']
+    assert stop['stop_reason'] == 'watchdog'
+    assert int(stop['submitted_ns']) - int(out['sent_ns']) >= (3.0 + period - lead - 0.02) * 1e9
+    (t_run, *_), = emu.executed()
+    (t_stop, _), = emu.stops()
+    assert t_stop - t_run >= 3.0                               # on the emulator's clock: the whole step ran
+    assert 'cut it short' not in node.log_tail(100)
 
 
 def test_estop_service_stops_and_latches_until_released(bridge):

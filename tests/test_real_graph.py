@@ -144,11 +144,14 @@ def test_controller_killed_mid_run_the_bridge_watchdog_stops_the_robot(lab):
     assert stop['stop_reason'] == 'watchdog' and stop['result'] == 'acked'
     assert t_stop > killed
     # timed with the bridge's own clock (the probe may read its queue late on a loaded machine): the
-    # stop goes out watchdog_period (2.0 s) - watchdog_lead (0.025 s) after the last command came in
+    # stop goes out watchdog_period (2.0 s) - watchdog_lead (0.025 s) after the end of the step the dead
+    # controller commanded last (b + d after it was written): that step runs to its end
     commands = [v for _, v in probe.sent if v.get('kind') == 'command']
     assert commands, 'no command outcome seen'
-    silence = (int(stop['submitted_ns']) - int(commands[-1]['submitted_ns'])) * 1e-9
-    assert silence > 2.0 - 0.025 - 0.05, silence        # never early (a loaded machine may make it late)
+    last = commands[-1]
+    step_s = float(last['left_on_time_s']) + float(last['right_on_time_s'])
+    silence = (int(stop['submitted_ns']) - int(last['sent_ns'])) * 1e-9
+    assert silence > step_s + 2.0 - 0.025 - 0.05, (silence, step_s)   # never early (a loaded machine: late)
     assert controller.proc.poll() == -signal.SIGKILL
     assert all(n.alive() for n in graph.nodes if n.name != 'ilc_node')
 

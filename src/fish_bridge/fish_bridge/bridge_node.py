@@ -6,7 +6,8 @@ ACKs it or the retries are spent (link.py, ROS-free, as are the parameters: link
 says: reports.py). Each one
 ends on fish/coil_sent as acked or failed, stamped; a rejected one gets an ERROR on /diagnostics
 and is never sent; so does a command whose answer the bridge cannot interpret (failed, with the reason).
-A watchdog sends stop when no command arrived for watchdog_period; stop is also sent on shutdown (not
+A watchdog sends stop watchdog_period after the end of the last step sent (never inside a legal step), or after
+the last command if later; stop is also sent on shutdown (not
 confirmed: an ERROR and exit status 1) and by fish/estop (latched until fish/estop_release). A lost port
 is reopened. Errors of one kind are logged at most every reports.LOG_EVERY_S.
 """
@@ -122,9 +123,7 @@ class BridgeNode(Node):
         """Log Say s and publish its status. One call site per level: rclpy's logger refuses another level, or
         another throttle, at a call site it has seen."""
         log = self.get_logger()
-        if s.throttle_s:
-            log.warning(s.text, throttle_duration_sec=s.throttle_s)
-        elif s.log == 'error':
+        if s.log == 'error':
             log.error(s.text)
         elif s.log == 'warning':
             log.warning(s.text)

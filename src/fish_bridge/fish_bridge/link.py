@@ -11,10 +11,16 @@ The rules, in docs/protocol.md:
   is worth less than the fresh one. A stop supersedes a command; a command supersedes a watchdog
   stop (the controller is back) but no other stop: while an e-stop, shutdown or requested stop is
   in flight, and while an e-stop is latched (until release()), commands are refused (LinkRefused).
-- The watchdog sends a stop when no command was submitted for watchdog_s while the robot may be
-  running (a command was sent since the last stop the robot acknowledged). A stop that fails, for
-  whatever reason (no ACK, refused, an answer that cannot be read), is tried again one watchdog period
-  later, until one is acknowledged: at most one watchdog stop per period.
+- The watchdog sends a stop watchdog_s after the end of the last step the robot was sent, or after the
+  last command if that is later, while the robot may be running (a command was sent since the last stop
+  the robot acknowledged): a legal step is never cut short, however long, and a controller that went
+  silent gets its robot stopped watchdog_s after the step it last commanded. A command's step ends b + d
+  after its last attempt was written, or after the step running ahead of it (the robot queues a command
+  that comes during a step), which is at most max_step_s long: a deeper backlog (commands sent faster
+  than the robot runs them) is not waited for. A command the robot refused adds no step; any stop ends
+  what the watchdog waits for. A stop that fails, for whatever reason (no ACK, refused, an answer that
+  cannot be read), is tried again one watchdog period later, until one is acknowledged: at most one
+  watchdog stop per period.
 - An answer the bridge cannot interpret (an ACK status this protocol does not define, a frame with a
   valid CRC but another version, type or payload length, an ACK for a seq never sent while a request
   waits) fails the request in flight with the reason: whether the robot ran it is unknown. What the
@@ -55,11 +61,13 @@ BRIDGE = Schema('bridge', [
           read_only=True),
     Param('max_retries', 3, 'attempts after the first, same seq, before a command is reported failed', lo=0, hi=20,
           read_only=True),
-    Param('watchdog_period', 2.0, 'the robot gets STOP within this long of the last command while it may be '
-          'running; a little over the longest step, 0.9 + 0.9 s', unit='s', lo=0.05, hi=60.0, read_only=True),
-    Param('watchdog_lead', 0.025, "send the watchdog stop this much before watchdog_period runs out, so that it "
-          "reaches the robot within watchdog_period of the controller's last command despite DDS delivery and "
-          "thread wake-up delays", unit='s', lo=0.0, hi=1.0, read_only=True),
+    Param('watchdog_period', 2.0, 'while the robot may be running, it gets STOP this long after the end of the '
+          'step it was last sent (b + d after the command, or after the step running ahead of it), or after the '
+          'last command if that is later: how long a controller may stay silent once its step is over. A legal '
+          'step is never cut short', unit='s', lo=0.05, hi=60.0, read_only=True),
+    Param('watchdog_lead', 0.025, 'send the watchdog stop this much before watchdog_period runs out, so that it '
+          'reaches the robot within watchdog_period despite DDS delivery and thread wake-up delays', unit='s',
+          lo=0.0, hi=1.0, read_only=True),
     Param('reconnect_period', 0.5, 'try to reopen a lost port this often', unit='s', lo=0.01, hi=60.0,
           read_only=True),
     Param('on_time_min', FIRMWARE_ON_TIME_MIN_S, 'shortest on-time forwarded; commands outside the range are '
@@ -171,7 +179,8 @@ def _positive(text):
 def link_core(values):
     """The LinkCore of checked BRIDGE values (the watchdog fires watchdog_lead early)."""
     return LinkCore(ack_timeout_s=values['ack_timeout'], max_retries=values['max_retries'],
-                    watchdog_s=values['watchdog_period'] - values['watchdog_lead'], dry_run=values['dry_run'])
+                    watchdog_s=values['watchdog_period'] - values['watchdog_lead'], dry_run=values['dry_run'],
+                    max_step_s=2 * values['on_time_max'])
 
 
 def stop_budget_s(values):
@@ -233,6 +242,7 @@ class Request:
     last_sent_at: float | None = None
     deadline: float | None = None
     order: int = 0             # submission order (seq wraps at 65536, this does not)
+    ahead_end: float | None = None   # a command: the step end the watchdog waited for before it
 
 
 @dataclass(frozen=True)
@@ -287,7 +297,8 @@ class LateAck:
 
 class LinkCore:
     def __init__(self, ack_timeout_s=BRIDGE['ack_timeout'].default, max_retries=BRIDGE['max_retries'].default,
-                 watchdog_s=BRIDGE['watchdog_period'].default, dry_run=False, first_seq=0):
+                 watchdog_s=BRIDGE['watchdog_period'].default, dry_run=False, first_seq=0,
+                 max_step_s=2 * FIRMWARE_ON_TIME_MAX_S):
         if ack_timeout_s <= 0 or max_retries < 0 or watchdog_s <= 0:
             raise ValueError('ack_timeout_s and watchdog_s must be > 0 and max_retries >= 0')
         self.ack_timeout_s = float(ack_timeout_s)
@@ -298,7 +309,9 @@ class LinkCore:
         self.inflight = None
         self.estop_latched = False
         self.robot_may_run = False          # a command went out since the last acknowledged stop
-        self.watchdog_from = None           # time the watchdog period runs from
+        self.watchdog_from = None           # time the watchdog period runs from, at the earliest
+        self.max_step_s = float(max_step_s)  # the longest step that can run ahead of a command (b + d at most)
+        self.step_end = None                # when the last step the robot may run ends (None: none, or a stop)
         self.recent = collections.OrderedDict()   # seq -> (Outcome, order) of the last resolved requests
         self.order = 0
         self.last_command_order = -1
@@ -342,6 +355,7 @@ class LinkCore:
         msg = Stop(self._take_seq())
         req = Request(msg.seq, 'stop', None, None, reason, now, protocol.encode(msg))
         self.counts['stops'] += 1
+        self.step_end = None                              # the bridge stands behind no step before a stop
         if cur is not None:
             self._resolve(cur, FAILED, f'cancelled by {reason} stop seq {msg.seq}', None, now)
         self._start(req, now)
@@ -383,6 +397,8 @@ class LinkCore:
                     self.robot_may_run = False
                 self._resolve(cur, ACKED, detail, msg.status, now)
             else:
+                if cur.kind == 'command':
+                    self.step_end = cur.ahead_end          # the robot runs nothing of it
                 self._resolve(cur, FAILED, f'robot refused it: {status_name(msg.status)}', msg.status, now)
             return
         old, order = self.recent.get(msg.seq, (None, None))
@@ -439,11 +455,14 @@ class LinkCore:
             self.submit_stop(now, 'watchdog')
 
     def watchdog_deadline(self):
+        """When the watchdog sends its stop: watchdog_s after the last step's end, or after the last command (or
+        failed stop) if later; None while the robot cannot be running or a stop is on its way."""
         if not self.robot_may_run or self.watchdog_from is None or self.dry_run:
             return None
         if self.inflight is not None and self.inflight.kind == 'stop':
             return None
-        return self.watchdog_from + self.watchdog_s
+        since = self.watchdog_from if self.step_end is None else max(self.watchdog_from, self.step_end)
+        return since + self.watchdog_s
 
     def next_deadline(self):
         """Earliest time poll() has something to do, or None."""
@@ -488,6 +507,7 @@ class LinkCore:
         if req.kind == 'command':
             self.robot_may_run = True
             self.last_command_order = req.order
+            req.ahead_end = self.step_end
         self._transmit(req, now)
 
     def _transmit(self, req, now):
@@ -495,6 +515,11 @@ class LinkCore:
         req.first_sent_at = now if req.first_sent_at is None else req.first_sent_at
         req.last_sent_at = now
         req.deadline = now + self.ack_timeout_s
+        if req.kind == 'command':                  # this attempt may be the one the robot runs: its step's end
+            ahead = req.ahead_end
+            start = now if ahead is None else max(now, min(ahead, now + self.max_step_s))
+            end = start + protocol.on_time_s(req.left_ms) + protocol.on_time_s(req.right_ms)
+            self.step_end = end if self.step_end is None else max(self.step_end, end)
         self.counts['transmissions'] += 1
         self._tx.append((req.seq, req.frame))
 

@@ -35,7 +35,6 @@ class Say:
     log: str | None               # 'debug' | 'info' | 'warning' | 'error'; None: no log line, only the status
     text: str
     status: tuple | None = None   # (name, level, message, values) for /diagnostics, or None
-    throttle_s: float = 0.0       # > 0: log it at most this often
 
 
 class LogThrottle:
@@ -82,7 +81,7 @@ class BridgeReports:
 
     def prepare(self, data, left_s, right_s):
         """(left_ms, right_ms, [Say]) of a command in s as the protocol sends it: clamped with a WARN when
-        clamp_to_range, and a (throttled) warning when the step is longer than the watchdog allows.
+        clamp_to_range (no step is too long for the watchdog: it counts from the step's end).
         CommandError or ValueError when it must not be forwarded."""
         left_ms, right_ms, note = prepare_command(left_s, right_s, self.p)
         says = []
@@ -90,11 +89,6 @@ class BridgeReports:
             self.counts['clamped'] += 1
             text = f'command {data} clamped ({note})'
             says.append(Say('warning', text, (COMMAND, 'WARN', text, {'clamped': self.counts['clamped']})))
-        step_s = protocol.on_time_s(left_ms) + protocol.on_time_s(right_ms)
-        if step_s > self.p['watchdog_period']:
-            says.append(Say('warning', f'step of {step_s:.3f} s is longer than watchdog_period '
-                                       f'{self.p["watchdog_period"]} s: the watchdog will cut it short',
-                            throttle_s=10.0))
         return left_ms, right_ms, says
 
     def rejected(self, data, why, mono_now=None):

@@ -164,7 +164,7 @@ def test_no_stop_storm_whatever_the_robot_answers_a_stop(name):
     core.take_transmissions()
     core.on_message(Ack(seq, AckStatus.OK), 0.002)
     stops, t = [], 0.0
-    while t < 5.5:                       # 5.5 periods on a 1 ms tick
+    while t < 6.5:                       # the step's end (1 s), then 5.5 periods on a 1 ms tick
         t = round(t + 0.001, 6)
         core.poll(t)
         for _, frame in core.take_transmissions():

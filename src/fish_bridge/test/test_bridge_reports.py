@@ -62,15 +62,14 @@ def test_a_command_in_range_goes_out_in_ms_with_nothing_to_say():
     assert r.counts == {'received': 1, 'rejected': 0, 'clamped': 0}
 
 
-def test_a_clamped_command_warns_and_a_long_step_warns_throttled():
+def test_a_clamped_command_warns_and_no_legal_step_is_too_long_for_the_watchdog():
     r = reports(clamp_to_range=True, on_time_max=0.9, watchdog_period=1.0, watchdog_lead=0.01)
     data = r.received([0.5, 1.2])
-    left_ms, right_ms, (clamped, long_step) = r.prepare(data, 0.5, 1.2)
+    left_ms, right_ms, (clamped,) = r.prepare(data, 0.5, 1.2)      # a 1.4 s step: the watchdog waits for its end
     assert (left_ms, right_ms) == (500, 900)
     text = 'command [0.5, 1.2] clamped (right 1.2 s clamped to 0.9 s)'
     assert clamped == Say('warning', text, (COMMAND, 'WARN', text, {'clamped': 1}))
-    assert long_step.log == 'warning' and long_step.status is None and long_step.throttle_s == 10.0
-    assert long_step.text == 'step of 1.400 s is longer than watchdog_period 1.0 s: the watchdog will cut it short'
+    assert r.prepare(r.received([0.9, 0.9]), 0.9, 0.9) == (900, 900, [])
     assert r.counts['clamped'] == 1
 
 

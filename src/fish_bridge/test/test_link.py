@@ -20,7 +20,7 @@ def test_command_acked_on_first_attempt():
     (out,) = core.take_outcomes()
     assert (out.result, out.attempts, out.left_ms, out.right_ms) == (ACKED, 1, 500, 300)
     assert out.rtt_s == pytest.approx(0.004)
-    assert core.inflight is None and core.next_deadline() == pytest.approx(12.0)   # only the watchdog is left
+    assert core.inflight is None and core.next_deadline() == pytest.approx(12.8)   # the watchdog: step end + 2 s
 
 
 def test_retries_with_the_same_seq_then_reports_failed():
@@ -96,23 +96,76 @@ def test_seq_wraps_at_16_bits():
     assert core.submit_command(1, 1, 0.0) == 0
 
 
-def test_watchdog_stops_exactly_one_period_after_the_last_command():
+def test_watchdog_stops_exactly_one_period_after_the_step_end():
     core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0)
     assert core.next_deadline() is None                         # nothing sent yet: nothing to stop
     seq = core.submit_command(900, 900, now=5.0)
     core.on_message(Ack(seq, AckStatus.OK), now=5.003)
     sent(core)
-    core.poll(6.999)
+    core.poll(8.799)
     assert sent(core) == []
-    assert core.next_deadline() == pytest.approx(7.0)
-    core.poll(7.0)
+    assert core.next_deadline() == pytest.approx(8.8)         # 5.0 + 0.9 + 0.9 + 2.0
+    core.poll(8.8)
     (stop,) = sent(core)
     assert isinstance(stop, Stop)
-    core.on_message(Ack(stop.seq, AckStatus.OK), now=7.002)
+    core.on_message(Ack(stop.seq, AckStatus.OK), now=8.802)
     (_, out) = [o for o in core.take_outcomes()]
     assert out.kind == 'stop' and out.reason == 'watchdog' and out.result == ACKED
     core.poll(100.0)                                            # acknowledged: no further stops
     assert sent(core) == [] and core.next_deadline() is None
+
+
+OK, REFUSED = AckStatus.OK, AckStatus.OUT_OF_RANGE
+# (case, events, when the watchdog stop goes out) with watchdog_s 2.0, ack_timeout 0.05 s, 4 attempts and
+# max_step_s 3.0 (2 x the firmware's 1.5 s): ('cmd', t, left_ms, right_ms), ('ack', t, status) for the request in
+# flight, ('poll', t), ('stop', t) a requested stop. The watchdog counts from the end of the last step sent
+# (b + d after its last attempt, or after the step running ahead of it), or from the last command if later.
+WATCHDOG = [
+    ('the longest legal step, 1.5 + 1.5 s (was cut at 2.0 s)', [('cmd', 0.0, 1500, 1500), ('ack', 0.004, OK)], 5.0),
+    ('a short step', [('cmd', 0.0, 200, 200), ('ack', 0.004, OK)], 2.4),
+    ('a step of no on-time', [('cmd', 0.0, 0, 0), ('ack', 0.004, OK)], 2.0),
+    ('the next command after the step ended', [('cmd', 0.0, 500, 500), ('ack', 0.004, OK),
+                                               ('cmd', 1.5, 200, 200), ('ack', 1.504, OK)], 3.9),
+    ('a command queued behind the running step', [('cmd', 0.0, 1500, 1500), ('ack', 0.004, OK),
+                                                  ('cmd', 1.0, 1500, 1500), ('ack', 1.004, OK)], 8.0),
+    ('a retry: the step may run from the last attempt', [('cmd', 0.0, 500, 500), ('poll', 0.05),
+                                                         ('ack', 0.06, AckStatus.DUPLICATE)], 3.05),
+    ('no ACK at all: the robot may still run it', [('cmd', 0.0, 500, 500), ('poll', 0.0501), ('poll', 0.1002),
+                                                   ('poll', 0.1503), ('poll', 0.2004)], 3.1503),
+    ('refused by the robot: it adds no step', [('cmd', 0.0, 500, 500), ('ack', 0.004, OK),
+                                               ('cmd', 0.5, 1500, 1500), ('ack', 0.504, REFUSED)], 3.0),
+    ('refused, after the step ahead ended: from the command', [('cmd', 0.0, 500, 500), ('ack', 0.004, OK),
+                                                               ('cmd', 1.5, 1500, 1500), ('ack', 1.504, REFUSED)],
+     3.5),
+    ('a backlog deeper than one step is not waited for',
+     [e for k in range(20) for e in (('cmd', 0.001 * k, 200, 200), ('ack', 0.001 * k + 0.0005, OK))],
+     0.019 + 3.0 + 0.4 + 2.0),
+    ('a stop ends what is waited for', [('cmd', 0.0, 1500, 1500), ('ack', 0.004, OK), ('stop', 0.5),
+                                        ('ack', 0.504, OK), ('cmd', 1.0, 200, 200), ('ack', 1.004, OK)], 3.4),
+]
+
+
+@pytest.mark.parametrize('case, events, stop_at', WATCHDOG, ids=[c[0] for c in WATCHDOG])
+def test_the_watchdog_waits_for_the_end_of_the_last_step_sent(case, events, stop_at):
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=2.0, max_step_s=3.0)
+    for kind, t, *more in events:
+        assert core.next_deadline() is None or core.next_deadline() >= t or kind == 'poll', case
+        if kind == 'cmd':
+            core.submit_command(*more, now=t)
+        elif kind == 'ack':
+            core.on_message(Ack(core.inflight.seq, more[0]), now=t)
+        elif kind == 'stop':
+            core.submit_stop(now=t)
+        else:
+            core.poll(t)
+    sent(core)
+    assert core.counts['watchdog_stops'] == 0 and core.inflight is None, case
+    assert core.next_deadline() == pytest.approx(stop_at)
+    core.poll(stop_at - 1e-6)
+    assert sent(core) == [] and core.counts['watchdog_stops'] == 0
+    core.poll(stop_at + 1e-9)
+    (stop,) = sent(core)
+    assert isinstance(stop, Stop) and core.inflight.reason == 'watchdog'
 
 
 def test_watchdog_is_rearmed_by_each_command():
@@ -122,7 +175,9 @@ def test_watchdog_is_rearmed_by_each_command():
         core.on_message(Ack(seq, AckStatus.OK), now=0.8 * k + 0.001)
         core.poll(0.8 * k + 0.79)
     assert all(isinstance(m, Command) for m in sent(core))
-    core.poll(0.8 * 4 + 1.0)
+    core.poll(0.8 * 4 + 0.6 + 0.999)
+    assert all(isinstance(m, Command) for m in sent(core))
+    core.poll(0.8 * 4 + 0.6 + 1.0)                              # one period after the last step's end
     assert isinstance(sent(core)[-1], Stop)
 
 
@@ -131,7 +186,7 @@ def test_failed_stop_is_tried_again_a_watchdog_period_later():
     seq = core.submit_command(500, 500, now=0.0)
     core.on_message(Ack(seq, AckStatus.OK), now=0.001)
     sent(core)
-    t = 1.0
+    t = 2.0                                                     # the step's end (1.0 s) + 1.0 s
     core.poll(t)
     first = sent(core)[0]
     core.poll(t + 0.0501)                                       # retry
@@ -150,10 +205,10 @@ def test_late_ack_of_a_failed_stop_means_the_robot_stopped():
     core = LinkCore(ack_timeout_s=0.05, max_retries=0, watchdog_s=1.0)
     seq = core.submit_command(500, 500, now=0.0)
     core.on_message(Ack(seq, AckStatus.OK), now=0.001)
-    core.poll(1.0)
+    core.poll(2.0)
     stop = [m for m in sent(core) if isinstance(m, Stop)][0]
-    core.poll(1.0501)                                           # no ack: failed
-    core.on_message(Ack(stop.seq, AckStatus.OK), now=1.06)     # ...but it got there
+    core.poll(2.0501)                                           # no ack: failed
+    core.on_message(Ack(stop.seq, AckStatus.OK), now=2.06)     # ...but it got there
     assert len(core.take_late_acks()) == 1
     assert core.next_deadline() is None                         # no need to stop again
 
@@ -174,20 +229,20 @@ def test_stop_supersedes_a_command_and_estop_latches():
 
 
 def test_command_supersedes_a_watchdog_stop_but_no_other_stop():
-    core = LinkCore(ack_timeout_s=0.05, max_retries=3, watchdog_s=1.0)
+    core = LinkCore(ack_timeout_s=5.0, max_retries=3, watchdog_s=1.0)
     core.submit_command(500, 500, now=0.0)
-    core.poll(1.0)                                              # no ACK at all: watchdog stop cancels it
-    outs = core.take_outcomes()
+    core.poll(2.0)                                              # no ACK (and a long timeout): the watchdog stop
+    outs = core.take_outcomes()                                 # one period after the step's end cancels it
     assert outs[0].result == FAILED and 'watchdog' in outs[0].detail
-    core.submit_command(600, 600, now=1.01)
+    core.submit_command(600, 600, now=2.01)
     out = core.take_outcomes()[0]
     assert out.kind == 'stop' and out.result == FAILED and 'superseded' in out.detail
-    stop = core.submit_stop(now=1.02, reason='shutdown')
+    stop = core.submit_stop(now=2.02, reason='shutdown')
     with pytest.raises(LinkRefused, match='shutdown stop'):
-        core.submit_command(700, 700, now=1.03)
-    core.on_message(Ack(stop, AckStatus.OK), now=1.04)
+        core.submit_command(700, 700, now=2.03)
+    core.on_message(Ack(stop, AckStatus.OK), now=2.04)
     assert core.take_outcomes()[-1].result == ACKED
-    core.submit_command(700, 700, now=1.05)                    # the stop is through: commands flow again
+    core.submit_command(700, 700, now=2.05)                    # the stop is through: commands flow again
 
 
 def test_dry_run_reports_every_request_and_sends_nothing():

@@ -129,7 +129,7 @@ def test_unplug_is_reported_and_the_link_reconnects(tmp_path):
     assert link.stats()['disconnects'] == 1 and link.stats()['connects'] == 2
 
 
-def test_watchdog_stop_reaches_the_robot_no_earlier_than_one_period_after_the_last_command(tmp_path):
+def test_watchdog_stop_reaches_the_robot_no_earlier_than_one_period_after_the_step_end(tmp_path):
     rec = Recorder()
     with RobotEmulator(str(tmp_path / 'robot')) as emu:
         link = make_link(emu.url, rec, watchdog_s=0.3).start()
@@ -142,8 +142,9 @@ def test_watchdog_stop_reaches_the_robot_no_earlier_than_one_period_after_the_la
         link.close(stop=False)
     (t_stop, seq), = emu.stops()                             # sent once
     assert cmd.result == ACKED and stop.result == ACKED and stop.reason == 'watchdog' and stop.seq == seq
-    # the link's own times (and the emulator's, on the same clock): one period after the command, not before
-    assert stop.submitted_at - cmd.submitted_at >= 0.3
+    # the link's own times (and the emulator's, on the same clock): one period after the end of the command's
+    # step (b + d after it was written), not before
+    assert stop.submitted_at - cmd.sent_at >= 0.5 + 0.5 + 0.3
     assert stop.submitted_at <= stop.first_sent_at <= t_stop <= stop.acked_at
 
 
