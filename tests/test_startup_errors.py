@@ -121,6 +121,12 @@ NODE_CASES = [
     ('fish_record', 'excitation_node', ['--params-file', '{params}'], params('excitation_node', sead=3),
      'unknown parameter(s) sead'),
     ('fish_record', 'excitation_node', ['-p', 'tank_size:=0.3'], None, 'unknown parameter(s) tank_size'),  # TANK_SIZE_M
+    ('fish_record', 'recorder_node', ['-p', "topics:=['']", '-p', 'output:={tmp}/bag'], None,
+     "topics[0] = '': not a topic name (topic name must not be empty string)"),        # was: every topic
+    ('fish_record', 'recorder_node', ['--params-file', '{params}'],
+     params('recorder_node', topics=['fish/odom', ''], output='bag'), "topics[1] = '': not a topic name"),
+    ('fish_record', 'recorder_node', ['-p', "topics:=['fish odom']"], None, "topics[0] = 'fish odom': not a topic"),
+    ('fish_record', 'recorder_node', ['-p', "topics:=['/fish//odom']"], None, "must not contain repeated '/'"),
     ('fish_fdm_sim', 'fdm_sim_node', ['--params-file', '{params}'], params('fdm_sim_node', initial_pose=[1, 2, 3]),
      'initial_pose must be a list of floating-point numbers'),
     ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'fdm_file:={tmp}'], None, '{tmp}'),

@@ -8,10 +8,10 @@ the offered profiles are written into the bag's metadata. Messages are stamped w
 clock at receipt (sim time with use_sim_time). On SIGINT/SIGTERM the bag is closed properly: every
 message received is in it, and metadata.yaml is written.
 
-An output that exists already (a bag is never overwritten), a folder that cannot be made or written, or
-an unknown storage: one [fatal] line, exit 2. A message the storage refuses (disk full): an ERROR log,
-the status goes ERROR with the count of messages lost, the node keeps recording what it can and exits
-with status 1; so does a bag that cannot be closed.
+An output that exists already (a bag is never overwritten), a folder that cannot be made or written, an
+unknown storage, or an entry of `topics` that is not a topic name (empty too): one [fatal] line, exit 2.
+A message the storage refuses (disk full): an ERROR log, the status goes ERROR with the count of messages
+lost, the node keeps recording what it can and exits with status 1; so does a bag that cannot be closed.
 
     ros2 run fish_record recorder_node --ros-args -p output:=out/run1/bag -p topics:="[fish/odom, fish/coil_cmd]"
 
@@ -19,6 +19,7 @@ Parameters: fish_record.bag_params.RECORDER (docs/interfaces.md).
 """
 
 import os
+import re
 import threading
 import time
 
@@ -41,7 +42,7 @@ class RecorderNode(Node):
         super().__init__('recorder_node')
         p = declare_schema(self, PARAMETERS)
         output, storage, self.exclude, self.depth = p['output'], p['storage'], set(p['exclude']), p['queue_depth']
-        self.wanted = {self.resolve_topic_name(t) for t in p['topics'] if t} or None    # None: every topic
+        self.wanted = {self.topic(i, t) for i, t in enumerate(p['topics'])} or None    # None: every topic
         self.path = output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         parent = os.path.dirname(os.path.abspath(self.path))
         try:
@@ -63,6 +64,16 @@ class RecorderNode(Node):
         self.discover()
         self.get_logger().info(f'recording {"all topics" if self.wanted is None else sorted(self.wanted)} '
                                f'into {self.path} ({storage})')
+
+    def topic(self, index, name):
+        """The resolved name of topics[index], or ConfigError: an empty or invalid name would leave the set of
+        topics to record other than asked (an empty one dropped, and a list of only '' recorded every topic)."""
+        try:
+            return self.resolve_topic_name(name)
+        except Exception as e:               # noqa: BLE001 -- rclpy's RCLError (or a type error): say which
+            reason = re.sub(r',? at /\S+:\d+', '', str(e).splitlines()[0]).replace('failed to resolve name: ', '')
+            raise ConfigError(f'topics[{index}] = {name!r}: not a topic name ({reason}); list names such as '
+                              'fish/odom or /fish/odom, or none to record every topic') from None
 
     def discover(self):
         for topic, types in self.get_topic_names_and_types():
