@@ -303,7 +303,7 @@ def output_refusal(path, force, what, bags=()):
         return f'{what} {path} is a directory'
     if os.path.lexists(path) and not force:
         return f'{what} {path} exists already; --force replaces it'
-    problem = startup.output_problem(path)
+    problem = startup.output_problem(path, makes_folders=True)     # its folder is made
     return f'{what} {path}: {problem}' if problem else None
 
 
