@@ -147,3 +147,64 @@ def test_a_flood_of_invalid_commands_is_refused_each_with_a_status_and_logged_ra
     assert probe.send(0.5, 0.5)['result'] == 'acked' and executed(emu) == [(500, 500)]
     lines = [ln for ln in node.log_tail(400).splitlines() if 'ERROR' in ln and 'rejected command' in ln]
     assert 1 <= len(lines) <= 2 + int(elapsed // LOG_EVERY_S), (elapsed, lines)
+
+
+def test_a_flood_of_valid_commands_gives_each_received_one_its_true_outcome_and_a_quiet_log(bridge):  # noqa: F811
+    """2000 valid commands at ~1 kHz (the campaign: 648 log lines, one WARN per late ACK, 646 'failed' for
+    commands that ran). Every command the bridge received ends in exactly one status of kind command; every one
+    the robot ran says so (acked, or failed and then corrected by a late_ack status); none that did not run
+    says acked; the log stays a few lines. What DDS dropped before the bridge took it never reached the
+    bridge's count (its `received`): depth 10, the newest kept."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    probe, emu, node = bridge(**QUICK, watchdog_period=30.0)
+    statuses = []
+    deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)   # the test's reader keeps every one
+    probe.node.create_subscription(DiagnosticArray, 'fish/coil_sent', lambda m: statuses.extend(
+        {kv.key: kv.value for kv in s.values} for s in m.status), deep)
+    assert probe.spin(10, lambda: probe.sent_sub.get_publisher_count() > 0)
+    log_before = len(node.log_tail(10_000).splitlines())
+    t0 = time.monotonic()
+    for _ in range(2000):
+        probe.publish([0.2, 0.2])
+        time.sleep(0.0005)
+    def commands():
+        return [s for s in statuses if s['kind'] == 'command']
+
+    def corrected():
+        return {int(s['seq']) for s in statuses if s['kind'] == 'late_ack'}
+
+    def ran():
+        return {seq for _, seq, _, _ in emu.executed()}
+
+    def settled():
+        # two link statuses in a row count the same commands and late ACKs, and every one is on fish/coil_sent
+        st = probe.link_status()
+        if len(st) < 2 or any(st[-1][3][k] != st[-2][3][k] for k in ('received', 'late_acks')):
+            return False
+        values = st[-1][3]
+        acked = {int(s['seq']) for s in commands() if s['result'] == 'acked'}
+        return (int(values['received']) == len(commands()) and int(values['late_acks']) == len(corrected())
+                and ran() == acked | corrected())
+    assert probe.spin(60, settled), (len(commands()), probe.link_status()[-1][3], len(ran()))
+    elapsed = time.monotonic() - t0
+    out = commands()
+    seqs = [int(s['seq']) for s in out]
+    assert len(seqs) == len(set(seqs)) and 0 < len(seqs) <= 2000             # one outcome each
+    assert all(s['result'] == 'acked_late' and s['of_kind'] == 'command' for s in statuses if s['kind'] == 'late_ack')
+    acked = {int(s['seq']) for s in out if s['result'] == 'acked'}
+    assert not acked & corrected() and corrected() <= set(seqs)              # what ran says so once; nothing else
+    print('flood outcomes', len(out), collections_of(out), 'late', len(corrected()))
+    log = node.log_tail(10_000).splitlines()[log_before:]
+    warn_error = [ln for ln in log if '[WARN]' in ln or '[ERROR]' in ln]
+    kinds = 3                                                           # failed superseded, late ACK, and a spare
+    assert len(warn_error) <= kinds * (1 + int(elapsed // LOG_EVERY_S)), (elapsed, warn_error[:20])
+    assert node.alive() and 'Traceback' not in '\n'.join(log)
+
+
+def collections_of(out):
+    counts = {}
+    for s in out:
+        key = (s['result'], s['detail'].split(' (')[0].split(';')[0])
+        counts[key] = counts.get(key, 0) + 1
+    return counts

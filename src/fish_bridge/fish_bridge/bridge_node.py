@@ -4,8 +4,10 @@ Every command on fish/coil_cmd is validated against [on_time_min, on_time_max] (
 clamp_to_range), converted to integer ms and sent (protocol.py), then retried until the robot
 ACKs it or the retries are spent (link.py, ROS-free, as are the parameters: link.BRIDGE, and what the node
 says: reports.py). Each one
-ends on fish/coil_sent as acked or failed, stamped; a rejected one gets an ERROR on /diagnostics
-and is never sent; so does a command whose answer the bridge cannot interpret (failed, with the reason).
+ends on fish/coil_sent as acked or failed, stamped (one superseded by a newer command waits for its last
+attempt's ACK: acked if it comes); a rejected one gets an ERROR on /diagnostics and is never sent; so does a
+command whose answer the bridge cannot interpret (failed, with the reason). One reported failed that the robot
+acknowledged later gets a second fish/coil_sent status, kind late_ack, saying it ran.
 A watchdog sends stop watchdog_period after the end of the last step sent (never inside a legal step), or after
 the last command if later; stop is also sent on shutdown (not
 confirmed: an ERROR and exit status 1) and by fish/estop (latched until fish/estop_release). A lost port
@@ -85,8 +87,12 @@ class BridgeNode(Node):
             self.publish_status(*failure.status)
 
     def on_late_ack(self, la):
-        if not self.closing:
-            self.say(self.reports.late_ack(la))
+        if self.closing:
+            return
+        say, sent = self.reports.late_ack(la, time.monotonic(), self.get_clock().now().nanoseconds)
+        self.say(say)
+        if sent is not None:
+            self.sent_pub.publish(diagnostic_array(*sent))
 
     def on_notice(self, n):
         if not self.closing:

@@ -7,8 +7,10 @@ The rules, in docs/protocol.md:
 - One request is in flight at a time. It is (re)transmitted with the same seq until the robot
   ACKs it or 1 + max_retries attempts each went ack_timeout without an ACK; then it is reported
   failed. Every request ends in exactly one Outcome: nothing is dropped without one.
-- A newer command supersedes one still in flight (reported failed, 'superseded'): a late command
-  is worth less than the fresh one. A stop supersedes a command; a command supersedes a watchdog
+- A newer command supersedes one still in flight: a late command is worth less than the fresh one, so
+  the fresh one goes out at once and the old one is not sent again. The old one still waits, out of
+  flight, for the ACK of its last attempt (until ack_timeout after it): acked if it comes (the robot
+  runs it), failed 'superseded by seq N' if not. A stop supersedes a command; a command supersedes a watchdog
   stop (the controller is back) but no other stop: while an e-stop, shutdown or requested stop is
   in flight, and while an e-stop is latched (until release()), commands are refused (LinkRefused).
 - The watchdog sends a stop watchdog_s after the end of the last step the robot was sent, or after the
@@ -243,6 +245,7 @@ class Request:
     deadline: float | None = None
     order: int = 0             # submission order (seq wraps at 65536, this does not)
     ahead_end: float | None = None   # a command: the step end the watchdog waited for before it
+    superseded_by: int | None = None  # a command replaced in flight by this seq (then it only waits for an ACK)
 
 
 @dataclass(frozen=True)
@@ -286,13 +289,15 @@ class Notice:
 
 @dataclass(frozen=True)
 class LateAck:
-    """An ACK for a request already reported failed: the robot did get it (after all)."""
+    """An ACK for a request already reported failed: the robot did get it (after all). outcome: the Outcome it
+    was reported with (its on-times and times, for the correction on fish/coil_sent)."""
 
     seq: int
     kind: str
     status: int
     previous_detail: str
     at: float
+    outcome: Outcome | None = None
 
 
 class LinkCore:
@@ -307,6 +312,7 @@ class LinkCore:
         self.dry_run = dry_run
         self.next_seq = first_seq & 0xFFFF
         self.inflight = None
+        self.superseded = {}                # seq -> Request: replaced in flight, waiting for its last attempt's ACK
         self.estop_latched = False
         self.robot_may_run = False          # a command went out since the last acknowledged stop
         self.watchdog_from = None           # time the watchdog period runs from, at the earliest
@@ -336,8 +342,12 @@ class LinkCore:
         req = Request(msg.seq, 'command', msg.left_ms, msg.right_ms, '', now, frame)
         self.counts['commands'] += 1
         self.watchdog_from = now
-        if self.inflight is not None:
-            self._resolve(self.inflight, FAILED, f'superseded by seq {msg.seq}', None, now)
+        if cur is not None and cur.kind == 'command':
+            cur.superseded_by = msg.seq                   # no more attempts; its last one may still be answered
+            self.superseded[cur.seq] = cur
+            self.inflight = None
+        elif cur is not None:
+            self._resolve(cur, FAILED, f'superseded by seq {msg.seq}', None, now)
         self._start(req, now)
         return msg.seq
 
@@ -369,6 +379,10 @@ class LinkCore:
     # --- events -------------------------------------------------------------------------------
     def on_message(self, msg, now):
         """A decoded frame from the robot (an Ack, or a protocol.Unreadable: valid CRC, cannot be read)."""
+        waiting = self.superseded.get(getattr(msg, 'seq', None)) if isinstance(msg, (Ack, Unreadable)) else None
+        if waiting is not None:
+            self._answer_superseded(waiting, msg, now)
+            return
         cur = self.inflight
         mine = cur is not None and getattr(msg, 'seq', None) == cur.seq
         if isinstance(msg, Unreadable):
@@ -417,12 +431,31 @@ class LinkCore:
                          'not define', now)
         elif old.result == FAILED and old.robot_status is None and msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
             self.counts['late_acks'] += 1
-            self._late.append(LateAck(msg.seq, old.kind, msg.status, old.detail, now))
+            self._late.append(LateAck(msg.seq, old.kind, msg.status, old.detail, now, old))
             self.recent[msg.seq] = (replace(old, robot_status=msg.status), order)  # report once
             if old.kind == 'stop' and order > self.last_command_order:
                 self.robot_may_run = False                 # it stopped, and nothing was sent after the stop
         else:
             self.counts['stale_acks'] += 1                 # an ACK for a retry of something already acked
+
+    def _answer_superseded(self, req, msg, now):
+        """The answer to a superseded command's last attempt: its outcome."""
+        why = f'superseded by seq {req.superseded_by}'
+        if isinstance(msg, Unreadable):
+            self.counts['bad_acks'] += 1
+            self._resolve(req, FAILED, f'{why}; the answer to it cannot be read ({msg.detail}): whether the robot '
+                          'ran it is unknown', None, now)
+        elif msg.status not in AckStatus._value2member_map_:
+            self.counts['bad_acks'] += 1
+            self._resolve(req, FAILED, f'{why}; the robot answered it with {status_name(msg.status)}, which '
+                          f'protocol version {protocol.PROTOCOL_VERSION} does not define: whether it ran is unknown',
+                          None, now)
+        elif msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
+            detail = 'ok' if msg.status == AckStatus.OK else 'duplicate: executed on an earlier attempt'
+            self._resolve(req, ACKED, f'{detail} ({why} while its ACK was on its way: the robot took it)',
+                          msg.status, now)
+        else:
+            self._resolve(req, FAILED, f'{why}; robot refused it: {status_name(msg.status)}', msg.status, now)
 
     def on_rx_error(self, kind, detail, now, count=1):
         """The I/O layer received `count` chunks it could not read and whose seq is unknown (bad CRC, broken COBS,
@@ -433,12 +466,17 @@ class LinkCore:
 
     def note_not_written(self, seq):
         """The I/O layer could not write the last transmission of seq (port down)."""
-        if self.inflight is not None and self.inflight.seq == seq:
-            self.inflight.not_written += 1
+        req = self.inflight if self.inflight is not None and self.inflight.seq == seq else self.superseded.get(seq)
+        if req is not None:
+            req.not_written += 1
         self.counts['not_written'] += 1
 
     def poll(self, now):
         """Advance the timers: ack timeouts, retries, the watchdog."""
+        for req in [r for r in self.superseded.values() if now >= r.deadline]:
+            down = f' ({req.not_written} not written: port down)' if req.not_written else ''
+            self._resolve(req, FAILED, f'superseded by seq {req.superseded_by}; no ack within ack_timeout of its '
+                          f'last attempt ({req.attempts} sent{down})', None, now)
         cur = self.inflight
         if cur is not None and cur.deadline is not None and now >= cur.deadline:
             if cur.attempts < 1 + self.max_retries:
@@ -466,8 +504,8 @@ class LinkCore:
 
     def next_deadline(self):
         """Earliest time poll() has something to do, or None."""
-        times = [t for t in (self.inflight.deadline if self.inflight else None, self.watchdog_deadline())
-                 if t is not None]
+        times = [t for t in (self.inflight.deadline if self.inflight else None, self.watchdog_deadline(),
+                             *(r.deadline for r in self.superseded.values())) if t is not None]
         return min(times) if times else None
 
     # --- output for the I/O layer -----------------------------------------------------------
@@ -538,6 +576,7 @@ class LinkCore:
         self._outcomes.append(out)
         if self.inflight is req:
             self.inflight = None
+        self.superseded.pop(req.seq, None)
         if track:
             self.recent[req.seq] = (out, req.order)
             while len(self.recent) > 256:

@@ -6,6 +6,7 @@ late ACK, port change and status comes back as plain values:
     reports = BridgeReports(check_bridge(values))
     left_ms, right_ms, says = reports.prepare(reports.received(data), left_s, right_s)   # CommandError ...
     log, sent, failure = reports.outcome(outcome, time.monotonic(), ros_now_ns)          # a LinkCore Outcome
+    say, sent = reports.late_ack(late_ack, time.monotonic(), ros_now_ns)   # a link.LateAck: the correction
     say = reports.notice(notice)                       # a link.Notice: what the robot sent that ends no request
     name, level, message, values = reports.link(serial_link.stats(), serial_link.last_port_error)
 
@@ -27,6 +28,8 @@ LINK_COUNTS = ('connected', 'commands', 'acked', 'failed', 'stops', 'watchdog_st
                'disconnects', 'estop_latched')
 COMMAND = 'bridge_node: command'
 LINK = 'bridge_node: link'
+LATE_ACK = 'bridge_node: late_ack'     # fish/coil_sent: the correction of an outcome reported failed that did run
+ACKED_LATE = 'acked_late'
 LOG_EVERY_S = 5.0        # an error or warning of one kind is logged at most this often (the rest are counted)
 
 
@@ -131,11 +134,27 @@ class BridgeReports:
             return Say('error', text, (COMMAND, 'ERROR', text, {'seq': '' if n.seq is None else n.seq}))
         return Say('warning', text)
 
-    def late_ack(self, la):
-        """The WARN of a LateAck: a request reported failed did run."""
+    def late_ack(self, la, mono_now=None, ros_now_ns=None):
+        """What a LateAck (a request reported failed did run) is reported as, given the monotonic and the ROS time
+        now: (Say, the fish/coil_sent correction (stamp_ns, name, hardware_id, level, message, values), or None
+        without the times or la.outcome). The Say
+        is a WARN status every time, its log line at most every LOG_EVERY_S (a flood of late ACKs is one line
+        and a count); the correction is a second status for the seq, `bridge_node: late_ack` with kind
+        'late_ack' (so a reader of kind 'command' still sees one outcome per command), of_kind the request's
+        kind, result 'acked_late', the on-times and times of the outcome it corrects and acked_ns."""
         text = (f'{la.kind} seq {la.seq} was reported failed ({la.previous_detail}) but the robot acknowledged '
                 f'it late: it did run')
-        return Say('warning', text, (COMMAND, 'WARN', text, {'seq': la.seq}))
+        status = (COMMAND, 'WARN', text, {'seq': la.seq})
+        line = self.throttle(('late_ack', la.kind, kind_of(la.previous_detail)), la.at, text)
+        say = Say(None if line is None else 'warning', text if line is None else line, status)
+        o = la.outcome
+        if mono_now is None or ros_now_ns is None or o is None:
+            return say, None
+        ros_ns = ros_stamps(mono_now, ros_now_ns)
+        values = {**sent_values(o, ros_ns), 'kind': 'late_ack', 'of_kind': o.kind, 'result': ACKED_LATE,
+                  'detail': text, 'robot_status': protocol.status_name(la.status), 'acked_ns': ros_ns(la.at)}
+        when = o.sent_at if o.sent_at is not None else o.submitted_at
+        return say, (ros_ns(when), LATE_ACK, self.hardware_id, 'WARN', f'{ACKED_LATE}: {text}', values)
 
     # --- the link ---------------------------------------------------------------------------
     def link(self, stats, port_error):

@@ -74,6 +74,8 @@ class SerialLink:
             core = self.core
             budget = (1 + core.max_retries) * core.ack_timeout_s + 0.2 if timeout is None else timeout
             outcome = self.wait(seq, budget)
+            # superseded commands still waiting for their ACK get their outcome too (within one ack_timeout)
+            self.wait_for(lambda: not core.superseded, core.ack_timeout_s + 0.2)
         self.running = False
         self.closed.set()
         with self.cond:
@@ -150,9 +152,10 @@ class SerialLink:
                         break
                     deadline = self.core.next_deadline()
                     self.cond.wait(1.0 if deadline is None else max(0.0, deadline - now))
-                if not self.running:
-                    return
-                tx = self.core.take_transmissions()
+                closing = not self.running
+                # closing: nothing more is written, but what has ended is still reported (an outcome the reader
+                # thread resolved just before close() must not be lost)
+                tx = [] if closing else self.core.take_transmissions()
                 outcomes = self.core.take_outcomes()
                 late = self.core.take_late_acks()
                 notices = self.core.take_notices()
@@ -174,6 +177,8 @@ class SerialLink:
                 self._callback(self.on_late_ack, la)
             for n in notices:
                 self._callback(self.on_notice, n)
+            if closing:
+                return
 
     def _write(self, port, frame):
         if port is None:

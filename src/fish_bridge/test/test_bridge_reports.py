@@ -125,11 +125,41 @@ def test_a_failed_outcome_is_an_error_on_both_topics_and_a_never_sent_one_is_sta
     assert log.log == 'info' and sent[2:5] == ('dry_run', 'OK', 'dry_run')
 
 
-def test_late_acks_port_changes_and_the_link_status():
+def test_late_acks_are_logged_rate_limited_and_corrected_on_coil_sent():
     r = reports()
-    late = r.late_ack(LateAck(5, 'command', 0, 'no ack after 4 attempts', 12.0))
-    assert late.log == 'warning' and late.status[:2] == (COMMAND, 'WARN') and late.status[3] == {'seq': 5}
-    assert 'seq 5 was reported failed (no ack after 4 attempts) but the robot acknowledged it late' in late.text
+    failed = outcome(seq=5, result=FAILED, detail='superseded by seq 6; no ack within ack_timeout of its last '
+                     'attempt (1 sent)', robot_status=None, acked_at=None)
+    lines = []
+    for k in range(300):                      # a flood: 300 late ACKs within 3 s, all of one kind
+        o = outcome(**{**failed.__dict__, 'seq': 5 + k})
+        la = LateAck(5 + k, 'command', 0, failed.detail, 12.0 + 0.01 * k, o)
+        say, sent = r.late_ack(la, 20.0, 1_000_000_000_000)
+        assert say.status[:2] == (COMMAND, 'WARN') and say.status[3] == {'seq': 5 + k}   # the status every time
+        lines += [say.text] if say.log == 'warning' else []
+        assert say.log in ('warning', None)
+    assert len(lines) == 1 and 'seq 5 was reported failed (superseded by seq 6; no ack' in lines[0]
+    assert 'but the robot acknowledged it late: it did run' in lines[0]
+    la = LateAck(5, 'command', 0, failed.detail, 17.5, failed)     # LOG_EVERY_S later: one line with the count
+    say, _ = r.late_ack(la, 20.0, 1_000_000_000_000)
+    assert say.log == 'warning' and say.text.endswith('[and 299 more like it in the last 5.5 s]')
+    # the correction: a second status for the seq, of its own kind, saying it ran
+    stamp, name, hardware_id, level, message, values = sent
+    assert (name, hardware_id, level) == ('bridge_node: late_ack', '/dev/ttyUSB1', 'WARN')
+    assert message.startswith('acked_late: command seq 304 was reported failed')
+    assert values['kind'] == 'late_ack' and values['of_kind'] == 'command' and values['result'] == 'acked_late'
+    assert values['seq'] == 304 and values['left_on_time_s'] == '0.300' and values['robot_status'] == 'ok'
+    assert values['acked_ns'] == 1_000_000_000_000 - int(round((20.0 - 14.99) * 1e9))
+    assert stamp == values['sent_ns'] == 1_000_000_000_000 - int(round((20.0 - 10.001) * 1e9))
+    assert r.late_ack(LateAck(5, 'command', 0, 'x', 12.0))[1] is None         # no outcome to correct: no entry
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from fish_ros.msg_conv import coil_sent_to_commands, diagnostic_status
+    msg = DiagnosticArray(status=[diagnostic_status(name, hardware_id, 1, message, values)])
+    assert coil_sent_to_commands(msg) == []           # a reader of kind 'command' sees one outcome per command
+
+
+def test_port_changes_and_the_link_status():
+    r = reports()
     assert port_say((True, 'port /dev/ttyUSB1 open')) == Say('info', 'port /dev/ttyUSB1 open')
     assert port_say((False, 'port lost: EIO')) == Say('error', 'port lost: EIO; retrying')
     r.received([0.1, 0.1])

@@ -60,21 +60,79 @@ def test_robot_refusal_is_failed_without_retry():
     assert sent(core) == []
 
 
-def test_newer_command_supersedes_one_in_flight():
+# (the robot's answer to the superseded command's last attempt, when (s after it), its outcome, words of its detail)
+SUPERSEDED = [
+    ('ACK OK in time', Ack, AckStatus.OK, 0.03, ACKED, 'ok (superseded by seq {b} while its ACK was on its way'),
+    ('DUPLICATE in time', Ack, AckStatus.DUPLICATE, 0.049, ACKED, 'duplicate: executed on an earlier attempt'),
+    ('refused', Ack, AckStatus.OUT_OF_RANGE, 0.03, FAILED, 'superseded by seq {b}; robot refused it: out_of_range'),
+    ('an unknown status', Ack, 99, 0.03, FAILED, 'answered it with unknown status 99'),
+    ('an answer that cannot be read', 'unreadable', None, 0.03, FAILED, 'the answer to it cannot be read'),
+    ('no answer within ack_timeout', None, None, 0.05, FAILED,
+     'superseded by seq {b}; no ack within ack_timeout of its last attempt (1 sent)'),
+]
+
+
+@pytest.mark.parametrize('case, kind, status, after, result, words', SUPERSEDED, ids=[c[0] for c in SUPERSEDED])
+def test_a_superseded_command_waits_for_its_last_attempts_answer(case, kind, status, after, result, words):
     core = LinkCore(ack_timeout_s=0.05, max_retries=3)
     a = core.submit_command(200, 200, now=0.0)
-    b = core.submit_command(300, 300, now=0.01)
+    b = core.submit_command(300, 300, now=0.01)              # the fresh one goes out at once
+    assert core.take_outcomes() == [] and sent(core) == [Command(a, 200, 200), Command(b, 300, 300)]
+    if kind is Ack:
+        core.on_message(Ack(a, status), now=after)
+    elif kind == 'unreadable':
+        core.on_message(protocol.Unreadable(a, 'length', 'ACK payload of 0 bytes, expected 1'), now=after)
+    core.poll(after)
     (out,) = core.take_outcomes()
-    assert out.seq == a and out.result == FAILED and f'superseded by seq {b}' in out.detail
-    assert sent(core) == [Command(a, 200, 200), Command(b, 300, 300)]
-    # a late ACK for the superseded one is reported: the robot did execute it
-    core.on_message(Ack(a, AckStatus.OK), now=0.02)
-    (late,) = core.take_late_acks()
-    assert late.seq == a and 'superseded' in late.previous_detail
-    core.on_message(Ack(a, AckStatus.OK), now=0.03)             # reported once only
-    assert core.take_late_acks() == []
-    core.on_message(Ack(b, AckStatus.OK), now=0.02)
-    assert [o.result for o in core.take_outcomes()] == [ACKED]
+    assert out.seq == a and out.result == result and words.format(b=b) in out.detail, out.detail
+    assert core.superseded == {}
+    core.poll(1.0)                                            # never sent again; the fresh one has its retries
+    assert all(m.seq == b for m in sent(core))
+    core.on_message(Ack(b, AckStatus.OK), now=1.01)
+    assert [(o.seq, o.result) for o in core.take_outcomes()] == [(b, ACKED)]
+    core.on_message(Ack(a, AckStatus.OK), now=1.02)           # a late ACK: only for one reported failed unanswered
+    late = core.take_late_acks()
+    if result == FAILED and out.robot_status is None:           # failed without an answer it could read
+        (la,) = late
+        assert la.seq == a and la.previous_detail == out.detail and la.outcome == out
+        core.on_message(Ack(a, AckStatus.OK), now=1.03)         # reported once only
+        assert core.take_late_acks() == []
+    else:
+        assert late == []
+
+
+@pytest.mark.parametrize('answer_after, result', [(0.003, ACKED), (0.08, FAILED)])
+def test_a_flood_of_commands_gives_each_exactly_one_outcome(answer_after, result):
+    """1000 commands 1 ms apart, each answered by the robot `answer_after` s after it arrived: within the
+    ACK timeout every one is acked (the robot took it); later, each is failed once and then reported late once."""
+    core = LinkCore(ack_timeout_s=0.05, max_retries=3)
+    events = []                                               # (time, seq): the robot's ACKs
+    seqs, outcomes, late = [], [], []
+    t = 0.0
+    for k in range(1000):
+        t = round(0.001 * k, 6)
+        while events and events[0][0] <= t:
+            at, seq = events.pop(0)
+            core.poll(at)
+            core.on_message(Ack(seq, AckStatus.OK), now=at)
+        core.poll(t)
+        seqs.append(core.submit_command(200, 200, now=t))
+        events += [(round(t + answer_after, 6), m.seq) for m in sent(core)]
+        events.sort()
+        outcomes += core.take_outcomes()
+    for at, seq in events:
+        core.poll(at)
+        core.on_message(Ack(seq, AckStatus.OK), now=at)
+    core.poll(t + 1.0)
+    outcomes += core.take_outcomes()
+    late += core.take_late_acks()
+    commands = [o for o in outcomes if o.kind == 'command']
+    assert sorted(o.seq for o in commands) == sorted(seqs)   # every command: exactly one outcome
+    assert {o.result for o in commands[:-1]} == {result}
+    if result == ACKED:
+        assert late == [] and core.counts['late_acks'] == 0
+    else:
+        assert sorted(la.seq for la in late) == sorted(seqs[:-1])  # each one's late ACK, once
 
 
 def test_non_ack_frames_are_noticed_and_an_ack_for_a_seq_never_sent_fails_the_waiting_request():

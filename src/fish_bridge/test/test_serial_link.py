@@ -191,3 +191,24 @@ def test_dry_run_reports_without_a_port():
     link.close()
     assert out.result == DRY_RUN and link.connected is None
     assert [o.result for o in rec.outcomes] == [DRY_RUN, DRY_RUN]      # the command and the shutdown stop
+
+
+def test_closing_waits_for_the_superseded_commands_answers(tmp_path):
+    """Commands superseded while their ACK is on its way get their outcome even when the link closes at once:
+    the shutdown waits for them (within one ack_timeout), so no request ends without one."""
+    rec = Recorder()
+    faults = Faults(delay=1.0, delay_min_s=0.05, delay_max_s=0.1, seed=4)     # every ACK 50-100 ms late
+    with RobotEmulator(str(tmp_path / 'robot'), faults) as emu:
+        link = make_link(emu.url, rec, ack_timeout_s=0.5).start()
+        assert connected(link)
+        seqs = [link.command(200, 200) for _ in range(5)]                  # each supersedes the one before
+        assert emu.wait_for(lambda: len(emu.executed()) == 5, 10)
+        stop = link.close(stop=True)
+    assert stop is not None and stop.kind == 'stop' and stop.result == ACKED
+    commands = [o for o in rec.outcomes if o.kind == 'command']
+    assert sorted(o.seq for o in commands) == sorted(seqs)                     # one each, none lost at close
+    by_seq = {o.seq: o for o in commands}
+    assert all(by_seq[s].result == ACKED and 'superseded by seq' in by_seq[s].detail for s in seqs[:-1]), \
+        [o.detail for o in commands]
+    # the last one: acked, or cancelled by the shutdown stop when that came first (its ACK is then a late one)
+    assert by_seq[seqs[-1]].result == ACKED or 'cancelled by shutdown stop' in by_seq[seqs[-1]].detail
