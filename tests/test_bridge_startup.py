@@ -36,9 +36,9 @@ NODE_CASES = [
     ('fish_emulation', 'robot_emulator', ['-p', 'link_path:={tmp}'], 'is a directory'),
     # the plant's start, fdm_sim_node's rule
     ('fish_emulation', 'robot_emulator', ['-p', 'link_path:={tmp}/robot', '-p', 'initial_pose:=[9.0, 9.0, 0.0]'],
-     'start position x = 9.0 m is outside [0.025, 0.575] m'),
+     'initial_pose [9.0, 9.0, 0.0]: start position x = 9.0 m is outside [0.025, 0.575] m'),
     ('fish_emulation', 'robot_emulator', ['-p', 'link_path:={tmp}/robot', '-p', 'initial_twist:=[0.0, 0.0, 20.0]'],
-     'faster than the odometry rules allow'),
+     'initial_twist [0.0, 0.0, 20.0]: start twist [0.0, 0.0, 20.0] is faster than the odometry rules allow'),
 ]
 NOTES = 'the lab notes: not to be lost\n'
 

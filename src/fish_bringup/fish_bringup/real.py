@@ -91,7 +91,7 @@ def check_start(args, spec):
     """startup.Fatal unless --start, and with --emulate the emulated robot's start after --params and --set, is
     one fdm_sim_node would take (fish_fdm_sim.walls.validate_start: finite, the centre inside the walls): checked
     before the emulated camera is calibrated (minutes) and before any node starts."""
-    from fish_emulation.emulator import DRIVER
+    from fish_emulation.emulator import DRIVER, check_plant_start
     from fish_fdm_sim.walls import validate_start
     try:
         validate_start(args.start, (0.0, 0.0, 0.0))
@@ -101,11 +101,9 @@ def check_start(args, spec):
         return
     given = merged_params(args, spec, None, '').get('robot_emulator', {}).get('ros__parameters', {})
     try:
-        driver = DRIVER.check({k: v for k, v in given.items() if k in DRIVER.names()})
-        if driver['plant']:
-            validate_start(driver['initial_pose'], driver['initial_twist'])
+        check_plant_start(DRIVER.check({k: v for k, v in given.items() if k in DRIVER.names()}))
     except ValueError as e:
-        raise startup.Fatal(f"robot_emulator's plant start (--params, --set): {e}") from None
+        raise startup.Fatal(f'robot_emulator {e} (after --params and --set)') from None
 
 
 def run(args):

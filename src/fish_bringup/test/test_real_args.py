@@ -21,8 +21,9 @@ STARTS = [
     (['--start', '0.3,0.3,0'], None),
     # the emulated robot's own start, when --set (or --params) overrides the one --start gives it
     (['--emulate', '--set', 'robot_emulator.initial_pose=[0.3,0.7,0.0]'],
-     "robot_emulator's plant start (--params, --set): start position y = 0.7 m is outside"),
-    (['--emulate', '--set', 'robot_emulator.initial_twist=[0.6,0.0,0.0]'], 'faster than the odometry rules allow'),
+     'robot_emulator initial_pose [0.3, 0.7, 0.0]: start position y = 0.7 m is outside'),
+    (['--emulate', '--set', 'robot_emulator.initial_twist=[0.6,0.0,0.0]'],
+     'robot_emulator initial_twist [0.6, 0.0, 0.0]: start twist [0.6, 0.0, 0.0] is faster than the odometry rules'),
     (['--emulate', '--set', 'robot_emulator.initial_twist=[0.5,0.0,0.0]'], None),
     (['--emulate', '--set', 'robot_emulator.plant=false', '--set', 'robot_emulator.initial_pose=[9.0,9.0,0.0]'],
      None),                                                         # no plant: its start is not used

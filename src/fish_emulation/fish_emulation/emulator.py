@@ -115,14 +115,26 @@ def faults(values):
                   delay_min_s=values['delay_min'], delay_max_s=values['delay_max'], seed=values['fault_seed'])
 
 
+def check_plant_start(values):
+    """ValueError, naming the parameter, unless checked DRIVER values start the plant where fdm_sim_node would
+    (fish_fdm_sim.walls.validate_start: finite, the centre inside the walls, the twist within the odometry
+    rules); nothing to check with plant: false."""
+    if not values['plant']:
+        return
+    for name, twist in (('initial_pose', (0.0, 0.0, 0.0)), ('initial_twist', values['initial_twist'])):
+        try:
+            validate_start(values['initial_pose'], twist)
+        except ValueError as e:
+            raise ValueError(f'{name} {list(values[name])}: {e}') from None
+
+
 def plant_driver(values):
     """The PlantDriver of checked DRIVER values (the reference plant), or None with plant: false; ValueError when
-    the start cannot be (fish_fdm_sim.walls.validate_start, fdm_sim_node's rule: finite, the centre inside the
-    walls, the twist within the odometry rules)."""
+    the start cannot be (check_plant_start)."""
+    check_plant_start(values)
     if not values['plant']:
         return None
     from fish_fdm_sim.plant import Plant, PlantParams
-    validate_start(values['initial_pose'], values['initial_twist'])
     rate = values['truth_rate']
     return PlantDriver(Plant(PlantParams(), seed=values['seed']), values['initial_pose'], values['initial_twist'],
                        sample_period_s=1.0 / rate if rate > 0 else None)
