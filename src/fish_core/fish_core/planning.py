@@ -248,7 +248,7 @@ class Planner:
                   'predicted_s': f'{max(ahead_s, 0.0):.4f}', 'send_ns': send_ns, 'step_end_ns': step_end}
         if solve_ms * 1e-3 <= left + right:
             return Decision(REPORT, (), (OK, 'solved', values))
-        return Decision(PLAN, self._throttled('overrun', 10.0, wall, WARNING, f'solve took {solve_ms:.0f} ms, longer '
+        return Decision(REPORT, self._throttled('overrun', 10.0, wall, WARNING, f'solve took {solve_ms:.0f} ms, longer '
                                               f'than the {(left + right) * 1e3:.0f} ms step it plans: too slow for '
                                               'the real robot'), (WARN, 'solve overran the step', values))
 

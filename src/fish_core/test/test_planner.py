@@ -213,6 +213,7 @@ def test_a_solve_longer_than_its_step_is_a_throttled_warning():
     p = planner()
     plan = (10 * S, AT_START, 10 * S)
     d = p.commanded(step(0.2, 0.25), plan, 10 * S, 460.0, 0.0, T0)
+    assert d.kind == REPORT and d.plan is None          # a report, not a new step to submit
     assert d.status[:2] == (WARN, 'solve overran the step')
     assert d.logs == ((WARNING, 'solve took 460 ms, longer than the 450 ms step it plans: too slow for the real '
                                 'robot'),)
