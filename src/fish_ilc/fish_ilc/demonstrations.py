@@ -19,9 +19,12 @@ Demonstration file (.npz, N records):
 """
 
 import concurrent.futures
+import contextlib
 import json
 import math
 import multiprocessing
+import signal
+import threading
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -94,6 +97,11 @@ def record(path_mm, state_si, step):
 _WORKER = {}
 
 
+def _init_pool_worker(settings):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's: it stops the pool (parallel_map)
+    _init_worker(settings)
+
+
 def _init_worker(settings):
     import torch
     torch.set_num_threads(1)
@@ -124,12 +132,45 @@ def parallel_map(fn, items, settings, workers, desc):
         _init_worker(settings)
         return [fn(x) for x in tqdm(items, desc=desc, unit='episode')]
     ctx = multiprocessing.get_context('spawn')
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                                initargs=(settings,)) as pool:
-        futures = [pool.submit(fn, x) for x in items]
+    pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_pool_worker,
+                                                  initargs=(settings,))
+    try:
+        with _sigint_held():        # the workers are spawned in submit(): they start with SIGINT blocked
+            futures = [pool.submit(fn, x) for x in items]
         for _ in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc=desc, unit='episode'):
             pass
-        return [f.result() for f in futures]
+        results = [f.result() for f in futures]
+    except BaseException:           # Ctrl-C (KeyboardInterrupt) or a failed item: stop now, not after the rest
+        for process in list((getattr(pool, '_processes', None) or {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return results
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """SIGINT blocked in this thread meanwhile (the main thread only; elsewhere nothing changes): a process
+    spawned meanwhile inherits the blocked signal through exec (and threads it starts, the pool's manager
+    among them), so a Ctrl-C at the terminal reaches the parent only, even while a worker still imports
+    (then _init_pool_worker ignores it). One that comes meanwhile is held, not lost: it is delivered (a
+    KeyboardInterrupt) when the block ends. One another thread of this process takes meanwhile (the mask is
+    per thread) is noted and delivered then too, not raised in the middle of a spawn (the child would be left
+    without its start-up data)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    noted = []
+    previous_handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(signum))
+    previous_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous_handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous_mask)     # a held one is delivered here
+        if noted and callable(previous_handler):
+            previous_handler(signal.SIGINT, None)
 
 
 def collect_demonstrations(starts, settings, workers=2):

@@ -12,7 +12,8 @@
    the sequence", judged on training starts only (the off-grid evaluation starts stay unseen).
 
 Writes DIR/demonstrations.npz (BC data), DIR/dagger_demonstrations.npz (everything DAgger
-gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report.
+gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report. Ctrl-C stops
+it and its worker processes at once (one line, exit status 130); the files already written stay.
 """
 
 import os
@@ -103,13 +104,20 @@ def main(argv=None):
     ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     args = ap.parse_args(argv)
     try:
-        model = fdm.load(args.fdm)
-    except fdm.ModelError as e:
-        ap.error(f'--fdm {e}')
-    try:
+        try:
+            model = fdm.load(args.fdm)
+        except fdm.ModelError as e:
+            ap.error(f'--fdm {e}')
         return run(args, model)
     except startup.Fatal as e:
         return startup.fatal(f'{ap.prog}: {e}')
+    except KeyboardInterrupt:       # Ctrl-C: the worker pool is stopped (demonstrations.parallel_map), then leave
+        print(f'{ap.prog}: interrupted (SIGINT); the files written so far in {args.out_dir} stay', file=sys.stderr,
+              flush=True)
+        return INTERRUPTED
+
+
+INTERRUPTED = 130       # the shell's status for a command ended by SIGINT (128 + 2)
 
 
 def _write(path, save):
