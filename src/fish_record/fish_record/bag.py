@@ -611,3 +611,13 @@ class BagReader:
         finally:
             self.allow_partial = allow
         return self.loss
+
+
+def warn_read_losses(bag, account):
+    """Print (stderr) what a partial read skipped and how many messages validation refused per topic; `account`
+    holds `skipped`, `refused` and `first_refusal` (bag_to_dataset's per-bag summary, report_run's report)."""
+    import sys
+    if account['skipped']:
+        print(f'warning: {account["skipped"]}', file=sys.stderr)
+    for topic, n in account['refused'].items():
+        print(f'warning: {bag}: {n} messages on {topic} refused ({account["first_refusal"][topic]})', file=sys.stderr)

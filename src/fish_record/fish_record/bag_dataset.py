@@ -51,7 +51,7 @@ from fish_core.tank import near_wall
 from fish_core.units import s_to_ms, state_si_to_paper
 from fish_ros.msg_conv import MessageError, coil_command_to_on_times, coil_sent_to_commands, odometry_to_state
 
-from .bag import BagError, BagReader
+from .bag import BagError, BagReader, warn_read_losses
 
 REASONS = ('not_acked', 'no_start_state', 'stale_start_state', 'no_end_state', 'late_end_state', 'overlapped',
            'near_wall', 'implausible')
@@ -350,11 +350,7 @@ def main(argv=None):
     except (BagError, ValueError) as e:
         return startup.fatal(e)
     for r in summary['bags']:
-        if r['skipped']:
-            print(f'warning: {r["skipped"]}', file=sys.stderr)
-        for topic, n in r['refused'].items():
-            print(f'warning: {r["bag"]}: {n} messages on {topic} refused ({r["first_refusal"][topic]})',
-                  file=sys.stderr)
+        warn_read_losses(r['bag'], r)
     try:
         write_atomically(report_file, lambda tmp: _write_json(tmp, summary))
     except OSError as e:

@@ -23,7 +23,7 @@ from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, m
 from fish_core.plot import plot_run
 from fish_ros.msg_conv import MessageError, path_to_points, quaternion_to_yaw, stamp_to_ns
 
-from .bag import BagError, BagReader
+from .bag import BagError, BagReader, warn_read_losses
 from .bag_dataset import inside, is_bag_like, number_option, read_bag, require_topic, resolve
 
 
@@ -100,11 +100,7 @@ def main(argv=None):
                                                     args.allow_partial)
     except BagError as e:
         return startup.fatal(e)
-    if report['skipped']:
-        print(f'warning: {report["skipped"]}', file=sys.stderr)
-    for topic, n in report['refused'].items():
-        print(f'warning: {args.bag}: {n} messages on {topic} refused ({report["first_refusal"][topic]})',
-              file=sys.stderr)
+    warn_read_losses(args.bag, report)
     try:
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, 'report.json'), 'w') as f:
