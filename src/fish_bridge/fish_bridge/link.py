@@ -190,6 +190,12 @@ def stop_budget_s(values):
     return (1 + values['max_retries']) * values['ack_timeout'] + 0.2
 
 
+
+def undefined_status(status):
+    """How a reason names an ACK status this protocol version does not define."""
+    return (f'{status_name(status)}, which protocol version {protocol.PROTOCOL_VERSION} does not define: whether it '
+            'ran is unknown')
+
 class CommandError(ValueError):
     """A command that must not be forwarded (NaN, wrong length, out of range)."""
 
@@ -402,9 +408,7 @@ class LinkCore:
         if mine:
             if not known:
                 self.counts['bad_acks'] += 1
-                self._resolve(cur, FAILED, f'the robot answered with {status_name(msg.status)}, which protocol '
-                              f'version {protocol.PROTOCOL_VERSION} does not define: whether it ran is unknown',
-                              None, now)
+                self._resolve(cur, FAILED, f'the robot answered with {undefined_status(msg.status)}', None, now)
             elif msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
                 detail = 'ok' if msg.status == AckStatus.OK else 'duplicate: executed on an earlier attempt'
                 if cur.kind == 'stop':
@@ -447,9 +451,7 @@ class LinkCore:
                           'ran it is unknown', None, now)
         elif msg.status not in AckStatus._value2member_map_:
             self.counts['bad_acks'] += 1
-            self._resolve(req, FAILED, f'{why}; the robot answered it with {status_name(msg.status)}, which '
-                          f'protocol version {protocol.PROTOCOL_VERSION} does not define: whether it ran is unknown',
-                          None, now)
+            self._resolve(req, FAILED, f'{why}; the robot answered it with {undefined_status(msg.status)}', None, now)
         elif msg.status in (AckStatus.OK, AckStatus.DUPLICATE):
             detail = 'ok' if msg.status == AckStatus.OK else 'duplicate: executed on an earlier attempt'
             self._resolve(req, ACKED, f'{detail} ({why} while its ACK was on its way: the robot took it)',
