@@ -92,6 +92,12 @@ class ControllerProbe(RosProbe):
                               else make_path(bezier_path() if points is None else points))
 
 
+def the_command_came_from(probe, stamp):
+    """Exactly one command so far, planned from the odometry stamped `stamp`: nothing before it."""
+    assert probe.spin(30, lambda: len(probe.commands) == 1 and probe.solves), 'no command for a good state'
+    assert len(probe.commands) == 1 and int(probe.solves[0][2]['state_stamp_ns']) == stamp, probe.solves
+
+
 def exit_of_lone_node(ros_env, tmp_path, package, executable, ros_args, timeout_s=60.0):
     """Start one node alone (e.g. with a bad parameter), wait until it exits; (exit status, its log tail).
     Fails when it is still running after timeout_s."""

@@ -11,6 +11,7 @@ import pytest
 
 from fish_core.path import bezier_path
 from fish_ros.msg_conv import make_odometry, make_path
+from ros_probe import the_command_came_from
 
 pytestmark = pytest.mark.integration
 
@@ -101,9 +102,7 @@ def test_bad_paths_are_refused_and_the_previous_one_kept(lone_controller, contro
     n = len(probe.errors)
     probe.path_pub.publish(BAD_PATHS[0][1])               # a bad one after it: the good path stays
     assert refused(probe, n, 'path', 'keeping the previous path')
-    stamp = probe.publish_odometry()
-    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
-    assert int(probe.solves[0][2]['state_stamp_ns']) == stamp
+    the_command_came_from(probe, probe.publish_odometry())
     assert not graph.dead()
 
 
@@ -122,9 +121,7 @@ def test_bad_odometry_gives_no_command_and_the_next_good_one_does(lone_controlle
         probe.odom_pub.publish(odometry(clock.now().nanoseconds, **change))
         assert refused(probe, n, 'odometry', fragment), (case, probe.errors[n:])
         assert not probe.commands, f'{case}: a command from refused odometry'
-    stamp = probe.publish_odometry()
-    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
-    assert len(probe.commands) == 1 and int(probe.solves[0][2]['state_stamp_ns']) == stamp
+    the_command_came_from(probe, probe.publish_odometry())
     counts = [int(s[2]['rejected']) for s in probe.statuses if 'rejected' in s[2]]
     assert probe.spin(10, lambda: any(int(s[2].get('rejected', 0)) >= len(BAD_ODOMETRY) for s in probe.statuses)), \
         counts
@@ -140,9 +137,7 @@ def test_a_state_predicted_out_of_the_tank_gives_no_command(lone_controller):
     probe.publish_odometry(age=1000.0, twist=(0.4, 0.0, 0.0))
     assert refused(probe, 0, 'odometry', 'predicted state position'), probe.errors
     assert not probe.commands
-    stamp = probe.publish_odometry()
-    assert probe.spin(30, lambda: probe.commands and probe.solves), 'no command for a good state'
-    assert int(probe.solves[0][2]['state_stamp_ns']) == stamp
+    the_command_came_from(probe, probe.publish_odometry())
 
 
 def test_an_empty_frame_rule_ends_a_controller_with_fatal(ros_env, tmp_path):

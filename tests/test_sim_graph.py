@@ -12,6 +12,8 @@ import time
 
 import pytest
 
+from ros_probe import the_command_came_from as one_command_from
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_SIM = os.path.join(ROOT, 'ros2_ws', 'run_sim.py')
 pytestmark = pytest.mark.integration
@@ -90,9 +92,9 @@ def test_run_sim_rejects_bad_arguments(tmp_path, colcon_install, domain_id):
 
 
 def the_command_came_from(probe, stamp):
-    """Exactly one command so far, planned from the odometry stamped `stamp`: nothing before it."""
-    assert probe.spin(30, lambda: len(probe.commands) == 1 and probe.solves), 'no command for a good state'
-    assert len(probe.commands) == 1 and int(probe.solves[0][2]['state_stamp_ns']) == stamp, probe.solves
+    """ros_probe's check (one command, from the odometry stamped `stamp`), and its on-times in the controllers'
+    default range."""
+    one_command_from(probe, stamp)
     b, d = probe.commands[0]
     assert 0.2 <= b <= 0.9 and 0.2 <= d <= 0.9
 
