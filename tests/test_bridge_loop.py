@@ -27,7 +27,7 @@ class LoopProbe(RosProbe):
         self.commands, self.sent, self.odom = [], [], []
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(
             list(m.data)), qos)
-        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
+        self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
         self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, qos)
 
     def on_sent(self, msg):
@@ -52,7 +52,9 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
                                                        idle_publish_period=0.5)
     params['bridge_node']['ros__parameters'].update(port=link, reconnect_period=0.1)
     params['path_publisher'] = {'ros__parameters': {'use_sim_time': False}}
-    params['gmpc_node'] = {'ros__parameters': {'use_sim_time': False, 'mode': 'fast', 'lookahead': 0.02}}
+    # the controller holds until the bridge and this probe listen: the probe sees every command
+    params['gmpc_node'] = {'ros__parameters': {'use_sim_time': False, 'mode': 'fast', 'lookahead': 0.02,
+                                               'min_command_subscribers': 2}}
     params_file = tmp_path / 'loop.yaml'
     params_file.write_text(yaml.safe_dump(params))
     probe = LoopProbe(ros_env)
@@ -61,6 +63,8 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
             graph.start('fish_emulation', 'robot_emulator')
             bridge = graph.start('fish_bridge', 'bridge_node')
             graph.start('fish_gmpc', 'path_publisher')
+            # every outcome the bridge reports reaches the probe: matched before the controller can command
+            assert probe.spin(60, lambda: probe.sent_sub.get_publisher_count() > 0), bridge.log_tail()
             graph.start('fish_gmpc', 'gmpc_node')
             # STEPS acked commands and the odometry at the end of the last of them
             def done():
