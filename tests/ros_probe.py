@@ -65,11 +65,11 @@ class ControllerProbe(RosProbe):
         self.solves += [(level(s), s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status
                         if any(kv.key == 'solve_ms' for kv in s.values)]
 
-    def wait_for_controller(self):
+    def wait_for_controller(self, follows_path=True):
         # matched, not merely discovered: the controller's subscriptions with this probe's publishers,
         # and its diagnostics (its status goes out once a second) with this probe
         assert self.spin(60, lambda: self.odom_pub.get_subscription_count() > 0
-                         and self.path_pub.get_subscription_count() > 0 and self.statuses), \
+                         and (self.path_pub.get_subscription_count() > 0 or not follows_path) and self.statuses), \
             'the controller did not come up'
 
     def status_since(self, index, test):
@@ -90,6 +90,12 @@ class ControllerProbe(RosProbe):
         from fish_ros.msg_conv import make_path
         self.path_pub.publish(Path() if points is not None and len(points) == 0
                               else make_path(bezier_path() if points is None else points))
+
+
+def the_command_came_from(probe, stamp):
+    """Exactly one command so far, planned from the odometry stamped `stamp`: nothing before it."""
+    assert probe.spin(30, lambda: len(probe.commands) == 1 and probe.solves), 'no command for a good state'
+    assert len(probe.commands) == 1 and int(probe.solves[0][2]['state_stamp_ns']) == stamp, probe.solves
 
 
 def exit_of_lone_node(ros_env, tmp_path, package, executable, ros_args, timeout_s=60.0):

@@ -6,13 +6,16 @@
 
 Threads: the reader owns the port (opens it, reads it, closes it when a read fails, reopens it
 every reconnect_period_s); the scheduler runs LinkCore's timers and writes what it asks for.
-Both meet under one Condition. Callbacks run outside the lock: on_outcome and on_late_ack on the
-scheduler thread, on_port on the reader thread.
+Both meet under one Condition. Callbacks run outside the lock: on_outcome, on_late_ack and on_notice
+(what the robot sent that ends no request, link.Notice) on the scheduler thread, on_port on the reader
+thread.
 The port is any pyserial URL: a device path, a pty path, loop://, socket://HOST:PORT, ...
 """
 
+import sys
 import threading
 import time
+import traceback
 
 import serial
 
@@ -23,13 +26,14 @@ from .protocol import Receiver
 class SerialLink:
     def __init__(self, url, core, baudrate=BRIDGE['baudrate'].default,
                  reconnect_period_s=BRIDGE['reconnect_period'].default, on_outcome=None, on_late_ack=None,
-                 on_port=None, clock=time.monotonic, read_timeout_s=0.05, write_timeout_s=0.1):
+                 on_port=None, clock=time.monotonic, read_timeout_s=0.05, write_timeout_s=0.1, on_notice=None):
         self.url = url
         self.core = core
         self.baudrate = int(baudrate)
         self.reconnect_period_s = float(reconnect_period_s)
         self.on_outcome = on_outcome
         self.on_late_ack = on_late_ack
+        self.on_notice = on_notice
         self.on_port = on_port
         self.clock = clock
         self.read_timeout_s = read_timeout_s
@@ -70,6 +74,8 @@ class SerialLink:
             core = self.core
             budget = (1 + core.max_retries) * core.ack_timeout_s + 0.2 if timeout is None else timeout
             outcome = self.wait(seq, budget)
+            # superseded commands still waiting for their ACK get their outcome too (within one ack_timeout)
+            self.wait_for(lambda: not core.superseded, core.ack_timeout_s + 0.2)
         self.running = False
         self.closed.set()
         with self.cond:
@@ -146,11 +152,13 @@ class SerialLink:
                         break
                     deadline = self.core.next_deadline()
                     self.cond.wait(1.0 if deadline is None else max(0.0, deadline - now))
-                if not self.running:
-                    return
-                tx = self.core.take_transmissions()
+                closing = not self.running
+                # closing: nothing more is written, but what has ended is still reported (an outcome the reader
+                # thread resolved just before close() must not be lost)
+                tx = [] if closing else self.core.take_transmissions()
                 outcomes = self.core.take_outcomes()
                 late = self.core.take_late_acks()
+                notices = self.core.take_notices()
                 port = self.port
             for seq, frame in tx:
                 if not self._write(port, frame):
@@ -167,6 +175,10 @@ class SerialLink:
                 self._callback(self.on_outcome, o)
             for la in late:
                 self._callback(self.on_late_ack, la)
+            for n in notices:
+                self._callback(self.on_notice, n)
+            if closing:
+                return
 
     def _write(self, port, frame):
         if port is None:
@@ -184,8 +196,10 @@ class SerialLink:
             return
         try:
             fn(arg)
-        except Exception as e:  # a failing callback must not stop the link
-            print(f'[fish_bridge] callback {fn!r} failed: {e!r}', flush=True)
+        except Exception:  # a failing callback must not stop the link, nor go unseen (a report is lost): a bug
+            print(f'[fish_bridge] callback {getattr(fn, "__name__", fn)!r} failed on {arg!r}:', file=sys.stderr,
+                  flush=True)
+            traceback.print_exc()
 
     # --- reader thread -----------------------------------------------------------------------
     def _read(self):
@@ -205,8 +219,14 @@ class SerialLink:
                 continue
             now = self.clock()
             messages = self.receiver.feed(data)
-            if messages:
+            errors = {}                       # kind -> (first detail, count): one notice a kind a read
+            for kind, detail in self.receiver.take_errors():
+                first, n = errors.get(kind, (detail, 0))
+                errors[kind] = (first, n + 1)
+            if messages or errors:
                 with self.cond:
+                    for kind, (detail, n) in errors.items():
+                        self.core.on_rx_error(kind, detail, now, n)
                     for m in messages:
                         self.core.on_message(m, now)
                     self.cond.notify_all()

@@ -24,6 +24,9 @@ import os
 import sys
 import time
 
+from fish_core import startup
+from fish_core.limits import check_on_time_range
+
 from . import cli
 from .graphs import collect_graph, graph_params, put_param
 from .runner import Graph, LaunchError, ros_env, use_env_here
@@ -35,20 +38,23 @@ def on_time_range(text):
         lo, hi = (float(v) for v in text.split(','))
     except ValueError:
         raise argparse.ArgumentTypeError(f'--on-time-range needs MIN,MAX in s, got {text!r}') from None
-    if not 0.0 < lo <= hi <= 2.0:
-        raise argparse.ArgumentTypeError(f'--on-time-range needs 0 < MIN <= MAX <= 2 s, got {text!r}')
-    return lo, hi
+    try:
+        return check_on_time_range(lo, hi, names=('MIN', 'MAX'))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f'--on-time-range {text!r}: {e}') from None
 
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument('--steps', type=int, default=300, help='commands of the collection session')
-    ap.add_argument('--seed', type=int, default=0, help='seed of the on-times, placements and plant noise')
+    ap.add_argument('--steps', type=startup.number(int, lo=1), default=300, help='commands of the collection session')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0,
+                    help='seed of the on-times, placements and plant noise')
     ap.add_argument('--on-time-range', type=on_time_range, default=(0.2, 0.9), metavar='MIN,MAX',
                     help='on-times in s (Sec. 4.1; default 0.2,0.9)')
     ap.add_argument('--bags', nargs='+', default=None, help='extract from these bags instead of collecting')
-    ap.add_argument('--epochs', type=int, default=100, help='FDM training epochs (Table 1: 100)')
-    ap.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit of the collection (s)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=100, help='FDM training epochs (Table 1: 100)')
+    ap.add_argument('--timeout', type=startup.number(above=0.0), default=1800.0,
+                    help='wall-clock limit of the collection (s)')
     cli.add_graph_options(ap, 'out/collect', 'excitation_node.wall_margin=0.1', 'no progress bars')
     return ap
 
@@ -163,7 +169,10 @@ def run(args):
     reasons = ', '.join(f'{r} {n}' for r, n in summary['dropped_by_reason'].items() if n) or 'none'
     print(f'{summary["commands"]} commands -> {summary["tuples"]} tuples in {meta["episodes"]} episodes; '
           f'dropped {summary["dropped"]} ({reasons})')
-    model, report = train(arrays, epochs=args.epochs, seed=args.seed, progress=not args.quiet)
+    try:
+        model, report = train(arrays, epochs=args.epochs, seed=args.seed, progress=not args.quiet)
+    except ValueError as e:          # too few tuples to train and validate on
+        raise LaunchError(f'{data_file}: {e}') from None
     report['datasets'] = [{'file': 'transitions.npz', 'sha256': dataset.file_sha256(data_file),
                            'count': summary['tuples'], 'bags': meta['bags']}]
     model_file = os.path.join(args.out, 'fdm.pt')
@@ -181,15 +190,15 @@ def run(args):
 
 
 def main(argv=None):
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.steps < 1 or args.epochs < 1:
-        parser.error('--steps and --epochs must be at least 1')
+    args = build_parser().parse_args(argv)
     try:
+        cli.check_sets(collect_graph(), args.set)
         run(args)
+    except startup.Fatal as e:
+        return startup.fatal(f'run_collect.py: {e}')
     except LaunchError as e:
-        print(f'run_collect.py: {e}', file=sys.stderr)
-        return 2
+        first, _, rest = str(e).partition('\n')
+        return startup.fatal(f'run_collect.py: {first}', details=rest)
     return 0
 
 

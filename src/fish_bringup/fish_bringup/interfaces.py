@@ -68,7 +68,8 @@ def controller(name, step_keys, *topics, hold_keys=None, levels=('OK',)):
 
 
 BRIDGE_LINK = ('port', 'dry_run', 'connected', 'estop_latched', 'received', 'rejected', 'clamped', 'commands',
-               'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks', 'stale_acks', 'rx_errors',
+               'acked', 'failed', 'stops', 'watchdog_stops', 'retries', 'late_acks', 'stale_acks', 'bad_acks',
+               'unknown_acks', 'unexpected_frames', 'rx_errors',
                'not_written', 'connects', 'disconnects', 'last_rtt_ms', 'frame_time_ms', 'watchdog_period_s')
 FIRMWARE_COUNTS = ('command_executed', 'command_duplicate', 'command_refused', 'command_ignored', 'stop_executed',
                    'stop_duplicate', 'stop_refused', 'stop_ignored', 'dropped', 'refused', 'corrupted', 'ack_sent',
@@ -82,9 +83,12 @@ NODES = {
         (pub('fish/odom', ODOM), pub('fish/ground_truth', ODOM), pub('fish/coil_sent', DIAG), DIAGNOSTICS,
          pub('/clock', CLOCK, ('reliable', 'volatile', 1)), sub('fish/coil_cmd', CMD),
          sub('initialpose', INITIALPOSE)),
-        statuses=(Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'rejected')),
-                  Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'last_step_s'),
-                         'after every step; ERROR for each rejected command', periodic=False))),
+        statuses=(Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'wall_contact', 'rejected',
+                                                      'wall_contacts', 'non_finite')),
+                  Status('fdm_sim_node: simulation', ('model', 'steps', 'sim_time_s', 'wall_contact', 'last_step_s'),
+                         'after every step (WARN when it touched a wall); ERROR for each rejected command or '
+                         'placement and each step whose state was not finite (no odometry for it)',
+                         periodic=False))),
     'path_publisher': Interface(
         (pub('fish/path', PATH, LATCHED), DIAGNOSTICS),
         statuses=(Status('path_publisher: path', ('points', 'source', 'frame_id', 'subscribers')),)),
@@ -100,7 +104,8 @@ NODES = {
         statuses=(Status('bridge_node: link', BRIDGE_LINK, 'every diagnostics_period (steady clock) and on each '
                                                            'port change'),
                   Status('bridge_node: command', ('rejected', 'clamped', 'seq', 'attempts'),
-                         'ERROR for each rejected or failed command, WARN when clamped or acked late',
+                         'ERROR for each rejected or failed command and for an answer from the robot that '
+                         'cannot be interpreted, WARN when clamped or acked late',
                          periodic=False))),
     'robot_emulator': Interface(
         (pub('fish/odom', ODOM), pub('fish/ground_truth', ODOM), DIAGNOSTICS),
@@ -109,7 +114,8 @@ NODES = {
     'camera_emulator': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), DIAGNOSTICS, sub('fish/ground_truth', ODOM)),
         services=(('~/occlude', TRIGGER),),
-        statuses=(Status('camera_emulator: camera', ('frames', 'skipped', 'hidden', 'render_ms', 'robot_hidden')),)),
+        statuses=(Status('camera_emulator: camera',
+                         ('frames', 'skipped', 'hidden', 'rejected', 'render_ms', 'robot_hidden')),)),
     'render_camera': Interface(
         (pub('image_raw', IMAGE, ('reliable', 'volatile', 5)), pub('fish/ground_truth', ODOM), DIAGNOSTICS),
         statuses=(Status('render_camera: camera', ('frames', 'skipped', 'render_ms_median', 'lag_ms', 'fps')),)),
@@ -127,7 +133,7 @@ NODES = {
     'live_view': Interface(
         (pub('fish/markers', 'visualization_msgs/msg/MarkerArray', LATCHED), DIAGNOSTICS, sub('fish/odom', ODOM),
          sub('fish/path', PATH, LATCHED), sub('fish/reference', POSE), sub('fish/plan', PATH)),
-        statuses=(Status('live_view: scene', ('published', 'subscribers')),)),
+        statuses=(Status('live_view: scene', ('published', 'subscribers', 'rejected')),)),
     'foxglove_relay': Interface(
         (DIAGNOSTICS,), statuses=(Status('foxglove_relay: relay', ('relayed', 'unrelayable', 'messages')),),
         dynamic='subscribes (raw) to each topic of `topics` once it has a publisher, with the QoS they offer'),

@@ -24,11 +24,13 @@ import os
 import sys
 import time
 
+from fish_core import startup
+
 from . import cli
 from .graphs import CONTROLLERS, graph_params, lab_graph, load_params, put_param
 from .paths import params_file
 from .runner import ros_env
-from .session import run_episode
+from .session import run_episode, writing
 
 
 def build_parser():
@@ -39,7 +41,8 @@ def build_parser():
     ap.add_argument('--camera', help='tracker_node source (lab), e.g. camera:0 or a video file')
     ap.add_argument('--calibration', help='calibration YAML for tracker_node (with --emulate: skip the set-up)')
     ap.add_argument('--port', help='bridge_node serial port (lab), e.g. /dev/ttyUSB0')
-    ap.add_argument('--seed', type=int, default=None, help='--emulate: seed of the plant and camera noise')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=None,
+                    help='--emulate: seed of the plant and camera noise')
     cli.add_graph_options(ap, 'out/real', 'gmpc_node.lookahead=0.02')
     return ap
 
@@ -84,11 +87,35 @@ def wait_for_file(path, timeout_s=120.0):
     return wait
 
 
+def check_start(args, spec):
+    """startup.Fatal unless --start, and with --emulate the emulated robot's start after --params and --set, is
+    one fdm_sim_node would take (fish_fdm_sim.walls.validate_start: finite, the centre inside the walls): checked
+    before the emulated camera is calibrated (minutes) and before any node starts."""
+    from fish_emulation.emulator import DRIVER, check_plant_start
+    from fish_fdm_sim.walls import validate_start
+    try:
+        validate_start(args.start, (0.0, 0.0, 0.0))
+    except ValueError as e:
+        raise startup.Fatal(f'--start {",".join(f"{v:g}" for v in args.start)}: {e}') from None
+    if not args.emulate:
+        return
+    given = merged_params(args, spec, None, '').get('robot_emulator', {}).get('ros__parameters', {})
+    try:
+        check_plant_start(DRIVER.check({k: v for k, v in given.items() if k in DRIVER.names()}))
+    except ValueError as e:
+        raise startup.Fatal(f'robot_emulator {e} (after --params and --set)') from None
+
+
 def run(args):
     cli.check_files('run_real.py', path=args.path, calibration=args.calibration)
+    spec = lab_graph(args.controller, args.emulate, args.record)
+    cli.check_sets(spec, args.set)
+    cli.check_sections('--params', args.params, spec)
+    check_start(args, spec)
     env = ros_env(args.install, args.domain_id)
     out = os.path.abspath(args.out)
-    os.makedirs(out, exist_ok=True)
+    with writing(out):
+        os.makedirs(out, exist_ok=True)
     calibration = args.calibration
     if args.emulate and not calibration:
         from fish_emulation.lens import emulated_calibration
@@ -96,18 +123,17 @@ def run(args):
             print('calibrating the emulated camera (lens from checkerboard views, then the corner markers) ...')
         calibration, _ = emulated_calibration(os.path.join(out, 'calibration'),
                                               seed=args.seed if args.seed is not None else 0)
-    spec = lab_graph(args.controller, args.emulate, args.record)
     link = os.path.join(out, 'robot_link')
     params = merged_params(args, spec, calibration, link)
     if not params.get('tracker_node', {}).get('ros__parameters', {}).get('calibration_file'):
-        raise SystemExit('run_real.py: tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
+        raise startup.Fatal('tracker_node needs a calibration file: --calibration FILE (calibrate_camera)')
     info = {'controller': args.controller, 'graph': spec.name,
             'model': 'emulated plant' if args.emulate else 'robot', 'start': list(args.start),
             'path': args.path or 'paper_bezier'}
     # the emulated robot's pty: the bridge opens it once it exists, as it would a dongle
     return run_episode('run_real.py', args, spec, params, info,
                        f'{args.controller}, {spec.name} lab graph, start {tuple(args.start)}', out,
-                       controller_timeout=120.0, waits={'link': wait_for_file(link)}, env=env)
+                       waits={'link': wait_for_file(link)}, env=env)
 
 
 def main(argv=None):

@@ -14,7 +14,7 @@ DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
 import os
 import sys
 
-from fish_core import assets
+from fish_core import assets, startup
 from fish_fdm_sim.plant import DEFAULT_ROBOT, ROBOTS
 
 from . import cli
@@ -33,8 +33,10 @@ def build_parser():
                     help='robot variant (src/fish_fdm_sim/PLANT.md): the simulation runs its plant or its FDM and '
                          "gmpc_node plans with its FDM (the ILC has none); default: the params file's "
                          f'({DEFAULT_ROBOT})')
-    ap.add_argument('--seed', type=int, default=None, help='plant noise seed (default: params file)')
-    ap.add_argument('--real-time-factor', type=float, default=None, help='0: fast as possible; 1: live')
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=None,
+                    help='plant noise seed (default: params file)')
+    ap.add_argument('--real-time-factor', type=startup.number(lo=0.0), default=None,
+                    help='0: fast as possible; 1: live')
     cli.add_graph_options(ap, 'out/sim', 'gmpc_node.iterations=100')
     return ap
 
@@ -73,6 +75,8 @@ def robot_fdm_file(robot):
 def run(args):
     cli.check_files('run_sim.py', path=args.path)
     spec = sim_graph(args.controller, args.record)
+    cli.check_sets(spec, args.set)
+    cli.check_sections('--params', args.params, spec)
     info = {'controller': args.controller, 'model': args.model, 'robot': args.robot or DEFAULT_ROBOT,
             'start': list(args.start),
             'path': args.path or 'paper_bezier'}

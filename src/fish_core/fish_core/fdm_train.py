@@ -6,7 +6,6 @@ A seeded share of the tuples is held out; the validation MSE (on standardised ou
 per-component RMSE in the paper's units are printed and saved in the model file.
 """
 
-import argparse
 import os
 import sys
 
@@ -14,7 +13,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from . import dataset
+from . import dataset, startup
 from .fdm import FDM, UNITS, normalize_action
 
 COMPONENTS = ('x', 'y', 'theta', 'v_x', 'v_y', 'omega')
@@ -25,6 +24,24 @@ def split_indices(n, val_fraction, seed):
     order = np.random.default_rng(seed).permutation(n)
     n_val = min(n - 1, max(1, int(round(n * val_fraction)))) if n >= 2 and val_fraction > 0 else 0
     return order[n_val:], order[:n_val]
+
+
+# the standardisation of inputs and outputs (FDM.set_normalization) is fitted to the training tuples: a
+# spread needs two; and with val_fraction > 0 at least one tuple is held out to validate on
+MIN_TRAIN_TUPLES = 2
+
+
+def split_problem(n, val_fraction):
+    """Why `n` tuples are too few to train on with `val_fraction` held out (None if they are enough)."""
+    def enough(count):
+        train_idx, val_idx = split_indices(count, val_fraction, 0)
+        return len(train_idx) >= MIN_TRAIN_TUPLES and (len(val_idx) >= 1 or val_fraction == 0)
+    if enough(n):
+        return None
+    minimum = next(m for m in range(n + 1, 1_000_000) if enough(m))
+    held = 'at least 1 held out for validation' if val_fraction > 0 else 'none held out'
+    return (f'{n} tuple(s) are too few: training needs at least {minimum} at val_fraction {val_fraction:g} '
+            f'({MIN_TRAIN_TUPLES} to fit the standardisation to, {held})')
 
 
 def split(data, val_fraction=0.2, seed=0):
@@ -48,7 +65,11 @@ def evaluate(model, state, action, next_state):
 
 def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fraction=0.2, seed=0,
           progress=True):
-    """Train on a loaded data set dict; returns (model, report dict)."""
+    """Train on a loaded data set dict; returns (model, report dict). ValueError for too few tuples
+    (split_problem)."""
+    problem = split_problem(len(data['state']), val_fraction)
+    if problem:
+        raise ValueError(problem)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     tr, va = split(data, val_fraction, seed)
@@ -91,26 +112,33 @@ def train(data, epochs=100, batch_size=8, lr=1e-3, weight_decay=0.01, val_fracti
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--data', required=True, nargs='+', help='one or more data set files (.npz)')
-    ap.add_argument('--out', required=True, help='model file to write (.pt)')
-    ap.add_argument('--epochs', type=int, default=100)
-    ap.add_argument('--batch-size', type=int, default=8)
-    ap.add_argument('--lr', type=float, default=1e-3)
-    ap.add_argument('--weight-decay', type=float, default=0.01)
-    ap.add_argument('--val-fraction', type=float, default=0.2)
-    ap.add_argument('--seed', type=int, default=0)
+    ap = startup.parser(__doc__)
+    ap.add_argument('--data', required=True, nargs='+', type=startup.existing_file,
+                    help='one or more data set files (.npz)')
+    ap.add_argument('--out', required=True, type=startup.writable_file, help='model file to write (.pt)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=100)
+    ap.add_argument('--batch-size', type=startup.number(int, lo=1), default=8)
+    ap.add_argument('--lr', type=startup.number(above=0.0), default=1e-3)
+    ap.add_argument('--weight-decay', type=startup.number(lo=0.0), default=0.01)
+    ap.add_argument('--val-fraction', type=startup.number(lo=0.0, below=1.0), default=0.2)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     args = ap.parse_args(argv)
     try:
         loaded = [dataset.load(f) for f in args.data]
     except dataset.DatasetError as e:
-        ap.error(str(e))
+        ap.error(f'--data {e}')
     data = {k: np.concatenate([d[k] for d, _ in loaded]) for k in dataset.ARRAYS}
+    problem = split_problem(len(data['state']), args.val_fraction)
+    if problem:
+        ap.error(f'--data {" ".join(args.data)}: {problem}')
     model, report = train(data, args.epochs, args.batch_size, args.lr, args.weight_decay,
                           args.val_fraction, args.seed)
     report['datasets'] = [{'file': os.path.basename(f), 'sha256': dataset.file_sha256(f), 'count': m['count']}
                           for f, (_, m) in zip(args.data, loaded)]
-    model.save(args.out, report)
+    try:
+        model.save(args.out, report)
+    except (OSError, RuntimeError) as e:     # torch.save: RuntimeError 'open file failed' for a path it cannot open
+        return startup.fatal(f'{ap.prog}: {startup.write_error("--out", args.out, e)}')
     if 'val_mse' in report:
         rmse = ', '.join(f'{k} {v:.3g} {u}' for (k, v), u in zip(report['val_rmse'].items(), UNITS['state']))
         print(f'validation MSE {report["val_mse"]:.4f} (standardised; predicting the mean gives '

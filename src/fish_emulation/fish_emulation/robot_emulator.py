@@ -29,7 +29,7 @@ from fish_ros.msg_conv import BODY_FRAME, TANK_FRAME, make_odometry
 from fish_ros.params import declare_schema
 from fish_ros.ros_node import RELIABLE, ConfigError, run
 
-from .emulator import DRIVER, EMULATOR, Firmware, RobotEmulator, faults, plant_driver
+from .emulator import DRIVER, EMULATOR, Firmware, RobotEmulator, check_link_path, faults, plant_driver
 
 POLL_PERIOD_S = 0.002      # a step's end and a camera sample go out at most this late
 PARAMETERS = EMULATOR + DRIVER
@@ -43,7 +43,11 @@ class RobotEmulatorNode(Node):
             fault_plan = faults(p)
         except ValueError as e:
             raise ConfigError(str(e)) from None
-        self.driver = plant_driver(p)
+        try:
+            check_link_path(p['link_path'])     # before anything: a file at link_path is not replaced
+            self.driver = plant_driver(p)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.idle_period, self.min_subscribers, self.publish_odom = (p['idle_publish_period'], p['min_subscribers'],
                                                                      p['publish_odom'])
         firmware = Firmware(max_on_time_ms=protocol.on_time_ms(p['max_on_time']),
@@ -59,7 +63,12 @@ class RobotEmulatorNode(Node):
         if self.driver is not None:
             self.create_timer(POLL_PERIOD_S, self.on_poll)
         self.updater = Updater(self, 'firmware', self.emulator.link_path, self.firmware_status)
-        self.emulator.start()
+        try:
+            self.emulator.start()
+        except ValueError as e:                 # link_path was taken since the check
+            raise ConfigError(str(e)) from None
+        except OSError as e:
+            raise ConfigError(f'link_path {p["link_path"]!r}: cannot make the link: {e.strerror}') from None
         self.get_logger().info(f'robot emulator on {p["link_path"]}; faults drop {p["drop_rate"]}, corrupt '
                                f'{p["corrupt_rate"]}, delay {p["delay_rate"]}; plant '
                                f'{"from " + str(list(p["initial_pose"])) if self.driver else "off"}')
@@ -120,7 +129,12 @@ class RobotEmulatorNode(Node):
         return response
 
     def on_replug(self, request, response):
-        self.emulator.replug()
+        try:
+            self.emulator.replug()
+        except (ValueError, OSError) as e:      # link_path was taken while unplugged: not replaced
+            response.success, response.message = False, f'not replugged: {e}'
+            self.get_logger().error(response.message)
+            return response
         response.success, response.message = True, f'replugged: {self.emulator.link_path} is back'
         self.get_logger().info(response.message)
         return response

@@ -11,14 +11,16 @@ tuples whose step touched a wall are dropped. Output: the data set format of fis
 """
 
 import argparse
+import math
 import sys
 
 import numpy as np
 from tqdm import tqdm
 
-from fish_core import dataset
+from fish_core import dataset, startup
 from fish_core.frames import body_twist_to_world_state, relative_state, world_to_robot
-from fish_core.tank import near_wall, random_pose_away_from_walls
+from fish_core.limits import check_on_time_range
+from fish_core.tank import TANK_SIZE_M, near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
 from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams
@@ -27,9 +29,7 @@ from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams
 def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08,
             max_episode_steps=60, params=None, progress=True):
     """Run the plant with random actions; return (arrays for fish_core.dataset.save, meta)."""
-    lo, hi = on_time_range_s
-    if not 0.0 < lo <= hi:
-        raise ValueError(f'on-time range must satisfy 0 < min <= max, got {on_time_range_s}')
+    lo, hi = check_on_time_range(*on_time_range_s, names=('on-time min', 'on-time max'))
     params = params or PlantParams()
     if hi > params.max_on_time_s:
         raise ValueError(f'on-time max {hi} s exceeds the plant limit {params.max_on_time_s} s')
@@ -74,29 +74,35 @@ def _range(text):
         lo, hi = (float(v) for v in text.split(','))
     except ValueError:
         raise argparse.ArgumentTypeError(f'expected MIN,MAX in seconds, got {text!r}') from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise argparse.ArgumentTypeError(f'expected finite MIN,MAX in seconds, got {text!r}')
     return lo, hi
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', required=True, help='data set file to write (.npz)')
-    ap.add_argument('--tuples', type=int, default=300, help='number of (s, a, s\') tuples (default 300)')
+    ap = startup.parser(__doc__)
+    ap.add_argument('--out', required=True, type=startup.writable_file, help='data set file to write (.npz)')
+    ap.add_argument('--tuples', type=startup.number(int, lo=1), default=300,
+                    help='number of (s, a, s\') tuples (default 300)')
     ap.add_argument('--on-time-range', type=_range, default=(0.2, 0.9), metavar='MIN,MAX',
                     help='uniform on-time range per coil in seconds (default 0.2,0.9)')
-    ap.add_argument('--seed', type=int, default=0)
-    ap.add_argument('--wall-margin', type=float, default=0.08, help='restart closer than this to a wall (m)')
-    ap.add_argument('--max-episode-steps', type=int, default=60)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
+    # a restart pose is drawn at least wall_margin + 5 cm from every wall (tank.random_pose_away_from_walls)
+    ap.add_argument('--wall-margin', type=startup.number(lo=0.0, below=TANK_SIZE_M / 2 - 0.05), default=0.08,
+                    help='restart closer than this to a wall (m)')
+    ap.add_argument('--max-episode-steps', type=startup.number(int, lo=1), default=60)
     ap.add_argument('--robot', choices=tuple(ROBOTS), default=DEFAULT_ROBOT,
                     help='plant variant (PLANT.md, Robot variants; default: the reference plant)')
     args = ap.parse_args(argv)
-    if args.tuples < 1:
-        ap.error('--tuples must be at least 1')
     try:
         arrays, meta = collect(args.tuples, args.on_time_range, args.seed, args.wall_margin,
                                args.max_episode_steps, ROBOTS[args.robot])
-    except ValueError as e:
-        ap.error(str(e))
-    dataset.save(args.out, arrays, meta)
+    except ValueError as e:          # the on-time range (empty, or beyond the plant's limit)
+        ap.error(f'--on-time-range {e}')
+    try:
+        dataset.save(args.out, arrays, meta)
+    except OSError as e:
+        return startup.fatal(f'{ap.prog}: {startup.write_error("--out", args.out, e)}')
     print(f'wrote {len(arrays["state"])} tuples of the {args.robot} robot from {meta["episodes"]} episodes to '
           f'{args.out} (sha256 {dataset.file_sha256(args.out)[:12]}, {meta["dropped_wall_contact"]} dropped at walls)')
     return 0

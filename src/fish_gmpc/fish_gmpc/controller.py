@@ -8,11 +8,15 @@ for the same parameters.
 
     controller = GmpcController(fdm.load(...), {'lookahead': 0.02})
     step = controller.step(state_si, path_si)       # Step: action (b, d) s, reference, plan, diagnostics
+
+A solve whose cost, actions or plan are not finite raises fish_core.control.NonFiniteStep (no command)
+after dropping the warm start.
 """
 
 import numpy as np
 
-from fish_core.control import PathController, Step
+from fish_core.control import NonFiniteStep, PathController, Step, require_finite
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
 
@@ -28,16 +32,20 @@ GMPC = Schema('gmpc', [
     Param('weight_decay', 0.01, 'AdamW weight decay', lo=0.0, hi=1.0),
     Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
     Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
-    Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2)'),
+    Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2); '
+          'not all zero', lo=0.0),
     Param('cost', 'lookahead', "objective: 'lookahead' (Algorithm 1: Cost against GetRef's point L ahead) or "
           "'contouring' (contour, heading, progress and action-rate terms at each predicted state's own path "
           'parameter; docs/method.md)', choices=COSTS),
     Param('contouring_weights', [1.0, 2500.0, 2.0, 0.0], 'contouring: weights on the contour error (per mm^2), the '
           'heading error (per rad^2), the progress reward (per mm) and the action rate (per normalised '
           'on-time^2); derived once, docs/method.md', lo=0.0),
-    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
-    Param('on_time_max', 0.9, 'longest on-time the solver may choose', unit='s', lo=0.0, hi=2.0),
-    Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step', unit='s'),
+    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=CONTROL_ON_TIME_MIN_S,
+          hi=FIRMWARE_ON_TIME_MAX_S),
+    Param('on_time_max', 0.9, "longest on-time the solver may choose (at most the firmware's limit)", unit='s',
+          lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
+    Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step, clipped to '
+          '[on_time_min, on_time_max]', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
     Param('warm_start', True, 'fast mode: start from the previous solution shifted by one step'),
     Param('cold_restart', True, 'fast mode: also solve from the cold start and keep the lower cost (contouring: '
           'the cold solve stops when still behind the warm one after `patience` iterations)'),
@@ -100,6 +108,11 @@ class GmpcController(PathController):
         warm = v['mode'] == 'fast' and v['warm_start'] and self.previous is not None
         result = self.solver.solve(state_si_to_paper(state_si), path_mm,
                                    GmpcSolver.shift(self.previous) if warm else None)
+        try:
+            require_finite(cost=result.cost, actions=result.actions_ms, plan=result.plan)
+        except NonFiniteStep:
+            self.reset()           # a non-finite warm start would poison every later step
+            raise
         self.previous = result.actions_ms
         b, d = (float(x) for x in ms_to_s(result.actions_ms[0]))
         return Step(action=(b, d), reference_index=result.reference_index,

@@ -12,10 +12,10 @@
    the sequence", judged on training starts only (the off-grid evaluation starts stay unseen).
 
 Writes DIR/demonstrations.npz (BC data), DIR/dagger_demonstrations.npz (everything DAgger
-gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report.
+gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report. Ctrl-C stops
+it and its worker processes at once (one line, exit status 130); the files already written stay.
 """
 
-import argparse
 import os
 import sys
 import time
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from fish_core import assets, dataset, fdm
+from fish_core import assets, dataset, fdm, startup
 from fish_core.path import bezier_path
 from fish_gmpc.controller import GMPC
 
@@ -80,27 +80,57 @@ def rollout_states(policy, starts, model, path_m, settings):
     return [ep.states[:len(ep.steps)] for _, ep in runs], [s for s, _ in runs]
 
 
+def _schema_number(name):
+    """argparse type of a G-MPC parameter: a finite number in its schema's range."""
+    return startup.number(lo=GMPC[name].lo, hi=GMPC[name].hi)
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out-dir', required=True)
-    ap.add_argument('--fdm', default=assets.shipped(assets.FDM), help='FDM of the simulation (default: shipped)')
+    ap = startup.parser(__doc__)
+    ap.add_argument('--out-dir', required=True, type=startup.writable_dir)
+    ap.add_argument('--fdm', default=assets.shipped(assets.FDM), type=startup.existing_file,
+                    help='FDM of the simulation (default: shipped)')
     expert = GMPC.check(demos.EXPERT_GMPC)
     ap.add_argument('--mode', choices=GMPC['mode'].choices, default=expert['mode'],
                     help='G-MPC mode that demonstrates')
-    ap.add_argument('--lookahead', type=float, default=expert['lookahead'], help='G-MPC look-ahead L (m); the '
-                    'default is within one step of this robot, see docs/results.md')
-    ap.add_argument('--heading-weight', type=float, default=expert['heading_weight'],
+    ap.add_argument('--lookahead', type=_schema_number('lookahead'), default=expert['lookahead'],
+                    help='G-MPC look-ahead L (m); the default is within one step of this robot, see docs/results.md')
+    ap.add_argument('--heading-weight', type=_schema_number('heading_weight'), default=expert['heading_weight'],
                     help='w_h of GetRef (m^2/rad^2)')
-    ap.add_argument('--workers', type=int, default=2, help='worker processes for G-MPC episodes')
-    ap.add_argument('--rounds', type=int, default=6, help='DAgger rounds (0: BC only)')
-    ap.add_argument('--epochs', type=int, default=1000)
-    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--workers', type=startup.number(int, lo=1), default=2,
+                    help='worker processes for G-MPC episodes')
+    ap.add_argument('--rounds', type=startup.number(int, lo=0), default=6, help='DAgger rounds (0: BC only)')
+    ap.add_argument('--epochs', type=startup.number(int, lo=1), default=1000)
+    ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     args = ap.parse_args(argv)
     try:
-        model = fdm.load(args.fdm)
-    except fdm.ModelError as e:
-        ap.error(str(e))
-    os.makedirs(args.out_dir, exist_ok=True)
+        try:
+            model = fdm.load(args.fdm)
+        except fdm.ModelError as e:
+            ap.error(f'--fdm {e}')
+        return run(args, model)
+    except startup.Fatal as e:
+        return startup.fatal(f'{ap.prog}: {e}')
+    except KeyboardInterrupt:       # Ctrl-C: the worker pool is stopped (demonstrations.parallel_map), then leave
+        print(f'{ap.prog}: interrupted (SIGINT); the files written so far in {args.out_dir} stay', file=sys.stderr,
+              flush=True)
+        return INTERRUPTED
+
+
+INTERRUPTED = 130       # the shell's status for a command ended by SIGINT (128 + 2)
+
+
+def _write(path, save):
+    """save(path); an OSError (or torch's RuntimeError for a file it cannot open) is startup.Fatal naming it."""
+    try:
+        save(path)
+    except (OSError, RuntimeError) as e:
+        raise startup.Fatal(startup.write_error('--out-dir', path, e)) from None
+
+
+def run(args, model):
+    """Demonstrations, BC, DAgger rounds, writing each file into --out-dir as it is done."""
+    _write(args.out_dir, lambda p: os.makedirs(p, exist_ok=True))
     settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
         **demos.EXPERT_GMPC, 'mode': args.mode, 'lookahead': args.lookahead, 'heading_weight': args.heading_weight})
     path_m = bezier_path()
@@ -111,14 +141,14 @@ def main(argv=None):
     print(f'{len(data["state"])} demonstrations from {len(starts)} G-MPC episodes ({reached} reached the end), '
           f'median RMSE {np.median([s["rmse_mm"] for s in summaries]):.2f} mm')
     demo_meta = {'seed': args.seed, 'starts': 'paper grid (27)'}
-    demos.save(os.path.join(args.out_dir, 'demonstrations.npz'), data, starts, settings, demo_meta)
+    _write(os.path.join(args.out_dir, 'demonstrations.npz'), lambda p: demos.save(p, data, starts, settings, demo_meta))
     meta = {'expert': {'mode': settings.mode, 'lookahead_m': settings.lookahead_m,
                        'heading_weight_m2': settings.heading_weight_m2},
             'fdm_sha256': dataset.file_sha256(args.fdm)}
 
     net, report = train_bc(data['features'], data['action'], epochs=args.epochs, seed=args.seed)
-    net.save(os.path.join(args.out_dir, 'ilc_bc.pt'), {**meta, 'training': report, 'method': 'BC',
-                                                        'demonstrations': int(len(data['state']))})
+    bc_meta = {**meta, 'training': report, 'method': 'BC', 'demonstrations': int(len(data['state']))}
+    _write(os.path.join(args.out_dir, 'ilc_bc.pt'), lambda p: net.save(p, bc_meta))
     print(f'BC: imitation MSE train {report["train_mse"]:.4f} (from {report["initial_train_mse"]:.4f}), '
           f'val {report["val_mse"]:.4f}')
     gmpc_rmse = np.array([s['rmse_mm'] for s in summaries])
@@ -157,11 +187,12 @@ def main(argv=None):
         worst, mean, chosen, net, report = min(candidates, key=lambda c: (c[0], c[1]))
         print(f'DAgger keeps round {chosen}: worst RMSE ratio to G-MPC on the grid {worst:.2f}, mean {mean:.2f} mm '
               f'(rounds: ' + ', '.join(f'{x["round"]}: {x["grid_worst_ratio"]:.2f}' for x in rounds) + ')')
-        demos.save(os.path.join(args.out_dir, 'dagger_demonstrations.npz'), data, all_starts, settings,
-                   {**demo_meta, 'rounds': args.rounds, 'dagger_start_seed': DAGGER_START_SEED})
-        net.save(os.path.join(args.out_dir, 'ilc_dagger.pt'), {**meta, 'training': report, 'method': 'DAgger',
-                                                                'rounds': rounds, 'chosen_round': chosen,
-                                                                'demonstrations': rounds[chosen - 1]['total']})
+        dagger_meta = {**demo_meta, 'rounds': args.rounds, 'dagger_start_seed': DAGGER_START_SEED}
+        _write(os.path.join(args.out_dir, 'dagger_demonstrations.npz'),
+               lambda p: demos.save(p, data, all_starts, settings, dagger_meta))
+        model_meta = {**meta, 'training': report, 'method': 'DAgger', 'rounds': rounds, 'chosen_round': chosen,
+                      'demonstrations': rounds[chosen - 1]['total']}
+        _write(os.path.join(args.out_dir, 'ilc_dagger.pt'), lambda p: net.save(p, model_meta))
     print(f'wrote {args.out_dir} in {time.monotonic() - t0:.0f} s')
     return 0
 

@@ -20,11 +20,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.planning import HOLD, INFO, PLAN, WARNING, Moment, Planner
+from fish_core.validation import ODOMETRY_RULES, PATH_RULES, Refusal, check_rule_values, check_state
 
 from . import msg_conv
 from .diagnostics import status_name
 from .params import checked_changes, declare_schema
-from .ros_node import LATCHED, RELIABLE, diagnostic_array
+from .ros_node import LATCHED, RELIABLE, ConfigError, diagnostic_array
 
 HOLD_POLL_S = 0.005        # how often odometry held for the clock is looked at again (wall s)
 
@@ -36,13 +37,17 @@ class ControllerNode(Node):
     def __init__(self, name, parameters):
         super().__init__(name)
         self.params = declare_schema(self, parameters)      # ConfigError: [fatal], exit 2
+        try:
+            check_rule_values(self.params)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        self.odometry_rules = {n: self.params[n] for n in ODOMETRY_RULES.names()}
+        self.path_rules = {n: self.params[n] for n in PATH_RULES.names()} if self.follows_path else None
         self.planner = Planner(self.params, time.monotonic(), self.follows_path)
         self.accepted = {}                      # run-time changes accepted so far (queued or applied)
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self.running = None                     # the Future of the step being computed
-        self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
-        self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE) if self.follows_path else None
-        self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE) if self.publishes_plan else None
+        self.cmd_pub = self.ref_pub = self.plan_pub = None      # made by start(), once the controller is ready
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.hold_timer = self.create_timer(HOLD_POLL_S, self.on_hold_timer, clock=steady, autostart=False)
@@ -53,9 +58,17 @@ class ControllerNode(Node):
     def start(self, controller):
         """Run `controller`: its parameters change at run time through configure(); then subscribe."""
         self.controller = controller
+        # the topics appear when the node can serve them: a graph that waits for the controller's publishers
+        # (run_sim.py, the tests) does not start its clocks while the controller still compiles its kernels
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'fish/coil_cmd', RELIABLE)
+        if self.follows_path:
+            self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
+        if self.publishes_plan:
+            self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE)
         self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes))
         if self.follows_path:
-            self.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
+            # raw: the pose count is checked before rclpy builds a Python message of each pose
+            self.create_subscription(Path, 'fish/path', self.on_path, LATCHED, raw=True)
         self.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
 
     def on_step(self, stamp_ns, step):
@@ -82,11 +95,11 @@ class ControllerNode(Node):
         # running is read before the clock: a step finishing on the worker moves the step end before it is done
         running = self.running is not None and not self.running.done()
         return Moment(self.get_clock().now().nanoseconds, time.monotonic(), running,
-                      self.cmd_pub.get_subscription_count())
+                      self.cmd_pub.get_subscription_count() if self.cmd_pub is not None else 0)
 
-    def on_path(self, msg):
+    def on_path(self, raw):
         try:
-            points = msg_conv.path_to_points(msg)
+            points = msg_conv.serialized_path_to_points(raw, self.path_rules)
         except msg_conv.MessageError as e:
             keep = 'keeping the previous path' if self.planner.path is not None else 'no command until a valid path'
             self.report_error(f'rejected path: {e}; {keep}')
@@ -98,7 +111,7 @@ class ControllerNode(Node):
     def on_odom(self, msg):
         self.planner.received()
         try:
-            stamp_ns, state = msg_conv.odometry_to_state(msg)
+            stamp_ns, state = msg_conv.odometry_to_state(msg, self.odometry_rules)
         except msg_conv.MessageError as e:
             self.report_error(f'rejected odometry: {e}; no command')
             return
@@ -125,6 +138,12 @@ class ControllerNode(Node):
         try:
             t0 = time.perf_counter()
             state, ahead_s = self.planner.planning_state(*plan)
+            try:
+                check_state(self.odometry_rules, 'predicted state', state)
+            except Refusal as e:
+                self.report_error(f'rejected odometry: predicted {ahead_s:.3f} s ahead to the command time, {e}; '
+                                  'no command')
+                return
             step = self.controller.step(state, path_si)
             if step is None:
                 self.on_no_command(plan[0])
