@@ -12,13 +12,18 @@ FDM = 'fdm.pt'
 DEFAULT_ROBOT = 'default'    # the reference plant's files keep the plain names
 
 
+def variant(name, tag):
+    """`name` with _<tag> before its extension (fdm.pt, 'slow' -> fdm_slow.pt); `name` itself for no tag."""
+    if not tag:
+        return name
+    stem, dot, ext = name.partition('.')
+    return f'{stem}_{tag}{dot}{ext}'
+
+
 def for_robot(name, robot=DEFAULT_ROBOT):
     """The shipped file `name` (DATASET, FDM) of a robot variant (fish_fdm_sim.plant.ROBOTS):
     the name itself for the default robot, else with _<robot> before the extension (fdm_slow.pt)."""
-    if robot == DEFAULT_ROBOT:
-        return name
-    stem, dot, ext = name.partition('.')
-    return f'{stem}_{robot}{dot}{ext}'
+    return variant(name, '' if robot == DEFAULT_ROBOT else robot)
 
 
 def fdm_for(robot=DEFAULT_ROBOT):

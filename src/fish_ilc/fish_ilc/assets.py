@@ -5,10 +5,18 @@
 
 from importlib import resources
 
+from fish_core.assets import variant
+
 DEMONSTRATIONS = 'demonstrations.npz'
 DAGGER_DEMONSTRATIONS = 'dagger_demonstrations.npz'
 ILC_BC = 'ilc_bc.pt'
 ILC_DAGGER = 'ilc_dagger.pt'
+
+
+def for_cost(name, cost):
+    """The name of file `name` for the ILC that imitates G-MPC with objective `cost` (fish_gmpc.gmpc.COSTS):
+    `name` itself for Algorithm 1's look-ahead, else with _<cost> before the extension (ilc_dagger_contouring.pt)."""
+    return variant(name, '' if cost == 'lookahead' else cost)
 
 
 def shipped(name):

@@ -32,9 +32,9 @@ from tqdm import tqdm
 
 from fish_core import dataset, fdm
 from fish_core.closed_loop import MAX_STEPS, run_episode
-from fish_core.path import bezier_path
+from fish_core.path import bezier_path, get_ref
 from fish_core.planning import SHELL
-from fish_core.units import pose_si_to_paper, s_to_ms, state_si_to_paper
+from fish_core.units import m_to_mm, pose_si_to_paper, s_to_ms, state_si_to_paper
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot
 from fish_gmpc.controller import GMPC, GmpcController
 
@@ -88,9 +88,16 @@ class ExpertSettings:
         return self.values()['heading_weight']
 
 
-def record(path_mm, state_si, step):
-    """(s^W_k, p_ref,k+1, a*_k) of one step in the paper's units, as the demonstration file stores them."""
-    return state_si_to_paper(state_si), path_mm[step.reference_index], s_to_ms(np.asarray(step.action))
+def record(path_mm, state_si, step, settings):
+    """(s^W_k, p_ref,k+1, a*_k) of one step in the paper's units, as the demonstration file stores them.
+
+    p_ref,k+1 is GetRef's point at s_k with the expert's L and w_h: the input the ILC will see
+    (fish_ilc.controller). With the look-ahead cost it is the expert's own reference; with the
+    contouring cost, which has no point ahead, it is still the point the ILC steers by."""
+    state_mm = state_si_to_paper(state_si)
+    _, i_ref = get_ref(path_mm, state_mm[:3], m_to_mm(settings.lookahead_m),
+                       m_to_mm(m_to_mm(settings.heading_weight_m2)))
+    return state_mm, path_mm[i_ref], s_to_ms(np.asarray(step.action))
 
 
 # --- worker processes --------------------------------------------------------------------
@@ -116,14 +123,15 @@ def _demo_episode(start):
     w = _WORKER
     ep = run_episode(w['expert'], FdmRobot(w['model']), w['path_m'], start, w['settings'].max_steps,
                      w['settings'].goal_tolerance)
-    return [record(w['path_mm'], s, step) for s, step in zip(ep.states, ep.steps)], ep.summary(w['path_m'])
+    return ([record(w['path_mm'], s, step, w['settings']) for s, step in zip(ep.states, ep.steps)],
+            ep.summary(w['path_m']))
 
 
 def _label_states(states_si):
     """G-MPC labels for a sequence of visited states, warm-starting along it."""
     w = _WORKER
     w['expert'].reset()
-    return [record(w['path_mm'], s, w['expert'].step(s, w['path_m'])) for s in states_si]
+    return [record(w['path_mm'], s, w['expert'].step(s, w['path_m']), w['settings']) for s in states_si]
 
 
 def parallel_map(fn, items, settings, workers, desc):

@@ -1,6 +1,6 @@
 """Train the ILC: behaviour cloning as in the paper (Table 3), then DAgger (beyond the paper).
 
-    train_ilc --out-dir DIR [--workers 2] [--rounds 6] [--lookahead 0.02]
+    train_ilc --out-dir DIR [--cost lookahead|contouring] [--workers 2] [--rounds 6] [--lookahead 0.02]
 
 1. G-MPC demonstrations from the paper's 27 grid starts on the learned-FDM simulation.
 2. Behaviour cloning (BC): AdamW, lr 0.1, batch 32, 1000 epochs, MSE on actions scaled to [0, 1]
@@ -11,8 +11,12 @@
    grid starts (G-MPC's own demonstration episodes) is lowest: DAgger's usual "best policy of
    the sequence", judged on training starts only (the off-grid evaluation starts stay unseen).
 
+`--cost` is the demonstrating G-MPC's objective (gmpc_node's `cost`): Algorithm 1's look-ahead or
+the contouring cost (docs/method.md). With either the ILC's input is GetRef's point at `--lookahead`.
+
 Writes DIR/demonstrations.npz (BC data), DIR/dagger_demonstrations.npz (everything DAgger
-gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report. Ctrl-C stops
+gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report; with
+`--cost contouring` the same names with _contouring (fish_ilc.assets.for_cost). Ctrl-C stops
 it and its worker processes at once (one line, exit status 130); the files already written stay.
 """
 
@@ -28,6 +32,7 @@ from fish_core import assets, dataset, fdm, startup
 from fish_core.path import bezier_path
 from fish_gmpc.controller import GMPC
 
+from . import assets as ilc_assets
 from . import demonstrations as demos
 from .controller import IlcController
 from .policy import IlcNet, IlcPolicy
@@ -93,6 +98,8 @@ def main(argv=None):
     expert = GMPC.check(demos.EXPERT_GMPC)
     ap.add_argument('--mode', choices=GMPC['mode'].choices, default=expert['mode'],
                     help='G-MPC mode that demonstrates')
+    ap.add_argument('--cost', choices=GMPC['cost'].choices, default=expert['cost'],
+                    help="the demonstrating G-MPC's objective (default: Algorithm 1's look-ahead)")
     ap.add_argument('--lookahead', type=_schema_number('lookahead'), default=expert['lookahead'],
                     help='G-MPC look-ahead L (m); the default is within one step of this robot, see docs/results.md')
     ap.add_argument('--heading-weight', type=_schema_number('heading_weight'), default=expert['heading_weight'],
@@ -132,7 +139,11 @@ def run(args, model):
     """Demonstrations, BC, DAgger rounds, writing each file into --out-dir as it is done."""
     _write(args.out_dir, lambda p: os.makedirs(p, exist_ok=True))
     settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
-        **demos.EXPERT_GMPC, 'mode': args.mode, 'lookahead': args.lookahead, 'heading_weight': args.heading_weight})
+        **demos.EXPERT_GMPC, 'mode': args.mode, 'cost': args.cost, 'lookahead': args.lookahead,
+        'heading_weight': args.heading_weight})
+
+    def out(name):
+        return os.path.join(args.out_dir, ilc_assets.for_cost(name, args.cost))
     path_m = bezier_path()
     t0 = time.monotonic()
     starts = demos.grid_starts()
@@ -141,14 +152,14 @@ def run(args, model):
     print(f'{len(data["state"])} demonstrations from {len(starts)} G-MPC episodes ({reached} reached the end), '
           f'median RMSE {np.median([s["rmse_mm"] for s in summaries]):.2f} mm')
     demo_meta = {'seed': args.seed, 'starts': 'paper grid (27)'}
-    _write(os.path.join(args.out_dir, 'demonstrations.npz'), lambda p: demos.save(p, data, starts, settings, demo_meta))
-    meta = {'expert': {'mode': settings.mode, 'lookahead_m': settings.lookahead_m,
+    _write(out(ilc_assets.DEMONSTRATIONS), lambda p: demos.save(p, data, starts, settings, demo_meta))
+    meta = {'expert': {'mode': settings.mode, 'cost': args.cost, 'lookahead_m': settings.lookahead_m,
                        'heading_weight_m2': settings.heading_weight_m2},
             'fdm_sha256': dataset.file_sha256(args.fdm)}
 
     net, report = train_bc(data['features'], data['action'], epochs=args.epochs, seed=args.seed)
     bc_meta = {**meta, 'training': report, 'method': 'BC', 'demonstrations': int(len(data['state']))}
-    _write(os.path.join(args.out_dir, 'ilc_bc.pt'), lambda p: net.save(p, bc_meta))
+    _write(out(ilc_assets.ILC_BC), lambda p: net.save(p, bc_meta))
     print(f'BC: imitation MSE train {report["train_mse"]:.4f} (from {report["initial_train_mse"]:.4f}), '
           f'val {report["val_mse"]:.4f}')
     gmpc_rmse = np.array([s['rmse_mm'] for s in summaries])
@@ -188,11 +199,11 @@ def run(args, model):
         print(f'DAgger keeps round {chosen}: worst RMSE ratio to G-MPC on the grid {worst:.2f}, mean {mean:.2f} mm '
               f'(rounds: ' + ', '.join(f'{x["round"]}: {x["grid_worst_ratio"]:.2f}' for x in rounds) + ')')
         dagger_meta = {**demo_meta, 'rounds': args.rounds, 'dagger_start_seed': DAGGER_START_SEED}
-        _write(os.path.join(args.out_dir, 'dagger_demonstrations.npz'),
+        _write(out(ilc_assets.DAGGER_DEMONSTRATIONS),
                lambda p: demos.save(p, data, all_starts, settings, dagger_meta))
         model_meta = {**meta, 'training': report, 'method': 'DAgger', 'rounds': rounds, 'chosen_round': chosen,
                       'demonstrations': rounds[chosen - 1]['total']}
-        _write(os.path.join(args.out_dir, 'ilc_dagger.pt'), lambda p: net.save(p, model_meta))
+        _write(out(ilc_assets.ILC_DAGGER), lambda p: net.save(p, model_meta))
     print(f'wrote {args.out_dir} in {time.monotonic() - t0:.0f} s')
     return 0
 

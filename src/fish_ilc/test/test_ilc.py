@@ -88,6 +88,25 @@ def test_demonstrations_record_state_reference_and_action(tmp_path):
     np.testing.assert_allclose(back_starts, starts)
 
 
+def test_a_contouring_expert_records_getrefs_point_not_its_own_reference():
+    """The contouring G-MPC's reference is its first predicted state's projection; the ILC steers by GetRef's
+    point L ahead, so that is what its demonstrations hold, with the contouring expert's actions."""
+    settings = demonstrations.ExpertSettings(fdm_file=core_assets.shipped(core_assets.FDM), max_steps=3,
+                                             gmpc={'lookahead': 0.02, 'cost': 'contouring'})
+    data, _ = demonstrations.collect_demonstrations([(0.10, 0.40, 0.0)], settings, workers=1)
+    for s, ref in zip(data['state'], data['reference']):
+        np.testing.assert_array_equal(ref, PATH_MM[get_ref(PATH_MM, s[:3], 20.0, 100.0)[1]])
+    look, _ = demonstrations.collect_demonstrations(
+        [(0.10, 0.40, 0.0)], demonstrations.ExpertSettings(fdm_file=settings.fdm_file, max_steps=3), workers=1)
+    assert not np.allclose(data['action'][0], look['action'][0], atol=1.0)   # another expert: other actions
+
+
+def test_contouring_files_are_named_apart_from_the_look_ahead_ones():
+    assert assets.for_cost(assets.ILC_DAGGER, 'lookahead') == 'ilc_dagger.pt'
+    assert assets.for_cost(assets.ILC_DAGGER, 'contouring') == 'ilc_dagger_contouring.pt'
+    assert assets.for_cost(assets.DAGGER_DEMONSTRATIONS, 'contouring') == 'dagger_demonstrations_contouring.npz'
+
+
 def test_the_paper_grid_has_27_starts():
     g = demonstrations.grid_starts()
     assert len(g) == 27 and len(set(g)) == 27
