@@ -10,7 +10,7 @@
     dry_run: false             # true: no port, commands are validated, logged and reported as dry_run
     ack_timeout: 0.05          # per attempt
     max_retries: 3             # attempts after the first; then the command is reported failed
-    watchdog_period: 2.0       # stop after this long without a command (longest step 0.9 + 0.9 s)
+    watchdog_period: 2.0       # stop this long after the last step sent should have ended (b + d after it)
     watchdog_lead: 0.025       # the stop leaves this early, so it arrives within watchdog_period
     reconnect_period: 0.5
     on_time_min: 0.0

@@ -20,7 +20,7 @@
     baudrate: 115200
     ack_timeout: 0.05
     max_retries: 3
-    watchdog_period: 2.0           # the robot gets STOP within this long of the last command
+    watchdog_period: 2.0           # the robot gets STOP this long after its last step should have ended
     watchdog_lead: 0.025
 
 /**/path_publisher:
@@ -32,6 +32,7 @@
   ros__parameters:
     mode: fast                     # real time: the faithful solver takes seconds a step
     lookahead: 0.05                # Table 2; docs/results.md shows 0.02 suits this robot better
+    cost: lookahead                # Algorithm 1; contouring needs no look-ahead matched to the robot
     heading_weight: 0.0001
     on_time_min: 0.2
     on_time_max: 0.9

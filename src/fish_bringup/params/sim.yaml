@@ -32,6 +32,8 @@
     lookahead: 0.05
     heading_weight: 0.0001     # m^2/rad^2 (100 mm^2/rad^2)
     cost_weights: [5.0, 5.0, 1.0]
+    cost: lookahead            # Algorithm 1; contouring: no look-ahead to match to the robot (docs/method.md)
+    contouring_weights: [1.0, 2500.0, 2.0, 0.0]   # contour, heading, progress, action rate (docs/method.md)
     on_time_min: 0.2
     on_time_max: 0.9
     initial_on_time: [0.55, 0.55]
