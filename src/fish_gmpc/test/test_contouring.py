@@ -4,7 +4,6 @@ import copy
 
 import numpy as np
 import pytest
-import torch
 
 from fish_core import assets, fdm
 from fish_core.closed_loop import run_episode
@@ -83,7 +82,7 @@ def test_the_path_continues_straight_beyond_its_ends():
 
 
 @pytest.mark.parametrize('weights', [[1.0, 2500.0, 2.0, 0.0], [0.3, 0.0, 7.0, 50.0], [0.0, 0.0, 1.0, 0.0]])
-def test_fast_gradient_matches_autograd(model, weights):
+def test_fast_gradient_matches_autograd(model, weights, assert_fast_rollout_matches_autograd):
     model64 = copy.deepcopy(model).double()
     config = gmpc_config({'iterations': 1, 'cost': 'contouring', 'contouring_weights': weights})
     fast, faithful = FastGmpcSolver(model, config), GmpcSolver(model64, config)
@@ -91,14 +90,7 @@ def test_fast_gradient_matches_autograd(model, weights):
     for _ in range(6):
         s = np.array([*rng.uniform(80, 480, 2), rng.uniform(-2, 1), *rng.normal(0, 15, 2), rng.normal(0, 0.3)])
         actions = rng.uniform(200, 900, (10, 2))
-        cost, grad, refs, states = fast.rollout(s, PATH_MM, actions)
-        a = torch.tensor(fdm.normalize_action(actions), requires_grad=True)
-        j, torch_states, torch_refs = faithful._rollout(torch.tensor(s), a, PATH_MM, torch.tensor(PATH_MM))
-        j.backward()
-        assert list(refs) == torch_refs
-        np.testing.assert_allclose(cost, float(j.detach()), rtol=1e-10)
-        np.testing.assert_allclose(states, torch.stack(torch_states).detach().numpy(), rtol=1e-10, atol=1e-9)
-        np.testing.assert_allclose(grad, a.grad.numpy(), rtol=1e-7, atol=1e-9 * np.abs(a.grad.numpy()).max())
+        assert_fast_rollout_matches_autograd(fast, faithful, s, actions, PATH_MM)
 
 
 def test_each_term_is_what_the_docs_say(model):

@@ -6,7 +6,6 @@ import os
 
 import numpy as np
 import pytest
-import torch
 
 from fish_core import assets, fdm
 from fish_core.path import bezier_path, get_ref
@@ -43,7 +42,7 @@ def test_block_getref_equals_the_full_scan(model, wh):
         assert (i_near, i_ref) == expect
 
 
-def test_gradient_matches_autograd(model):
+def test_gradient_matches_autograd(model, assert_fast_rollout_matches_autograd):
     model64 = copy.deepcopy(model).double()
     config = gmpc_config({'iterations': 1})
     fast = FastGmpcSolver(model, config)
@@ -52,14 +51,7 @@ def test_gradient_matches_autograd(model):
     for s in random_states(6, 4):
         s[:2] = rng.uniform(80, 480, 2)
         actions = rng.uniform(200, 900, (10, 2))
-        cost, grad, refs, states = fast.rollout(s, PATH_MM, actions)
-        a = torch.tensor(fdm.normalize_action(actions), requires_grad=True)
-        j, torch_states, torch_refs = faithful._rollout(torch.tensor(s), a, PATH_MM, torch.tensor(PATH_MM))
-        j.backward()
-        assert list(refs) == torch_refs
-        np.testing.assert_allclose(cost, float(j.detach()), rtol=1e-10)
-        np.testing.assert_allclose(states, torch.stack(torch_states).detach().numpy(), rtol=1e-10, atol=1e-9)
-        np.testing.assert_allclose(grad, a.grad.numpy(), rtol=1e-7, atol=1e-9 * np.abs(a.grad.numpy()).max())
+        assert_fast_rollout_matches_autograd(fast, faithful, s, actions, PATH_MM)
 
 
 @pytest.mark.parametrize('state', [(100.0, 450.0, 0.0, 0.0, 0.0, 0.0), (100.0, 400.0, 0.0, 12.0, 0.0, 0.0),
