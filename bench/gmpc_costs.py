@@ -176,7 +176,7 @@ def figures(folder, episodes, bounds, robots):
     plt.close(fig)
 
 
-def main(argv=None):
+def parser():
     ap = _bench.parser(__doc__, 'the three starts only, fast mode, the default robot, no bound (~1 min)')
     ap.add_argument('--robots', default='default,slow,fast', help='comma-separated robot variants')
     ap.add_argument('--modes', default='fast', help="'fast' (every robot: starts, grid, bound), 'faithful' (the three "
@@ -184,7 +184,11 @@ def main(argv=None):
     ap.add_argument('--figures', metavar='DIR', help='write contouring_bound.png and contouring_errors.png here')
     ap.add_argument('--workers', type=int, default=1, help='episodes in parallel (processes)')
     ap.add_argument('--replot', metavar='JSON', help='only draw the --figures of an earlier run\'s JSON')
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
     if args.replot:
         import json
         with open(args.replot) as f:
