@@ -57,10 +57,13 @@ fdm: $(REQ_STAMP)
 	PYTHONPATH=src/fish_core $(PY) -m fish_core.fdm_train --data $(FDM_DATA)/transitions$(ROBOT_SUFFIX).npz \
 	  --out $(FDM_DATA)/fdm$(ROBOT_SUFFIX).pt
 
-# Regenerate the ILC: G-MPC demonstrations (27 grid starts), BC (Table 3) and DAgger; ~15 min.
+# Regenerate the ILCs: G-MPC demonstrations (27 grid starts), BC (Table 3) and DAgger, once with Algorithm 1's
+# look-ahead G-MPC as the expert and once with the contouring one (files *_contouring); ~15 min each.
+ILC_EXPERT_COSTS := lookahead contouring
 ilc: $(REQ_STAMP)
-	PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc $(PY) -m fish_ilc.train \
-	  --out-dir src/fish_ilc/fish_ilc/data
+	set -e; for cost in $(ILC_EXPERT_COSTS); do \
+	  PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc $(PY) -m fish_ilc.train \
+	    --out-dir src/fish_ilc/fish_ilc/data --cost $$cost; done
 
 # The data-collection chain on recorded topics: excitation -> rosbag2 -> data set -> FDM (docs/recording.md).
 collect: build

@@ -33,6 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from fish_core import startup
+from fish_ilc.assets import ILC_BC, ILC_DAGGER, for_cost
 from fish_ilc.assets import shipped as ilc_file
 
 from . import three_robots, verdicts
@@ -62,11 +63,13 @@ def graph_cases(sections):
     if 'robots' in sections:
         yield from three_robots.graph_cases()
     if 'ilc' in sections:
-        for method, model_file in (('bc', 'ilc_bc.pt'), ('dagger', 'ilc_dagger.pt')):
-            for model in MODELS:
-                yield (f'ilc_{method}_{model}_paper', 'ilc',
-                       ['--controller', 'ilc', '--model', model, '--start', ','.join(map(str, PAPER_ILC_START)),
-                        '--set', f'ilc_node.model_file={ilc_file(model_file)}'])
+        for cost, suffix in (('lookahead', ''), ('contouring', '_contouring')):
+            for method, model_file in (('bc', ILC_BC), ('dagger', ILC_DAGGER)):
+                model_file = for_cost(model_file, cost)
+                for model in MODELS:
+                    yield (f'ilc_{method}{suffix}_{model}_paper', 'ilc',
+                           ['--controller', 'ilc', '--model', model, '--start', ','.join(map(str, PAPER_ILC_START)),
+                            '--set', f'ilc_node.model_file={ilc_file(model_file)}'])
 
 
 def real_cases(calibration):
@@ -154,7 +157,7 @@ def ilc_in_process(fig_dir):
     from fish_core.plot import plot_compare, plot_rmse_scatter
     from fish_ilc import assets
     from fish_ilc.demonstrations import load as load_demos
-    from fish_ilc.evaluate import run_all, start_sets
+    from fish_ilc.evaluate import EXPERT_COSTS, run_all, start_sets, tag
     from fish_ilc.policy import load as load_ilc
 
     runs, settings, path_m = run_all()
@@ -170,22 +173,29 @@ def ilc_in_process(fig_dir):
                                 f'{summ["rmse_mm"]:.3f},{summ["max_error_mm"]:.3f},{summ["steps"]},'
                                 f'{summ["reached_end"]}')
         plot_compare(os.path.join(fig_dir, f'ilc_paper_case_{model}.png'), path_m,
-                     {c.upper() if c != 'gmpc' else 'G-MPC': by_ctrl[c]['paper'][0][1] for c in by_ctrl},
+                     {ILC_LABELS[c]: by_ctrl[c]['paper'][0][1] for c in by_ctrl},
                      f'paper ILC case {PAPER_ILC_START} on {model}')
-        ref = [s['rmse_mm'] for s, _ in by_ctrl['gmpc']['grid'] + by_ctrl['gmpc']['off_grid']]
-        others = {f'{c.upper()}': [s['rmse_mm'] for s, _ in by_ctrl[c]['grid'] + by_ctrl[c]['off_grid']]
-                  for c in ('bc', 'dagger')}
-        plot_rmse_scatter(os.path.join(fig_dir, f'ilc_vs_gmpc_{model}.png'), ref, others, 'G-MPC',
-                          f'47 starts (27 grid + 20 off-grid), {model}')
+        def rmse(ctrl):
+            return [s['rmse_mm'] for s, _ in by_ctrl[ctrl]['grid'] + by_ctrl[ctrl]['off_grid']]
+        for cost in EXPERT_COSTS:
+            plot_rmse_scatter(os.path.join(fig_dir, f'ilc_vs_gmpc{tag(cost)}_{model}.png'), rmse('gmpc' + tag(cost)),
+                              {ILC_LABELS[c + tag(cost)]: rmse(c + tag(cost)) for c in ('bc', 'dagger')},
+                              ILC_LABELS['gmpc' + tag(cost)], f'47 starts (27 grid + 20 off-grid), {model}')
     with open(os.path.join(fig_dir, 'ilc_per_start.csv'), 'w') as f:
         f.write('\n'.join(rows) + '\n')
     demos, _, _ = load_demos(assets.shipped(assets.DEMONSTRATIONS))
-    _, dagger = load_ilc(assets.shipped(assets.ILC_DAGGER))
     out['demonstrations'] = int(len(demos['state']))
-    out['dagger'] = {'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations'),
-                     'chosen_round': dagger.meta.get('chosen_round'),
-                     'grid_worst_ratio': [r.get('grid_worst_ratio') for r in dagger.meta.get('rounds', [])]}
+    for cost in EXPERT_COSTS:
+        _, dagger = load_ilc(assets.shipped(assets.for_cost(assets.ILC_DAGGER, cost)))
+        out['dagger' + tag(cost)] = {
+            'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations'),
+            'chosen_round': dagger.meta.get('chosen_round'),
+            'grid_worst_ratio': [r.get('grid_worst_ratio') for r in dagger.meta.get('rounds', [])]}
     return out
+
+
+ILC_LABELS = {'gmpc': 'G-MPC', 'bc': 'BC', 'dagger': 'DAgger', 'gmpc_contouring': 'G-MPC, contouring',
+              'bc_contouring': 'BC, contouring demos', 'dagger_contouring': 'DAgger, contouring demos'}
 
 
 def ilc_section(graph, ilc, fig_rel):
@@ -214,10 +224,11 @@ def ilc_section(graph, ilc, fig_rel):
              'same controller without ROS; on the deterministic FDM sim they agree.', '',
              '| controller | FDM sim RMSE, graph (mm) | FDM sim, loop (mm) | plant, graph (mm) | plant, loop (mm) '
              '| paper (mm) |', '|---|---|---|---|---|---|']
-    for ctrl, label in (('gmpc', 'G-MPC (demonstrator)'), ('bc', 'ILC, BC'), ('dagger', 'ILC, DAgger')):
+    for ctrl, label in ILC_LABELS.items():
         g_f = graph.get(f'ilc_{ctrl}_fdm_paper', {}).get('rmse_mm')
         g_p = graph.get(f'ilc_{ctrl}_plant_paper', {}).get('rmse_mm')
-        paper = PAPER_ILC_MM if ctrl != 'gmpc' else '-'
+        paper = '-' if ctrl.startswith('gmpc') else PAPER_ILC_MM
+        label = f'{label} (demonstrator)' if ctrl.startswith('gmpc') else f'ILC, {label}'
         lines.append(f"| {label} | {fmt(g_f)} | {fmt(agg('fdm', ctrl, 'paper')[0][0])} | {fmt(g_p)} "
                      f"| {fmt(agg('plant', ctrl, 'paper')[0][0])} | {paper} |")
     lines += ['', f'![paper case, FDM sim]({fig_rel}/ilc_paper_case_fdm.png) '
@@ -229,12 +240,13 @@ def ilc_section(graph, ilc, fig_rel):
               '|---|---|---|---|---|---|---|---|']
     for model in MODELS:
         for set_name, label in (('grid', 'grid (27)'), ('off_grid', 'off grid (20)')):
-            ref, _ = agg(model, 'gmpc', set_name)
-            for ctrl, clabel in (('gmpc', 'G-MPC'), ('bc', 'BC'), ('dagger', 'DAgger')):
-                v, reached = agg(model, ctrl, set_name)
-                ratio = '-' if ctrl == 'gmpc' else f'{np.max(v / ref):.2f}'
-                lines.append(f'| {model} | {label} | {clabel} | {fmt(v.min())} | {fmt(np.median(v))} '
-                             f'| {fmt(v.max())} | {reached}/{len(v)} | {ratio} |')
+            for group in ('', '_contouring'):
+                ref, _ = agg(model, 'gmpc' + group, set_name)
+                for ctrl in ('gmpc', 'bc', 'dagger'):
+                    v, reached = agg(model, ctrl + group, set_name)
+                    ratio = '-' if ctrl == 'gmpc' else f'{np.max(v / ref):.2f}'
+                    lines.append(f'| {model} | {label} | {ILC_LABELS[ctrl + group]} | {fmt(v.min())} '
+                                 f'| {fmt(np.median(v))} | {fmt(v.max())} | {reached}/{len(v)} | {ratio} |')
     lines += ['', 'DAgger against BC, start by start:', '']
     for model in MODELS:
         for set_name in ('grid', 'off_grid'):
@@ -254,8 +266,42 @@ def ilc_section(graph, ilc, fig_rel):
     lines += ['', 'Against the targets (FDM sim):', ''] + ilc_targets(
         paper_ok, list(fdm_bc), list(fdm_dg), list(ref), list(off_bc), list(off_dg), list(off_ref))
     lines += ['', f'![ILC against G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_fdm.png) '
-              f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '',
+              f'![ILC against G-MPC, plant]({fig_rel}/ilc_vs_gmpc_plant.png)', '']
+    lines += contouring_ilc_lines(agg, ilc) + [
+              f'![ILC against the contouring G-MPC, FDM sim]({fig_rel}/ilc_vs_gmpc_contouring_fdm.png) '
+              f'![ILC against the contouring G-MPC, plant]({fig_rel}/ilc_vs_gmpc_contouring_plant.png)', '',
               f'Every start: [{fig_rel}/ilc_per_start.csv]({fig_rel}/ilc_per_start.csv).', '']
+    return lines
+
+
+def contouring_ilc_lines(agg, ilc):
+    """Issue 14, item 4: the ILC trained on the contouring G-MPC's demonstrations against the one trained on
+    Algorithm 1's (L = 20 mm), on the grid and off it; the shipped default is the better on the FDM sim's grid."""
+    lines = ['### Imitating the contouring G-MPC', '',
+             'The same pipeline (`train_ilc --cost contouring`: demonstrations from the 27 grid starts, BC, '
+             f"{ilc['dagger_contouring']['rounds']} DAgger rounds, round {ilc['dagger_contouring']['chosen_round']} "
+             "kept) with the contouring G-MPC as the expert. The ILC's input is the same either way, GetRef's "
+             'point 20 mm ahead (the contouring cost has no point ahead; the ILC still steers by one). '
+             'Mean / median RMSE in mm, and the grid starts that reached the end:', '',
+             '| model | starts | DAgger, L = 20 mm demos | DAgger, contouring demos | BC, L = 20 mm demos '
+             '| BC, contouring demos |', '|---|---|---|---|---|---|']
+    for model in MODELS:
+        for set_name in ('paper', 'grid', 'off_grid'):
+            cells = []
+            for ctrl in ('dagger', 'dagger_contouring', 'bc', 'bc_contouring'):
+                v, reached = agg(model, ctrl, set_name)
+                cells.append(f'{fmt(v.mean())} / {fmt(np.median(v))} ({reached}/{len(v)})')
+            lines.append(f"| {model} | {set_name.replace('_', ' ')} | " + ' | '.join(cells) + ' |')
+    look, _ = agg('fdm', 'dagger', 'grid')
+    cont, reached = agg('fdm', 'dagger_contouring', 'grid')
+    better = reached == len(cont) and cont.mean() < look.mean()
+    lower, _, _ = verdicts.count_lower(list(cont), list(look))
+    lines += ['', f'On the FDM sim\'s grid the contouring demonstrations give a DAgger ILC that is '
+              f"{'better' if better else 'not better'} (mean {fmt(cont.mean())} against {fmt(look.mean())} mm, lower "
+              f'on {lower} of {len(cont)} starts), so the shipped ILC (ilc_node\'s default, `ilc_dagger'
+              f"{'_contouring' if better else ''}.pt`) is the one trained on "
+              f"{'the contouring' if better else 'the L = 20 mm'} G-MPC's demonstrations. BC as Table 3 trains it, "
+              "on Algorithm 1's demonstrations, stays the reference row.", '']
     return lines
 
 

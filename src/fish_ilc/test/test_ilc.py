@@ -121,3 +121,16 @@ def test_shipped_ilc_follows_the_paper_case(name):
     (summary, _), = demonstrations.evaluate(lambda: IlcController(policy), [demonstrations.PAPER_CASE], model,
                                             PATH_M)
     assert summary['reached_end'] and summary['rmse_mm'] <= 4.6
+
+
+def test_the_evaluation_pairs_each_shipped_ilc_with_the_g_mpc_it_imitates():
+    from fish_ilc import evaluate
+    model = fdm.load(core_assets.shipped(core_assets.FDM))
+    ctrls, settings = evaluate.controllers(model)
+    assert set(ctrls) == {'gmpc', 'bc', 'dagger', 'gmpc_contouring', 'bc_contouring', 'dagger_contouring'}
+    assert settings.values()['cost'] == 'lookahead'
+    assert ctrls['gmpc']().values['cost'] == 'lookahead' and ctrls['gmpc_contouring']().values['cost'] == 'contouring'
+    for name in ('bc', 'dagger', 'bc_contouring', 'dagger_contouring'):
+        expert = ctrls[name]().policy.meta['expert']
+        assert expert.get('cost', 'lookahead') == ('contouring' if name.endswith('contouring') else 'lookahead')
+        assert expert['lookahead_m'] == 0.02       # the ILC's input: GetRef's point 20 mm ahead, either way
