@@ -292,16 +292,17 @@ def contouring_ilc_lines(agg, ilc):
                 v, reached = agg(model, ctrl, set_name)
                 cells.append(f'{fmt(v.mean())} / {fmt(np.median(v))} ({reached}/{len(v)})')
             lines.append(f"| {model} | {set_name.replace('_', ' ')} | " + ' | '.join(cells) + ' |')
+    from fish_ilc.policy import load as load_ilc
+    default_cost = load_ilc(ilc_file(ILC_DAGGER))[1].meta['expert'].get('cost', 'lookahead')   # ilc_node's default
     look, _ = agg('fdm', 'dagger', 'grid')
     cont, reached = agg('fdm', 'dagger_contouring', 'grid')
     better = reached == len(cont) and cont.mean() < look.mean()
     lower, _, _ = verdicts.count_lower(list(cont), list(look))
     lines += ['', f'On the FDM sim\'s grid the contouring demonstrations give a DAgger ILC that is '
               f"{'better' if better else 'not better'} (mean {fmt(cont.mean())} against {fmt(look.mean())} mm, lower "
-              f'on {lower} of {len(cont)} starts), so the shipped ILC (ilc_node\'s default, `ilc_dagger'
-              f"{'_contouring' if better else ''}.pt`) is the one trained on "
-              f"{'the contouring' if better else 'the L = 20 mm'} G-MPC's demonstrations. BC as Table 3 trains it, "
-              "on Algorithm 1's demonstrations, stays the reference row.", '']
+              f"on {lower} of {len(cont)} starts). ilc_node loads `{ILC_DAGGER}` unless told otherwise: the ILC "
+              f"trained on the {default_cost} G-MPC's demonstrations. BC as Table 3 "
+              "trains it, on Algorithm 1's demonstrations, stays the reference row.", '']
     return lines
 
 
