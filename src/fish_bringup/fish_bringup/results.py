@@ -17,7 +17,9 @@
   (~40 min; `--sections robots-loop` reruns only the ROS-free part, ~5 min, keeping the graph runs).
 - live: the latency and soak figures of the lab graph, from bench/latency.py and bench/lab_soak.py's last
   JSON in bench/results/ (the benches are not rerun here; run them first, bench/README.md).
-A section not asked for keeps its last results (out/results/results.json).
+A section not asked for keeps its last results (out/results/results.json), which is rewritten after
+every graph episode, so an interrupted or failed run loses nothing that finished. Ctrl-C or SIGTERM
+stops the running episodes (SIGINT: they stop their nodes) and queues no more; exit status 130.
 """
 
 import concurrent.futures
@@ -25,8 +27,10 @@ import json
 import os
 import queue
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -85,15 +89,63 @@ def real_cases(calibration):
                                                                '--calibration', calibration]
 
 
+class Interrupted(Exception):
+    """The run is being stopped: no episode starts, and one that was stopped has no result."""
+
+
+class Episodes:
+    """The episode processes running now, so that a stop reaches every one of them."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._running = set()
+        self._stopping = False
+
+    def run(self, cmd):
+        """Run cmd to its end, output captured: (exit status, stderr). Interrupted if the run is stopping,
+        before it starts or because stop() ended it."""
+        with self._lock:
+            if self._stopping:
+                raise Interrupted()
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            self._running.add(proc)
+        try:
+            _, stderr = proc.communicate()
+        finally:
+            with self._lock:
+                self._running.discard(proc)
+        if self._stopping:
+            raise Interrupted()
+        return proc.returncode, stderr
+
+    def stop(self, grace_s=60.0):
+        """SIGINT to every running episode (run_sim.py and run_real.py stop their nodes on it, as on Ctrl-C),
+        SIGKILL to one still running after grace_s; no episode starts after this."""
+        with self._lock:
+            self._stopping = True
+            procs = list(self._running)
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for proc in procs:
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+EPISODES = Episodes()
+
+
 def run_case(name, arguments, out_root, domain_id, extra, script=None):
     out = os.path.join(out_root, name)
     cmd = [sys.executable, '-m', script or RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet',
            *extra]
     t0 = time.monotonic()
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    returncode, stderr = EPISODES.run(cmd)
     summary_file = os.path.join(out, 'summary.json')
     if not os.path.exists(summary_file):
-        raise RuntimeError(f'{name} wrote no summary (exit {r.returncode}):\n{r.stderr[-3000:]}')
+        raise RuntimeError(f'{name} wrote no summary (exit {returncode}):\n{stderr[-3000:]}')
     with open(summary_file) as f:
         summary = json.load(f)
     summary['case_wall_s'] = time.monotonic() - t0
@@ -514,6 +566,33 @@ def main(argv=None):
             f.write(text)
         print(f'wrote {args.doc} (from {results_file}; nothing rerun)')
         return 0
+    signal.signal(signal.SIGTERM, _interrupt)        # as Ctrl-C: stop the episodes, keep what finished
+    try:
+        return run(args, sections, results, results_file, bench_dir)
+    except KeyboardInterrupt:
+        EPISODES.stop()
+        print(f'{ap.prog}: interrupted; the graph episodes that finished are in {results_file} (`--no-run` '
+              f'rewrites {args.doc} from them), their files in {args.out}', file=sys.stderr, flush=True)
+        return INTERRUPTED
+
+
+INTERRUPTED = 130       # the shell's status for a command ended by SIGINT (128 + 2)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def save(results, results_file):
+    """results.json, replaced whole (never half-written)."""
+    tmp = results_file + '.tmp'
+    with open(tmp, 'w') as f:
+        json.dump(results, f, indent=2)
+    os.replace(tmp, results_file)
+
+
+def run(args, sections, results, results_file, bench_dir):
+    """Run the chosen sections, saving results.json after every graph episode; then the plots and the doc."""
     env = ros_env()
     use_env_here(env)
     os.makedirs(args.out, exist_ok=True)
@@ -541,11 +620,18 @@ def main(argv=None):
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
         futures = [pool.submit(run_in_a_free_domain, name, arguments) for name, _, arguments in todo]
-        for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
-            name, summary = fut.result()
-            results['graph'][name] = summary
-            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
-                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+        try:
+            for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
+                name, summary = fut.result()
+                results['graph'][name] = summary
+                save(results, results_file)
+                tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                           f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+        except KeyboardInterrupt:        # before the pool's exit waits for the episodes: stop them first
+            EPISODES.stop()
+            for fut in futures:
+                fut.cancel()
+            raise
     if 'real' in sections:
         from fish_emulation.lens import emulated_calibration
         calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
@@ -553,6 +639,7 @@ def main(argv=None):
         for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
             name, summary = run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script)
             results['graph'][name] = summary
+            save(results, results_file)
             tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
                        f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
         todo += todo_real
@@ -566,8 +653,7 @@ def main(argv=None):
                                os.path.join(fig_dir, f'{three_robots.PREFIX}per_start.csv'))
     if 'ilc' in sections:
         results['ilc'] = ilc_in_process(fig_dir)
-    with open(results_file, 'w') as f:
-        json.dump(results, f, indent=2)
+    save(results, results_file)
     if results.get('robots'):
         three_robots.plots(args.out, results['robots'], fig_dir)
     for name in results['graph']:

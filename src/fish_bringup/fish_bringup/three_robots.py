@@ -138,11 +138,15 @@ def run_loop(workers=2, only=('',)):
     summaries, trajectories = {}, {}
     ctx = multiprocessing.get_context('spawn')
     with concurrent.futures.ProcessPoolExecutor(max(1, workers), mp_context=ctx, initializer=_init_worker) as pool:
-        for key, summary, traj in tqdm(pool.map(loop_episode, items, chunksize=4), total=len(items),
-                                       desc='loop episodes', unit='episode'):
-            summaries[key] = summary
-            if not key.split('|')[-1].startswith('g'):
-                trajectories[key] = traj
+        try:
+            for key, summary, traj in tqdm(pool.map(loop_episode, items, chunksize=4), total=len(items),
+                                           desc='loop episodes', unit='episode'):
+                summaries[key] = summary
+                if not key.split('|')[-1].startswith('g'):
+                    trajectories[key] = traj
+        except KeyboardInterrupt:       # the queued episodes are dropped; only the running chunks end
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
     return {'summaries': summaries, 'trajectories': trajectories}
 
 
