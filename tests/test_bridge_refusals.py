@@ -6,6 +6,7 @@ watchdog send more than one stop per period; an unconfirmed shutdown stop is an 
 The rig (the bridge fixture, Probe) is test_bridge_node's. No wall-clock upper bounds: every wait is for an
 event with a generous time-out."""
 
+import collections
 import signal
 import time
 
@@ -14,7 +15,7 @@ from test_bridge_node import QUICK, bridge, executed  # noqa: F401  (bridge: the
 
 from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, raw_frame
-from fish_bridge.reports import LOG_EVERY_S
+from fish_bridge.reports import LOG_EVERY_S, kind_of
 
 pytestmark = pytest.mark.integration
 
@@ -197,8 +198,12 @@ def test_a_flood_of_valid_commands_gives_each_received_one_its_true_outcome_and_
     print('flood outcomes', len(out), collections_of(out), 'late', len(corrected()))
     log = node.log_tail(10_000).splitlines()[log_before:]
     warn_error = [ln for ln in log if '[WARN]' in ln or '[ERROR]' in ln]
-    kinds = 3                                                           # failed superseded, late ACK, and a spare
-    assert len(warn_error) <= kinds * (1 + int(elapsed // LOG_EVERY_S)), (elapsed, warn_error[:20])
+    # each kind of line (its words without the numbers: the bridge's throttle key) at most once per LOG_EVERY_S, and
+    # few kinds: superseded, late ACK, each also with '(n not written: port down)' when the pty would not take a
+    # write in time
+    per_kind = collections.Counter(kind_of(ln.split(']: ', 1)[-1]) for ln in warn_error)
+    assert max(per_kind.values(), default=0) <= 1 + int(elapsed // LOG_EVERY_S), (elapsed, per_kind)
+    assert len(per_kind) <= 6, per_kind
     assert node.alive() and 'Traceback' not in '\n'.join(log)
 
 

@@ -267,9 +267,16 @@ def test_gmpc_node_with_a_model_that_overflows_sends_no_command_and_says_why(tmp
             probe.publish_path()
             for _ in range(3):
                 n = len(errors)
-                probe.publish_odometry()
-                assert probe.spin(30, lambda: any('non-finite solve' in e for e in errors[n:])), \
-                    (errors, node.log_tail())
+
+                def refused():
+                    return any('non-finite solve' in e for e in errors[n:])
+
+                def sent_and_refused():
+                    probe.publish_odometry()
+                    return probe.spin(5, refused)
+                # sent again if it has not been answered in 5 s: a message DDS lost while the node's side of the
+                # match was still forming (seen once in CI: 'none yet' for 25 s) is not what is tested here
+                assert any(sent_and_refused() for _ in range(6)), (errors, node.log_tail())
                 assert probe.spin(1.5, lambda: len(errors) > n + 3) is False   # one per state, not a flood
             log = node.log_tail(200)
             assert node.alive() and 'Traceback' not in log and 'ValueError' not in log
