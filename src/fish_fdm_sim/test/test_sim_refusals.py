@@ -8,7 +8,6 @@ import pytest
 import torch
 
 from fish_core import fdm
-from fish_core.units import state_si_to_paper
 from fish_fdm_sim.simulator import (
     MAX_QUEUED_COMMANDS,
     SIM,
@@ -45,18 +44,6 @@ def blowup_fdm(threshold_ms=830.0):
     return m.eval()
 
 
-class Fixed:
-    """A stand-in FDM whose every step gives one world state (SI), e.g. a non-finite one."""
-
-    meta = {}
-
-    def __init__(self, state_si):
-        self.next = torch.as_tensor(state_si_to_paper(np.asarray(state_si, float)), dtype=torch.float64)
-
-    def step_world(self, state, action):
-        return self.next.clone()
-
-
 # (case, the FDM's next world state (x, y, yaw, v_x^W, v_y^W, omega) in SI, the names the error gives)
 NON_FINITE = [
     ('NaN x', (NAN, 0.3, 0.0, 0.0, 0.0, 0.0), 'x'),
@@ -69,8 +56,8 @@ NON_FINITE = [
 
 
 @pytest.mark.parametrize('case, nxt, names', NON_FINITE, ids=[c[0] for c in NON_FINITE])
-def test_a_non_finite_fdm_step_is_refused_and_the_state_kept(case, nxt, names):
-    robot = FdmRobot(Fixed(nxt))
+def test_a_non_finite_fdm_step_is_refused_and_the_state_kept(case, nxt, names, fixed_step_fdm):
+    robot = FdmRobot(fixed_step_fdm(nxt))
     robot.reset(START, (0.01, 0.0, 0.0))
     before = robot.state_paper.copy()
     with pytest.raises(NonFiniteState) as e:
@@ -79,9 +66,9 @@ def test_a_non_finite_fdm_step_is_refused_and_the_state_kept(case, nxt, names):
     assert np.array_equal(robot.state_paper, before)
 
 
-def test_finite_large_output_is_not_refused():
+def test_finite_large_output_is_not_refused(fixed_step_fdm):
     """The other side: a finite step is taken (and the walls keep it in the tank)."""
-    step = FdmRobot(Fixed((1e30, 0.3, 0.0, 1e30, 0.0, 0.0))).step(0.5, 0.5)
+    step = FdmRobot(fixed_step_fdm((1e30, 0.3, 0.0, 1e30, 0.0, 0.0))).step(0.5, 0.5)
     assert step.pose[0] == HI and step.wall_contact and np.all(np.isfinite(step.twist))
 
 

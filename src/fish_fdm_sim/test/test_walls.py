@@ -5,11 +5,9 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from fish_core import assets, fdm
 from fish_core.tank import TANK_SIZE_M
-from fish_core.units import state_si_to_paper
 from fish_fdm_sim.plant import Plant, PlantParams
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot
 from fish_fdm_sim.walls import BODY_RADIUS_M, inner_range, keep_inside, keep_inside_body
@@ -58,22 +56,10 @@ def test_keep_inside_in_the_body_frame_is_the_same(case, before, after, yaw):
     assert (c * u2 - s * v2, s * u2 + c * v2) == pytest.approx(after[2:4], abs=1e-15)
 
 
-class Displacement:
-    """A stand-in FDM whose every step goes to one fixed world state (paper units): the wall's input, exactly."""
-
-    meta = {}
-
-    def __init__(self, state_si):
-        self.next = torch.as_tensor(state_si_to_paper(np.asarray(state_si, float)), dtype=torch.float64)
-
-    def step_world(self, state, action):
-        return self.next.clone()
-
-
 @pytest.mark.parametrize('case, before, after', CASES, ids=[c[0] for c in CASES])
-def test_the_fdm_robot_applies_the_walls_to_its_step(case, before, after):
+def test_the_fdm_robot_applies_the_walls_to_its_step(case, before, after, fixed_step_fdm):
     x, y, vx, vy = before
-    robot = FdmRobot(Displacement((x, y, 0.4, vx, vy, 0.1)))
+    robot = FdmRobot(fixed_step_fdm((x, y, 0.4, vx, vy, 0.1)))
     robot.reset((0.3, 0.3, 0.4), (0.0, 0.0, 0.0))
     step = robot.step(0.5, 0.5)
     assert step.wall_contact is after[4]
