@@ -131,23 +131,17 @@ def test_the_good_file_loads(tmp_path, loader, make):
     assert loader(write(tmp_path, make())) is not None
 
 
-@pytest.mark.parametrize('case, edit, words', FDM_CASES, ids=[c[0] for c in FDM_CASES])
-def test_fdm_file_with_a_wrong_structure_or_values_is_refused(tmp_path, case, edit, words):
-    blob = fdm_blob()
-    edit(blob)
-    f = write(tmp_path, blob)
-    with pytest.raises(fdm.ModelError) as e:
-        fdm.load(f)
-    assert f in str(e.value) and words in str(e.value), str(e.value)
+BROKEN = [(fdm_blob, fdm.load, *c) for c in FDM_CASES] + [(ilc_blob, policy.load, *c) for c in ILC_CASES]
+BROKEN_IDS = [f'fdm-{c[0]}' for c in FDM_CASES] + [f'ilc-{c[0]}' for c in ILC_CASES]
 
 
-@pytest.mark.parametrize('case, edit, words', ILC_CASES, ids=[c[0] for c in ILC_CASES])
-def test_ilc_file_with_a_wrong_structure_or_values_is_refused(tmp_path, case, edit, words):
-    blob = ilc_blob()
+@pytest.mark.parametrize('make, loader, case, edit, words', BROKEN, ids=BROKEN_IDS)
+def test_a_model_file_with_a_wrong_structure_or_values_is_refused(tmp_path, make, loader, case, edit, words):
+    blob = make()
     edit(blob)
     f = write(tmp_path, blob)
-    with pytest.raises(policy.ModelError) as e:
-        policy.load(f)
+    with pytest.raises(model_file.ModelError) as e:
+        loader(f)
     assert f in str(e.value) and words in str(e.value), str(e.value)
 
 
