@@ -37,7 +37,7 @@ import numpy as np
 from tqdm import tqdm
 
 from fish_core import startup
-from fish_ilc.assets import ILC_BC, ILC_DAGGER, for_cost
+from fish_ilc.assets import EXPERT_COSTS, ILC_BC, ILC_DAGGER, for_cost, tag
 from fish_ilc.assets import shipped as ilc_file
 
 from . import three_robots, verdicts
@@ -67,11 +67,11 @@ def graph_cases(sections):
     if 'robots' in sections:
         yield from three_robots.graph_cases()
     if 'ilc' in sections:
-        for cost, suffix in (('lookahead', ''), ('contouring', '_contouring')):
+        for cost in EXPERT_COSTS:
             for method, model_file in (('bc', ILC_BC), ('dagger', ILC_DAGGER)):
                 model_file = for_cost(model_file, cost)
                 for model in MODELS:
-                    yield (f'ilc_{method}{suffix}_{model}_paper', 'ilc',
+                    yield (f'ilc_{method}{tag(cost)}_{model}_paper', 'ilc',
                            ['--controller', 'ilc', '--model', model, '--start', ','.join(map(str, PAPER_ILC_START)),
                             '--set', f'ilc_node.model_file={ilc_file(model_file)}'])
 
@@ -209,7 +209,7 @@ def ilc_in_process(fig_dir):
     from fish_core.plot import plot_compare, plot_rmse_scatter
     from fish_ilc import assets
     from fish_ilc.demonstrations import load as load_demos
-    from fish_ilc.evaluate import EXPERT_COSTS, run_all, start_sets, tag
+    from fish_ilc.evaluate import run_all, start_sets
     from fish_ilc.policy import load as load_ilc
 
     runs, settings, path_m = run_all()
@@ -238,7 +238,7 @@ def ilc_in_process(fig_dir):
     demos, _, _ = load_demos(assets.shipped(assets.DEMONSTRATIONS))
     out['demonstrations'] = int(len(demos['state']))
     for cost in EXPERT_COSTS:
-        _, dagger = load_ilc(assets.shipped(assets.for_cost(assets.ILC_DAGGER, cost)))
+        _, dagger = load_ilc(ilc_file(for_cost(ILC_DAGGER, cost)))
         out['dagger' + tag(cost)] = {
             'rounds': len(dagger.meta.get('rounds', [])), 'demonstrations': dagger.meta.get('demonstrations'),
             'chosen_round': dagger.meta.get('chosen_round'),
@@ -292,7 +292,7 @@ def ilc_section(graph, ilc, fig_rel):
               '|---|---|---|---|---|---|---|---|']
     for model in MODELS:
         for set_name, label in (('grid', 'grid (27)'), ('off_grid', 'off grid (20)')):
-            for group in ('', '_contouring'):
+            for group in map(tag, EXPERT_COSTS):
                 ref, _ = agg(model, 'gmpc' + group, set_name)
                 for ctrl in ('gmpc', 'bc', 'dagger'):
                     v, reached = agg(model, ctrl + group, set_name)
@@ -573,10 +573,8 @@ def main(argv=None):
         EPISODES.stop()
         print(f'{ap.prog}: interrupted; the graph episodes that finished are in {results_file} (`--no-run` '
               f'rewrites {args.doc} from them), their files in {args.out}', file=sys.stderr, flush=True)
-        return INTERRUPTED
+        return startup.INTERRUPTED
 
-
-INTERRUPTED = 130       # the shell's status for a command ended by SIGINT (128 + 2)
 
 
 def _interrupt(signum, frame):

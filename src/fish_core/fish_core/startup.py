@@ -15,6 +15,7 @@ import os
 import sys
 
 EXIT_STATUS = 2
+INTERRUPTED = 130        # the shell's status for a command ended by SIGINT (128 + 2)
 MAX_DOMAIN_ID = 232      # Fast DDS: a higher ROS_DOMAIN_ID overflows its port numbers (and it exits with 1)
 
 

@@ -13,10 +13,18 @@ ILC_BC = 'ilc_bc.pt'
 ILC_DAGGER = 'ilc_dagger.pt'
 
 
+EXPERT_COSTS = ('lookahead', 'contouring')   # the G-MPC objectives whose demonstrations trained a shipped ILC
+
+
+def tag(cost):
+    """The suffix of an expert cost's names: '' for Algorithm 1's look-ahead, '_contouring'."""
+    return '' if cost == 'lookahead' else f'_{cost}'
+
+
 def for_cost(name, cost):
     """The name of file `name` for the ILC that imitates G-MPC with objective `cost` (fish_gmpc.gmpc.COSTS):
     `name` itself for Algorithm 1's look-ahead, else with _<cost> before the extension (ilc_dagger_contouring.pt)."""
-    return variant(name, '' if cost == 'lookahead' else cost)
+    return variant(name, tag(cost)[1:])
 
 
 def shipped(name):

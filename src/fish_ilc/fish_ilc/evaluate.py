@@ -26,21 +26,13 @@ def start_sets():
             'off_grid': demonstrations.random_starts(OFF_GRID_COUNT, OFF_GRID_SEED)}
 
 
-EXPERT_COSTS = ('lookahead', 'contouring')   # the demonstrators whose ILCs ship (fish_ilc.assets.for_cost)
-
-
-def tag(cost):
-    """Suffix of the controller names of an expert cost: '' for Algorithm 1's look-ahead, '_contouring'."""
-    return '' if cost == 'lookahead' else f'_{cost}'
-
-
 def controllers(model):
-    """name -> factory of a controller, for each expert cost c of EXPERT_COSTS: its G-MPC demonstrator
-    ('gmpc' + tag(c)) and the BC and DAgger ILCs trained on it ('bc' + tag(c), 'dagger' + tag(c)); the
-    ILCs use the GetRef settings they were trained with (as ilc_node does by default). Also the
-    look-ahead expert's settings."""
+    """name -> factory of a controller, for each expert cost c of assets.EXPERT_COSTS: its G-MPC demonstrator
+    ('gmpc' + assets.tag(c)) and the BC and DAgger ILCs trained on it ('bc' + ..., 'dagger' + ...); the ILCs
+    use the GetRef settings they were trained with (as ilc_node does by default). Also the look-ahead
+    expert's settings."""
     out, settings = {}, None
-    for cost in EXPERT_COSTS:
+    for cost in assets.EXPERT_COSTS:
         _, bc = load(assets.shipped(assets.for_cost(assets.ILC_BC, cost)))
         _, dagger = load(assets.shipped(assets.for_cost(assets.ILC_DAGGER, cost)))
         e = bc.meta['expert']
@@ -51,9 +43,10 @@ def controllers(model):
             raise ValueError(f"{assets.for_cost(assets.ILC_BC, cost)} imitates a G-MPC with cost "
                              f"{expert.values()['cost']!r}, not {cost!r}")
         settings = settings or expert
-        out[f'gmpc{tag(cost)}'] = lambda g=expert.gmpc: GmpcController(model, g)
-        out[f'bc{tag(cost)}'] = lambda p=bc: IlcController(p)
-        out[f'dagger{tag(cost)}'] = lambda p=dagger: IlcController(p)
+        suffix = assets.tag(cost)
+        out[f'gmpc{suffix}'] = lambda g=expert.gmpc: GmpcController(model, g)
+        out[f'bc{suffix}'] = lambda p=bc: IlcController(p)
+        out[f'dagger{suffix}'] = lambda p=dagger: IlcController(p)
     return out, settings
 
 

@@ -121,10 +121,8 @@ def main(argv=None):
     except KeyboardInterrupt:       # Ctrl-C: the worker pool is stopped (demonstrations.parallel_map), then leave
         print(f'{ap.prog}: interrupted (SIGINT); the files written so far in {args.out_dir} stay', file=sys.stderr,
               flush=True)
-        return INTERRUPTED
+        return startup.INTERRUPTED
 
-
-INTERRUPTED = 130       # the shell's status for a command ended by SIGINT (128 + 2)
 
 
 def _write(path, save):
