@@ -34,7 +34,7 @@ from fish_core import dataset, fdm
 from fish_core.closed_loop import MAX_STEPS, run_episode
 from fish_core.path import bezier_path, get_ref
 from fish_core.planning import SHELL
-from fish_core.units import m_to_mm, pose_si_to_paper, s_to_ms, state_si_to_paper
+from fish_core.units import pose_si_to_paper, s_to_ms, state_si_to_paper
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot
 from fish_gmpc.controller import GMPC, GmpcController
 
@@ -88,15 +88,15 @@ class ExpertSettings:
         return self.values()['heading_weight']
 
 
-def record(path_mm, state_si, step, settings):
+def record(path_mm, state_si, step, getref):
     """(s^W_k, p_ref,k+1, a*_k) of one step in the paper's units, as the demonstration file stores them.
 
-    p_ref,k+1 is GetRef's point at s_k with the expert's L and w_h: the input the ILC will see
-    (fish_ilc.controller). With the look-ahead cost it is the expert's own reference; with the
-    contouring cost, which has no point ahead, it is still the point the ILC steers by."""
+    p_ref,k+1 is GetRef's point at s_k with the expert's L and w_h (getref: (L mm, w_h mm^2), its solver
+    config's): the input the ILC will see (fish_ilc.controller). With the look-ahead cost it is the
+    expert's own reference; with the contouring cost, which has no point ahead, it is still the point the
+    ILC steers by."""
     state_mm = state_si_to_paper(state_si)
-    _, i_ref = get_ref(path_mm, state_mm[:3], m_to_mm(settings.lookahead_m),
-                       m_to_mm(m_to_mm(settings.heading_weight_m2)))
+    _, i_ref = get_ref(path_mm, state_mm[:3], *getref)
     return state_mm, path_mm[i_ref], s_to_ms(np.asarray(step.action))
 
 
@@ -114,8 +114,10 @@ def _init_worker(settings):
     torch.set_num_threads(1)
     model = fdm.load(settings.fdm_file)
     path_m = bezier_path()
+    expert = GmpcController(model, settings.gmpc)
+    config = expert.solver.config                  # GetRef's parameters in mm, converted once (gmpc_config)
     _WORKER.update(settings=settings, model=model, path_m=path_m, path_mm=pose_si_to_paper(path_m),
-                   expert=GmpcController(model, settings.gmpc))
+                   expert=expert, getref=(config.lookahead_mm, config.heading_weight))
 
 
 def _demo_episode(start):
@@ -123,7 +125,7 @@ def _demo_episode(start):
     w = _WORKER
     ep = run_episode(w['expert'], FdmRobot(w['model']), w['path_m'], start, w['settings'].max_steps,
                      w['settings'].goal_tolerance)
-    return ([record(w['path_mm'], s, step, w['settings']) for s, step in zip(ep.states, ep.steps)],
+    return ([record(w['path_mm'], s, step, w['getref']) for s, step in zip(ep.states, ep.steps)],
             ep.summary(w['path_m']))
 
 
@@ -131,7 +133,7 @@ def _label_states(states_si):
     """G-MPC labels for a sequence of visited states, warm-starting along it."""
     w = _WORKER
     w['expert'].reset()
-    return [record(w['path_mm'], s, w['expert'].step(s, w['path_m']), w['settings']) for s in states_si]
+    return [record(w['path_mm'], s, w['expert'].step(s, w['path_m']), w['getref']) for s in states_si]
 
 
 def parallel_map(fn, items, settings, workers, desc):
