@@ -616,15 +616,17 @@ def run(args, sections, results, results_file, bench_dir):
         finally:
             domains.put(domain)
 
+    def finished(name, summary):
+        results['graph'][name] = summary
+        save(results, results_file)
+        tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
+                   f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
         futures = [pool.submit(run_in_a_free_domain, name, arguments) for name, _, arguments in todo]
         try:
             for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
-                name, summary = fut.result()
-                results['graph'][name] = summary
-                save(results, results_file)
-                tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
-                           f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+                finished(*fut.result())
         except KeyboardInterrupt:        # before the pool's exit waits for the episodes: stop them first
             EPISODES.stop()
             for fut in futures:
@@ -635,11 +637,7 @@ def run(args, sections, results, results_file, bench_dir):
         calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
         todo_real = [c for c in real_cases(calibration) if any(o in c[0] for o in only)]
         for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
-            name, summary = run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script)
-            results['graph'][name] = summary
-            save(results, results_file)
-            tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
-                       f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
+            finished(*run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script))
         todo += todo_real
     if 'robots' in sections or 'robots-loop' in sections:
         loop = three_robots.run_loop(args.jobs, only)
