@@ -52,14 +52,16 @@ def sub(name, type_, qos=RELIABLE):
 
 
 DIAGNOSTICS = pub('/diagnostics', DIAG)
-CONTROLLER_STATUS = ('steps', 'odometry', 'stale_dropped', 'ahead_rejected', 'rejected', 'last_state_age_ms')
+CONTROLLER_STATUS = ('steps', 'stopped', 'odometry', 'stale_dropped', 'ahead_rejected', 'rejected', 'last_state_age_ms')
 STEP_KEYS = ('step', 'solve_ms', 'on_time_s', 'reference_index', 'state_stamp_ns', 'state_received_ns',
              'predicted_s', 'send_ns', 'step_end_ns')
 
 
 def controller(name, step_keys, *topics, hold_keys=None, levels=('OK',)):
     statuses = [Status(f'{name}: controller', CONTROLLER_STATUS),
-                Status(f'{name}: controller', STEP_KEYS + step_keys, 'after every step', periodic=False)]
+                Status(f'{name}: controller', STEP_KEYS + step_keys, 'after every step', periodic=False),
+                Status(f'{name}: controller', ('steps', 'stopped'), 'when it stops commanding (the path end, '
+                       'max_steps)', periodic=False)]
     if hold_keys:
         statuses.append(Status(f'{name}: controller', hold_keys, 'when it holds for a placement', periodic=False))
     follows_path = any(t.name == 'fish/path' for t in topics)     # a path follower publishes its reference

@@ -43,6 +43,10 @@ REJECT, REPORT, IDLE = 'reject', 'report', 'idle'                        # and o
 INFO, WARNING, ERROR = 'info', 'warning', 'error'                         # log severities
 OK, WARN, FAULT = 0, 1, 2           # /diagnostics levels (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR)
 STALE_HINT_S = 5.0                  # odometry older than this on arrival: ask about use_sim_time (WARN)
+# Why a controller stopped commanding (its status value `stopped`; '' while it may command): the path end
+# within goal_tolerance, max_steps spent, or the controller's own end (excitation_node's step count).
+PATH_END, STEP_BUDGET, CONTROLLER_DONE = 'path_end', 'step_budget', 'controller_done'
+STOPPED_TEXT = {PATH_END: 'path end reached', STEP_BUDGET: 'step budget spent', CONTROLLER_DONE: 'done'}
 
 
 # The controller shell's own parameters (fish_ros.controller_node), declared by every controller node,
@@ -64,6 +68,8 @@ SHELL = Schema('controller_shell', [
           'time, send time + settle_time', read_only=True),
     Param('stale_timeout', 2.0, 'no usable odometry for this long (outside a running step) is reported: WARN '
           'log, ERROR diagnostics', unit='wall s', lo=0.1, hi=600.0, read_only=True),
+    Param('max_steps', 0, 'stop commanding after this many steps (the step budget; the start scripts set their '
+          '--max-steps); 0: no limit', lo=0, hi=1_000_000, read_only=True),
     Param('min_command_subscribers', 1, 'hold until this many subscribers listen on fish/coil_cmd (the '
           'simulation or the bridge, plus any recorder or monitor that must not miss a step)', lo=1, hi=100,
           read_only=True),
@@ -145,10 +151,11 @@ class Planner:
         self.goal_tolerance = values.get('goal_tolerance', 0.0)
         self.future_hold, self.predict = values['future_hold'], values['predict_state']
         self.stale_timeout, self.min_subscribers = values['stale_timeout'], values['min_command_subscribers']
+        self.max_steps = values.get('max_steps', 0)
         self.follows_path = follows_path
         self.path = None
         self.steps = 0
-        self.done = False
+        self.stopped = ''                       # why it stopped commanding (STOPPED_TEXT), '' while active
         self.counts = {'odometry': 0, 'stale_dropped': 0, 'ahead_rejected': 0, 'rejected': 0}
         self.held = None                        # (stamp ns, state, wall time received): odometry ahead of the clock
         self.last_age_s = None                  # age on arrival of the last valid odometry
@@ -156,12 +163,17 @@ class Planner:
         self.stale = False                      # reported as having no usable odometry
         self._logged = {}                       # throttle key -> wall time last logged
 
+    @property
+    def done(self):
+        return bool(self.stopped)
+
     def active(self):
         return not self.done and (self.path is not None or not self.follows_path)
 
     def new_path(self, points, wall):
-        """A valid path: the next step follows it; a path end reached before no longer counts."""
-        self.path, self.done = points, False
+        """A valid path: the next step follows it; a path end reached before no longer counts (a spent step
+        budget still does, at the next odometry)."""
+        self.path, self.stopped = points, ''
         self.usable_at = wall
 
     def received(self):
@@ -216,14 +228,21 @@ class Planner:
         if at.running or kind == EARLY:
             return Decision(WAIT, logs)
         if self.goal_tolerance > 0 and reached_end(self.path, state[:2], self.goal_tolerance):
-            self.done = True
-            return Decision(END, logs + ((INFO, f'path end reached after {self.steps} steps; no further commands'),),
-                            (OK, 'path end reached', {'steps': self.steps}))
+            return self._stop(PATH_END, logs)
+        if self.max_steps and self.steps >= self.max_steps:
+            return self._stop(STEP_BUDGET, logs)
         if at.subscribers < self.min_subscribers:
             return Decision(WAIT, logs + self._throttled(
                 'subscribers', 5.0, at.wall, WARNING,
                 f'waiting for {self.min_subscribers} subscriber(s) on fish/coil_cmd; holding'))
         return Decision(PLAN, logs, plan=(stamp_ns, state, at.clock_ns))
+
+    def _stop(self, why, logs):
+        """No further commands: the END decision, its log line and its status (`stopped` names why, `steps`
+        how many commands went out: the episode monitor waits for every one of them)."""
+        self.stopped = why
+        return Decision(END, logs + ((INFO, f'{STOPPED_TEXT[why]} after {self.steps} steps; no further commands'),),
+                        (OK, STOPPED_TEXT[why], {'steps': self.steps, 'stopped': why}))
 
     def planning_state(self, stamp_ns, state, clock_ns):
         """The state to plan from (predicted to the command's effect time) and how far it was predicted (s)."""
@@ -239,7 +258,8 @@ class Planner:
         left, right = step.action
         step_end = self.gate.commanded(send_ns, left, right)
         self.steps += 1
-        self.done = self.done or controller_done
+        if controller_done and not self.stopped:
+            self.stopped = CONTROLLER_DONE
         ref = step.reference_index
         values = {'step': self.steps, 'solve_ms': f'{solve_ms:.3f}',
                   **{k: render(v) for k, v in step.diagnostics.items()},
@@ -267,8 +287,8 @@ class Planner:
             level, logs = FAULT, self._throttled('quiet', 5.0, at.wall, WARNING, text)
         else:
             level = OK
-            text = 'path end reached' if self.done else 'running' if self.active() else 'waiting for a path'
-        values = {'steps': self.steps, **self.counts,
+            text = STOPPED_TEXT.get(self.stopped) or ('running' if self.active() else 'waiting for a path')
+        values = {'steps': self.steps, 'stopped': self.stopped, **self.counts,
                   'last_state_age_ms': '' if self.last_age_s is None else f'{self.last_age_s * 1e3:.1f}'}
         return Decision(REPORT, logs, (level, text, values))
 

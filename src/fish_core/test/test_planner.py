@@ -123,11 +123,30 @@ def test_the_path_end_stops_commanding_until_a_new_path():
     d = p.odometry(5 * S, end, at(5.0))
     assert d.kind == END and p.done
     assert d.logs == ((INFO, 'path end reached after 1 steps; no further commands'),)
-    assert d.status == (OK, 'path end reached', {'steps': 1})
+    assert d.status == (OK, 'path end reached', {'steps': 1, 'stopped': 'path_end'})
     assert p.odometry(6 * S, AT_START, at(6.0)).kind == IDLE
-    assert p.status(at(6.0, wall=T0 + 100)).status[:2] == (OK, 'path end reached')   # no stale watch at the end
+    status = p.status(at(6.0, wall=T0 + 100)).status        # no stale watch at the end
+    assert status[:2] == (OK, 'path end reached') and status[2]['stopped'] == 'path_end'
     p.new_path(bezier_path(), T0 + 100)
     assert p.odometry(7 * S, AT_START, at(7.0, wall=T0 + 100)).kind == PLAN
+    assert p.status(at(7.0, wall=T0 + 100)).status[2]['stopped'] == ''
+
+
+def test_the_step_budget_stops_commanding_once_its_last_step_ended():
+    """max_steps: the last commanded step runs to its end; the odometry that ends it is not planned from."""
+    p = planner(max_steps=2)
+    for k in range(2):
+        assert p.odometry((1 + k) * S, AT_START, at(1.0 + k)).kind == PLAN
+        p.commanded(step(0.3, 0.4), ((1 + k) * S, AT_START, (1 + k) * S), (1 + k) * S, 3.0, 0.0, T0)
+    assert p.odometry(2 * S + 500 * MS, AT_START, at(2.5)).kind == WAIT           # the second step is running
+    d = p.odometry(2 * S + 700 * MS, AT_START, at(2.7))
+    assert d.kind == END and p.done
+    assert d.logs == ((INFO, 'step budget spent after 2 steps; no further commands'),)
+    assert d.status == (OK, 'step budget spent', {'steps': 2, 'stopped': 'step_budget'})
+    assert p.status(at(3.0)).status[:2] == (OK, 'step budget spent')
+    p.new_path(bezier_path(), T0)                          # a new path does not refill the budget
+    assert p.odometry(4 * S, AT_START, at(4.0)).kind == END
+    assert planner(max_steps=0).steps == 0 and SHELL.defaults()['max_steps'] == 0     # 0: no limit
 
 
 def test_goal_tolerance_zero_or_absent_never_stops():
@@ -142,7 +161,8 @@ def test_without_a_path_nothing_is_planned():
     p = planner(path=False)
     assert not p.active() and p.odometry(5 * S, AT_START, at(5.0)).kind == IDLE
     assert p.status(at(5.0, wall=T0 + 100)).status == (OK, 'waiting for a path', {
-        'steps': 0, 'odometry': 0, 'stale_dropped': 0, 'ahead_rejected': 0, 'rejected': 0, 'last_state_age_ms': ''})
+        'steps': 0, 'stopped': '', 'odometry': 0, 'stale_dropped': 0, 'ahead_rejected': 0, 'rejected': 0,
+        'last_state_age_ms': ''})
 
 
 def test_a_step_waits_for_the_command_subscribers_with_a_throttled_warning():
@@ -188,7 +208,7 @@ def test_the_status_values_count_what_came_in():
     p.odometry(2 * S, AT_START, at(2.0123))
     p.commanded(step(), (2 * S, AT_START, 2 * S), 2 * S, 3.0, 0.0, T0)
     assert p.status(at(2.1, wall=T0 + 0.3)).status == (OK, 'running', {
-        'steps': 1, 'odometry': 3, 'stale_dropped': 1, 'ahead_rejected': 1, 'rejected': 2,
+        'steps': 1, 'stopped': '', 'odometry': 3, 'stale_dropped': 1, 'ahead_rejected': 1, 'rejected': 2,
         'last_state_age_ms': '12.3'})
 
 
