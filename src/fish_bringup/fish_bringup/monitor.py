@@ -20,8 +20,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.episode import GOAL_TOLERANCE, SETTLE_TIME, STEP_END_TOLERANCE, measure
+from fish_core.planning import PATH_END
 from fish_core.plot import plot_run
 from fish_ros.diagnostics import in_namespace
+from fish_ros.matching import matched
 from fish_ros.msg_conv import (
     MessageError,
     coil_sent_to_commands,
@@ -41,7 +43,16 @@ class EpisodeMonitor:
     fdm_sim_node or bridge_node), and the position after a step is the first odometry stamped at or
     after sent_ns + settle_time + b + d - step_end_tolerance: the planning rule, seen from outside.
     Never the order messages arrive in: topics are not ordered with each other. fish/coil_cmd only
-    says that a command is on its way (its fish/coil_sent has not arrived yet)."""
+    says that a command is on its way (its fish/coil_sent has not arrived yet).
+
+    The end is the controller's: it stops commanding at the path end (its goal_tolerance, on the odometry
+    it plans from) or when its max_steps are spent, and says so on /diagnostics (`stopped`, with how many
+    steps it commanded). The episode ends once every one of those commands was reported on fish/coil_sent
+    and its step ended, so summary.json's steps, its solve times and the bag's fish/coil_cmd agree. Never
+    by this monitor's own reading of the path end: its step end (the bridge's send time) is a moment after
+    the controller's (its publish time), so it may take the next camera frame, within the goal, for the end
+    of a step after which the controller, one frame earlier, planned another. The step budget (max_steps)
+    also ends it by itself, for a controller that was not given it."""
 
     def __init__(self, node, goal_tolerance, max_steps, step_end_tolerance=STEP_END_TOLERANCE,
                  settle_time=SETTLE_TIME):
@@ -58,10 +69,12 @@ class EpisodeMonitor:
         self.solve_ms = []
         self.last_progress = time.monotonic()
         self.command_at = self.sent_at = None   # monotonic arrival of the last fish/coil_cmd and fish/coil_sent
+        self.stopped = None        # (why, steps) once the controller said it stopped commanding
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
-        node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE)
-        self.controller_topics = [
+        # every topic it measures from: matched (fish_ros.matching) before the graph's first output
+        self.topics = [
+            node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE),
             node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, RELIABLE),
             node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
             node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
@@ -76,9 +89,9 @@ class EpisodeMonitor:
                    controller_params.get('settle_time', SETTLE_TIME))
 
     def hears_controller(self):
-        """The controller's publishers, and fish/coil_sent's (the simulation or the bridge), are matched with
-        this monitor's subscriptions."""
-        return self.path is not None and all(s.get_publisher_count() > 0 for s in self.controller_topics)
+        """The path arrived and this monitor's subscriptions are matched with their publishers: the odometry's,
+        the controller's and fish/coil_sent's (the simulation or the bridge)."""
+        return self.path is not None and matched(self.topics)
 
     def on_path(self, msg):
         try:
@@ -121,6 +134,10 @@ class EpisodeMonitor:
             values = {kv.key: kv.value for kv in status.values}
             if 'solve_ms' in values:
                 self.solve_ms.append(float(values['solve_ms']))
+            elif 'stopped' in values and status.name.endswith(': controller'):
+                # the latest word counts: a new path makes it command again ('' while it may)
+                self.stopped = (values['stopped'], int(values['steps'])) if values['stopped'] else None
+                self.check_end()
 
     def commands(self):
         """The commands that went out to the robot, in send order."""
@@ -146,11 +163,15 @@ class EpisodeMonitor:
     def check_end(self):
         if self.end_reason or self.path is None or not self.requested or self.in_flight():
             return      # no command yet, or one whose fish/coil_sent has not arrived
+        if self.stopped is not None and min(self.requested, len(self.sent)) < self.stopped[1]:
+            return      # the controller commanded more than this monitor has heard of yet
         result = self.result()
         if result.steps < len(result.commands):
             return      # a step is still running
-        if result.reached_end:
-            self.end_reason = 'reached_end'
+        if self.stopped is not None:
+            why = self.stopped[0]
+            self.end_reason = (why if why != PATH_END else 'reached_end' if result.reached_end
+                               else 'path end by the controller, not reached by this measure')
         elif self.handled() >= self.max_steps:
             self.end_reason = 'step_budget'
 

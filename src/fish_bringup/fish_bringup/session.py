@@ -70,6 +70,8 @@ def open_gate(node, spec, graph, timeout_s):
     their messages. `node` is the monitor's rclpy node. Returns None, or why the gate did not open."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from fish_ros.matching import matched
     held = spec.held()
     topics = {node.resolve_topic_name(n.hold.topic) for n in held}    # in the monitor's namespace
     mine = [s for s in node.subscriptions if s.topic_name in topics]
@@ -77,7 +79,7 @@ def open_gate(node, spec, graph, timeout_s):
     if missing:
         raise LaunchError(f'the episode monitor does not listen on {sorted(missing)}: nothing to hold for')
     deadline = time.monotonic() + timeout_s
-    while not all(s.get_publisher_count() > 0 for s in mine):
+    while not matched(mine):
         if graph.dead() or time.monotonic() > deadline:
             return f'timeout waiting for {", ".join(n.name for n in held)} to publish'
         rclpy.spin_once(node, timeout_sec=0.02)
@@ -95,9 +97,11 @@ def run_episode(script, args, spec, params, info, title, out, waits=None, env=No
     The controller is waited for within --timeout as long as it runs: its topics appear once it is ready,
     and a first start compiles its kernels (a minute or more on a loaded machine). --stall-timeout counts
     from then."""
-    from .graphs import CONTROLLERS
+    from .graphs import CONTROLLERS, put_param
     env = env or ros_env(args.install, args.domain_id)
     use_env_here(env)
+    # the controller spends the step budget itself, so no command goes out after the episode's last step
+    put_param(params, CONTROLLERS[args.controller][1], 'max_steps', args.max_steps)
     with writing(out):
         os.makedirs(out, exist_ok=True)
         bag = prepare_bag(params, out, args.storage) if args.record else None
