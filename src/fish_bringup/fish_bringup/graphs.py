@@ -78,14 +78,15 @@ def sim_graph(controller='gmpc', record=True):
 def lab_graph(controller='gmpc', emulate=False, record=True):
     """tracker_node -> controller -> bridge_node, with path_publisher; emulated: robot_emulator (the
     firmware on a pty, which the bridge opens once it exists, as it would a dongle) and
-    camera_emulator (image_raw for the tracker)."""
+    camera_emulator (image_raw for the tracker). The camera streams from the start, so the controller
+    holds its first command until the monitor hears it and the bridge (no report of a step is missed)."""
     package, executable = CONTROLLERS[controller]
     emulators = (NodeSpec('fish_emulation', 'robot_emulator'),
                  NodeSpec('fish_emulation', 'camera_emulator')) if emulate else ()
     return GraphSpec('emulated' if emulate else 'lab', _recorder(record) + emulators + (
         NodeSpec('fish_tracker', 'tracker_node'),
         NodeSpec('fish_gmpc', 'path_publisher'),
-        NodeSpec(package, executable),
+        NodeSpec(package, executable, hold=Hold('controller', 'min_command_subscribers', 'fish/coil_cmd')),
         NodeSpec('fish_bridge', 'bridge_node', after='link' if emulate else '')),
         stop_order=((executable,), ('bridge_node',)))
 

@@ -36,7 +36,11 @@ def test_sim_graph_starts_everything_at_once_and_holds_the_simulation():
 def test_lab_graphs_stop_the_controller_then_the_bridge_and_wait_for_the_link():
     lab = lab_graph('ilc', emulate=False, record=False)
     assert lab.name == 'lab' and lab.names() == ['tracker_node', 'path_publisher', 'ilc_node', 'bridge_node']
-    assert not any(n.after for n in lab.nodes) and not lab.held()
+    assert not any(n.after for n in lab.nodes)
+    # the camera streams from the start: the controller's first command waits for the monitor's gate, or the
+    # monitor could miss the bridge's first report (issue 22: summary.json's steps one short of its solve times)
+    assert [n.name for n in lab.held()] == ['ilc_node']
+    assert lab.node('ilc_node').hold == Hold('controller', 'min_command_subscribers', 'fish/coil_cmd')
     emulated = lab_graph('gmpc', emulate=True)
     assert emulated.name == 'emulated'
     assert emulated.names()[:3] == ['recorder_node', 'robot_emulator', 'camera_emulator']
