@@ -72,13 +72,15 @@ class EpisodeMonitor:
         self.stopped = None        # (why, steps) once the controller said it stopped commanding
         self.end_reason = None
         node.create_subscription(Path, 'fish/path', self.on_path, LATCHED)
-        # every topic it measures from: matched (fish_ros.matching) before the graph's first output
+        # every topic it measures from: matched (fish_ros.matching) before the graph's first output. fish/coil_cmd
+        # last: a controller that counts it among its min_command_subscribers has taken the announcements of
+        # the others (/diagnostics: its solve times) before it, in order
         self.topics = [
             node.create_subscription(Odometry, 'fish/odom', self.on_odom, RELIABLE),
             node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, RELIABLE),
-            node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE),
             node.create_subscription(PoseStamped, 'fish/reference', self.on_reference, RELIABLE),
-            node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE)]
+            node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, RELIABLE),
+            node.create_subscription(Float64MultiArray, 'fish/coil_cmd', self.on_command, RELIABLE)]
 
     @classmethod
     def for_controller(cls, node, controller_params, max_steps):
