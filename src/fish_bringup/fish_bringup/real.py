@@ -53,8 +53,9 @@ def merged_params(args, spec, calibration_file, link_path):
     def put(node, name, value):
         put_param(params, node, name, value)
 
-    # on fish/coil_cmd: bridge_node and the recorder, and (graph_params adds it: the hold) this script's gate
-    put(CONTROLLERS[args.controller][1], 'min_command_subscribers', 1 + bool(args.record))
+    # on fish/coil_cmd: bridge_node, this script's monitor and the recorder; graph_params adds one, the hold (the
+    # monitor's gate, made once every subscription of the monitor is matched)
+    put(CONTROLLERS[args.controller][1], 'min_command_subscribers', 2 + bool(args.record))
     if args.path:
         put('path_publisher', 'path_file', os.path.abspath(args.path))
     if calibration_file:
