@@ -39,6 +39,24 @@ class RosProbe:
                 return True
         return False
 
+    def wait_matched(self, endpoints, seconds=60, least=1, also=None, why=''):
+        """Spin until every one of this probe's publishers and subscriptions in `endpoints` (or a dict
+        {endpoint: least}) is matched with its peers (fish_ros.matching) and also() holds, if given;
+        fails naming the unmatched topics after `seconds`."""
+        from fish_ros.matching import matched, unmatched
+        ok = self.spin(seconds, lambda: matched(endpoints, least) and (also is None or also()))
+        assert ok, f'{why or "not matched"}: waiting on {unmatched(endpoints, least) or "the condition"}'
+
+    def open_gate(self, msg_type, topic, after=None, node=None, callback=None, seconds=60, why=''):
+        """The subscriber a held node counts before its first output (as the start scripts' gate,
+        fish_bringup.session.open_gate): made on `topic` once the endpoints `after` (default: every
+        subscription of `node`, this probe's by default) are matched. Announced after them, so a node that
+        counts it has taken theirs before it, in order (fish_ros.matching). Returns the subscription."""
+        node = node or self.node
+        self.wait_matched(list(node.subscriptions) if after is None else after, seconds,
+                          why=why or f'not matched before the gate on {topic}')
+        return node.create_subscription(msg_type, topic, callback or (lambda _msg: None), self.reliable)
+
     def close(self):
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.context)
@@ -66,11 +84,13 @@ class ControllerProbe(RosProbe):
                         if any(kv.key == 'solve_ms' for kv in s.values)]
 
     def wait_for_controller(self, follows_path=True):
-        # matched, not merely discovered: the controller's subscriptions with this probe's publishers,
-        # and its diagnostics (its status goes out once a second) with this probe
-        assert self.spin(60, lambda: self.odom_pub.get_subscription_count() > 0
-                         and (self.path_pub.get_subscription_count() > 0 or not follows_path) and self.statuses), \
-            'the controller did not come up'
+        # matched, not merely discovered, before anything goes to the controller: its subscriptions with this
+        # probe's publishers, and this probe's subscriptions with its publishers: fish/coil_cmd (the one the
+        # controller counts before it commands) and /diagnostics (its status goes out once a second)
+        mine = {self.node.resolve_topic_name(t) for t in ('fish/coil_cmd', '/diagnostics')}
+        listening = [s for s in self.node.subscriptions if s.topic_name in mine]
+        self.wait_matched([self.odom_pub, *([self.path_pub] if follows_path else []), *listening], seconds=60,
+                          also=lambda: self.statuses, why='the controller did not come up')
 
     def status_since(self, index, test):
         """A (level, message, values) status after the first `index` ones for which test() holds."""

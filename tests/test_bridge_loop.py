@@ -28,7 +28,7 @@ class LoopProbe(RosProbe):
         self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(
             list(m.data)), qos)
         self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
-        self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, qos)
+        self.odom_sub = self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, qos)
 
     def on_sent(self, msg):
         for s in msg.status:
@@ -63,8 +63,10 @@ def test_gmpc_closes_the_loop_through_the_bridge_and_the_emulated_robot(tmp_path
             graph.start('fish_emulation', 'robot_emulator')
             bridge = graph.start('fish_bridge', 'bridge_node')
             graph.start('fish_gmpc', 'path_publisher')
-            # every outcome the bridge reports reaches the probe: matched before the controller can command
-            assert probe.spin(60, lambda: probe.sent_sub.get_publisher_count() > 0), bridge.log_tail()
+            # every outcome the bridge reports, and the odometry from the start state on, reach the probe: its
+            # subscriptions matched before the controller can command (its fish/coil_cmd one the controller counts)
+            probe.wait_matched([probe.sent_sub, probe.odom_sub], seconds=60,
+                               why=f'bridge_node or robot_emulator did not come up (logs in {graph.log_dir})')
             graph.start('fish_gmpc', 'gmpc_node')
             # STEPS acked commands and the odometry at the end of the last of them
             def done():

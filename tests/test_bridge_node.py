@@ -53,10 +53,9 @@ class Probe(RosProbe):
         return [d for d in self.diag if d[1] == 'bridge_node: link']
 
     def wait_for_bridge(self, connected=True):
-        # matched endpoints, both ways, so that no command or report is lost to discovery
-        assert self.spin(30, lambda: self.cmd_pub.get_subscription_count() > 0
-                         and self.sent_sub.get_publisher_count() > 0), 'bridge_node did not come up'
-        assert self.spin(30, lambda: self.link_status()), 'no link status from bridge_node'
+        # matched endpoints, both ways, so that no command or report is lost to discovery; and a link status
+        self.wait_matched([self.cmd_pub, self.sent_sub, self.diag_sub], seconds=60, also=self.link_status,
+                          why='bridge_node did not come up, or sent no link status')
         if connected:
             assert self.spin(10, lambda: any(d[2] == 'connected' for d in self.link_status())), self.link_status()
 

@@ -161,9 +161,11 @@ def test_a_flood_of_valid_commands_gives_each_received_one_its_true_outcome_and_
     probe, emu, node = bridge(**QUICK, watchdog_period=30.0)
     statuses = []
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)   # the test's reader keeps every one
-    probe.node.create_subscription(DiagnosticArray, 'fish/coil_sent', lambda m: statuses.extend(
+    deep_sub = probe.node.create_subscription(DiagnosticArray, 'fish/coil_sent', lambda m: statuses.extend(
         {kv.key: kv.value for kv in s.values} for s in m.status), deep)
-    assert probe.spin(10, lambda: probe.sent_sub.get_publisher_count() > 0)
+    # this reader's own match (not the fixture's sent_sub, matched long ago): settled() compares the bridge's
+    # count of commands with the statuses it gathered, so it must not miss the first one
+    probe.wait_matched([deep_sub], seconds=10, why='the deep fish/coil_sent reader did not match bridge_node')
     log_before = len(node.log_tail(10_000).splitlines())
     t0 = time.monotonic()
     for _ in range(2000):

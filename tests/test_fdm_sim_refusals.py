@@ -29,9 +29,15 @@ class SimProbe(RosProbe):
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, 'fish/coil_cmd', self.reliable)
         self.place_pub = self.node.create_publisher(PoseWithCovarianceStamped, 'initialpose', self.reliable)
         self.odom, self.sent, self.statuses = [], [], []
-        self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, self.reliable)
-        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
+        self.odom_sub = self.node.create_subscription(Odometry, 'fish/odom', self.on_odom, self.reliable)
+        self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
+
+    def wait_for_sim(self, node, *publishers):
+        """The start state received (the node sends it once it counts this probe's fish/odom reader), this
+        probe's other readers matched before the first command, and its `publishers` matched."""
+        self.wait_matched([*publishers, self.odom_sub, self.sent_sub, self.diag_sub], seconds=60,
+                          also=lambda: self.odom, why=f'fdm_sim_node did not come up (its log: {node.log_path})')
 
     def on_odom(self, msg):
         p, t = msg.pose.pose, msg.twist.twist
@@ -78,8 +84,7 @@ def lone_sim(tmp_path, ros_env, request):
     probe = SimProbe(ros_env)
     with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
         node = graph.start('fish_fdm_sim', 'fdm_sim_node')
-        assert probe.spin(60, lambda: probe.odom and probe.cmd_pub.get_subscription_count() > 0
-                          and probe.place_pub.get_subscription_count() > 0), node.log_tail()
+        probe.wait_for_sim(node, probe.cmd_pub, probe.place_pub)
         yield probe, node
         assert node.alive(), node.log_tail()
     probe.close()
@@ -176,7 +181,7 @@ def test_a_step_that_gives_a_non_finite_state_publishes_nothing_and_the_node_goe
     try:
         with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
             node = graph.start('fish_fdm_sim', 'fdm_sim_node')
-            assert probe.spin(60, lambda: probe.odom and probe.cmd_pub.get_subscription_count() > 0), node.log_tail()
+            probe.wait_for_sim(node, probe.cmd_pub)
             first = probe.odom[0]
             assert probe.step(0.5, 0.5) is not None               # below the model's threshold: a step
             stamp = probe.odom[-1][0]
@@ -256,15 +261,19 @@ def test_gmpc_node_with_a_model_that_overflows_sends_no_command_and_says_why(tmp
     probe = ControllerProbe(ros_env)
     from diagnostic_msgs.msg import DiagnosticArray
     errors = []                 # gmpc_node's own ERROR statuses (another test's graph may share the domain)
-    probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+    errors_sub = probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
         s.message for s in m.status if s.name == 'gmpc_node: controller' and level(s) == 2), probe.reliable)
     try:
         with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params)) as graph:
             node = graph.start('fish_gmpc', 'gmpc_node')
-            # the first start of a fresh install compiles the fast kernels: minutes on a loaded machine
-            assert probe.spin(600, lambda: probe.odom_pub.get_subscription_count() > 0
-                              and probe.path_pub.get_subscription_count() > 0), node.log_tail()
+            # the first start of a fresh install compiles the fast kernels: minutes on a loaded machine; the
+            # reader of its ERROR statuses matched too, before the first state goes out
+            probe.wait_matched([probe.odom_pub, probe.path_pub, errors_sub], seconds=600,
+                               why=f'gmpc_node did not come up (its log: {node.log_path})')
             probe.publish_path()
+            # the path taken before the first state goes out (a state before it is ignored, and the stale watch's
+            # ERROR statuses would come meanwhile)
+            assert probe.spin(30, lambda: probe.status_since(0, lambda s: s[1] == 'running')), node.log_tail()
             for _ in range(3):
                 n = len(errors)
 
@@ -277,7 +286,10 @@ def test_gmpc_node_with_a_model_that_overflows_sends_no_command_and_says_why(tmp
                 # sent again if it has not been answered in 5 s: a message DDS lost while the node's side of the
                 # match was still forming (seen once in CI: 'none yet' for 25 s) is not what is tested here
                 assert any(sent_and_refused() for _ in range(6)), (errors, node.log_tail())
-                assert probe.spin(1.5, lambda: len(errors) > n + 3) is False   # one per state, not a flood
+                # one per state, not a flood: counted from the refusal (while a state sent again after a lost one
+                # was waited for, the stale watch sent its ERROR status once a second)
+                first = next(i for i in range(n, len(errors)) if 'non-finite solve' in errors[i])
+                assert probe.spin(1.5, lambda: len(errors) > first + 3) is False, (errors[first:], node.log_tail(40))
             log = node.log_tail(200)
             assert node.alive() and 'Traceback' not in log and 'ValueError' not in log
             assert 'control step failed: NonFiniteStep' in log and 'solved' not in log, log

@@ -28,7 +28,8 @@ class VizProbe(RosProbe):
         self.odom_pub = self.node.create_publisher(Odometry, f'{NS}/fish/odom', self.reliable)
         self.path_pub = self.node.create_publisher(Path, f'{NS}/fish/path', self.latched)
         self.markers = []
-        self.node.create_subscription(MarkerArray, f'{NS}/fish/markers', self.markers.append, self.latched)
+        self.markers_sub = self.node.create_subscription(MarkerArray, f'{NS}/fish/markers', self.markers.append,
+                                                         self.latched)
         self.published = {}            # stamp ns -> pose
 
     def publish_odometry(self, pose=POSE):
@@ -102,7 +103,9 @@ def test_live_view_draws_the_published_odometry_and_path(viz):
     probe, graph, view, relay = viz
     path = [(0.1 + 0.01 * k, 0.45 - 0.005 * k, -0.46) for k in range(20)]
     probe.publish_path(path)
-    assert probe.spin(TIMEOUT, lambda: probe.odom_pub.get_subscription_count() > 0), view.log_tail()
+    # the odometry reader may be the relay's first: the loop below sends until the markers show it
+    probe.wait_matched([probe.odom_pub, probe.markers_sub], seconds=TIMEOUT,
+                       why=f'live_view did not come up (its log: {view.log_path})')
     deadline = time.monotonic() + TIMEOUT
     while time.monotonic() < deadline and not any(robot_at(a, POSE) for a in probe.markers):
         probe.publish_odometry()
@@ -129,9 +132,10 @@ def test_live_view_refuses_impossible_odometry_and_draws_the_next_good_one(viz):
     from ros_probe import level
     probe, graph, view, relay = viz
     errors = []
-    probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+    errors_sub = probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
         s for s in m.status if s.name == f'{NS[1:]}/live_view: scene' and level(s) == 2), probe.reliable)
-    assert probe.spin(TIMEOUT, lambda: probe.odom_pub.get_subscription_count() > 0), view.log_tail()
+    probe.wait_matched([probe.odom_pub, probe.markers_sub, errors_sub], seconds=TIMEOUT,
+                       why=f'live_view did not come up (its log: {view.log_path})')
     in_mm = (210.0, 370.0, 0.6)
     deadline = time.monotonic() + TIMEOUT
     while time.monotonic() < deadline and not errors:

@@ -113,7 +113,7 @@ def test_the_recorder_keeps_every_message_when_stopped(tmp_path, ros_env, sig):
                                                                         reliability=ReliabilityPolicy.RELIABLE))
         rec = start_node(ros_env, tmp_path, 'fish_record', 'recorder_node',
                          {'output': str(tmp_path / 'bag'), 'topics': ['/chatter']})
-        assert probe.spin(30, lambda: pub.get_subscription_count() > 0), rec.log_tail()
+        probe.wait_matched([pub], seconds=30, why=f'recorder_node did not subscribe (its log: {rec.log_path})')
         for k in range(300):
             pub.publish(String(data=f'message {k}'))
             probe.spin(0.002)
@@ -288,7 +288,7 @@ class SessionProbe(RosProbe):
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         self.step_ends, self.odom_stamps = [], []
-        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
+        self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, self.reliable)
         self.node.create_subscription(Odometry, 'fish/odom', lambda m: self.odom_stamps.append(stamp_ns(m.header)),
                                       self.reliable)
 
@@ -324,15 +324,19 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     probe = SessionProbe(ros_env)
     try:
         with runner.Graph(ros_env, str(tmp_path / 'logs'), str(params_file)) as graph:
-            # the robot comes last: by its start state, the excitation's commands and the bridge's
-            # fish/coil_sent are matched with the recorder, so the first step is recorded like the others
+            # the robot comes last, so nothing moves before every listener is ready: the excitation holds its
+            # commands until its own publisher counts the bridge and the recorder (min_command_subscribers), the
+            # robot its start state until it counts the excitation, the recorder and this probe on fish/odom. The
+            # bridge counts nobody on fish/coil_sent: the recorder subscribes to it once it has seen the bridge's
+            # publisher (its log says so; the bridge's side of that match is not visible from here), and this
+            # probe's reader is matched with the bridge's publisher before the robot starts
             excitation = graph.start('fish_record', 'excitation_node')
             recorder = graph.start('fish_record', 'recorder_node')
-            graph.start('fish_bridge', 'bridge_node')
+            bridge = graph.start('fish_bridge', 'bridge_node')
             assert probe.spin(60, lambda: all(f'subscribed to /fish/{t}' in recorder.log_tail()
                                               for t in ('coil_cmd', 'coil_sent'))), recorder.log_tail()
-            assert probe.spin(60, lambda: probe.node.count_subscribers('/fish/coil_sent') >= 2
-                              and probe.node.count_subscribers('/fish/coil_cmd') >= 2)
+            probe.wait_matched([probe.sent_sub], seconds=60,
+                               why=f'bridge_node did not come up (its log: {bridge.log_path})')
             graph.start('fish_emulation', 'robot_emulator')
             # done once every command was acked and the odometry after the last step's end came in
             assert probe.spin(120, lambda: probe.session_ended(steps) or bool(graph.dead())), \

@@ -50,11 +50,11 @@ class Probe(RosProbe):
         from sensor_msgs.msg import Image
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.odom, self.truth, self.diags = [], [], []
-        self.node.create_subscription(Odometry, 'fish/odom', self.odom.append, reliable)
+        self.odom_sub = self.node.create_subscription(Odometry, 'fish/odom', self.odom.append, reliable)
         self.node.create_subscription(Odometry, 'fish/ground_truth', self.truth.append, reliable)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: self.diags.extend(s for s in m.status if 'tracker' in s.name),
-                                      reliable)
+        self.diag_sub = self.node.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda m: self.diags.extend(s for s in m.status if 'tracker' in s.name),
+            reliable)
         self.image_pub = self.node.create_publisher(Image, 'image_raw', QoSProfile(depth=10))
 
 
@@ -89,14 +89,20 @@ def wrap(a):
 
 
 def test_tracker_node_follows_a_rendered_video(rendered, probe, ros_env, tmp_path):
+    from nav_msgs.msg import Odometry
+
     from fish_bringup import runner
     from fish_emulation.synthetic import read_truth
     truth = read_truth(rendered / 'ground_truth.csv')
+    # the video is read once tracker_node counts two fish/odom readers: this probe's, and a second one made only
+    # once this probe's readers (its /diagnostics too, which the node does not count) are matched
     params = params_file(tmp_path, source=str(rendered / 'video.avi'),
-                         calibration_file=str(rendered / 'calibration.yaml'), stamp_origin=0.0, min_subscribers=1,
+                         calibration_file=str(rendered / 'calibration.yaml'), stamp_origin=0.0, min_subscribers=2,
                          playback_rate=2.0)
     with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
+        probe.open_gate(Odometry, 'fish/odom', after=[probe.odom_sub, probe.diag_sub],
+                        why=f'tracker_node did not come up (its log: {node.log_path})')
         assert probe.spin(60, lambda: not node.alive()), 'tracker_node did not end with the video'
         probe.spin(10, lambda: probe.diags and diag_values(probe.diags[-1]).get('end_of_stream') == 'True'
                    and diag_values(probe.diags[-1]).get('published') == str(len(probe.odom)))
@@ -140,7 +146,9 @@ def test_tracker_node_on_an_image_topic_loses_and_reacquires(rendered, probe, ro
     base_ns = 1_700_000_000 * 10 ** 9
     with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
         node = graph.start('fish_tracker', 'tracker_node')
-        assert probe.spin(30, lambda: probe.image_pub.get_subscription_count() > 0 and probe.diags)
+        # the node's image reader, and this probe's readers of what it answers, matched before the first frame
+        probe.wait_matched([probe.image_pub, probe.odom_sub, probe.diag_sub], seconds=30, also=lambda: probe.diags,
+                           why=f'tracker_node did not come up (its log: {node.log_path})')
         wall0 = time.monotonic()
         for k, image in enumerate(frames):
             probe.spin(max(0.0, wall0 + t[k] - time.monotonic()))
@@ -169,8 +177,11 @@ def test_render_camera_publishes_live_for_the_tracker(rendered, probe, ros_env, 
     from fish_bringup import runner
     params = params_file(tmp_path, source='topic', calibration_file=str(rendered / 'calibration.yaml'))
     with runner.Graph(ros_env, str(tmp_path / 'logs'), params) as graph:
-        graph.start('fish_tracker', 'tracker_node')
-        assert probe.spin(30, lambda: probe.diags)
+        node = graph.start('fish_tracker', 'tracker_node')
+        # this probe's readers of the tracker matched before the first frame: render_camera waits only for the
+        # tracker's image reader and this probe's fish/ground_truth one
+        probe.wait_matched([probe.odom_sub, probe.diag_sub], seconds=30, also=lambda: probe.diags,
+                           why=f'tracker_node did not come up (its log: {node.log_path})')
         r = subprocess.run([exe(colcon_install, 'fish_emulation', 'render_camera'), '--topic', '--seconds', '2',
                             '--seed', '8', '--no-occlusions', '--wait-subscribers', '1',
                             '--wait-truth-subscribers', '1'], env=ros_env, capture_output=True, text=True, timeout=120)
@@ -245,15 +256,17 @@ def test_camera_emulator_renders_the_truth_and_stops_cleanly_on_sigint(probe, ro
     from fish_bringup import runner
     from fish_ros.msg_conv import make_odometry
     images = []
-    probe.node.create_subscription(Image, 'image_raw', images.append,
-                                   QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    image_sub = probe.node.create_subscription(Image, 'image_raw', images.append,
+                                               QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     truth_pub = probe.node.create_publisher(Odometry, 'fish/ground_truth', probe.reliable)
     base_ns = 1_700_000_000 * 10 ** 9
     with runner.Graph(ros_env, str(tmp_path / 'logs')) as graph:
         node = graph.start('fish_emulation', 'camera_emulator')
-        assert probe.spin(60, lambda: truth_pub.get_subscription_count() > 0 or not node.alive()), node.log_tail()
+        probe.wait_matched([truth_pub, image_sub], seconds=60,
+                           why=f'camera_emulator did not come up (its log: {node.log_path})')
         sent, deadline = [], time.monotonic() + 60.0
-        while not images and node.alive() and time.monotonic() < deadline:   # until image_raw has matched too
+        # sent until an image comes: the node's side of the fish/ground_truth match may form a moment later
+        while not images and node.alive() and time.monotonic() < deadline:
             sent.append(base_ns + len(sent) * 10 ** 9 // 30)
             truth_pub.publish(make_odometry(sent[-1], (0.3, 0.3, 0.5), (0.0, 0.0, 0.0)))
             probe.spin(1 / 30, lambda: bool(images))
