@@ -51,7 +51,8 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
     assert summary['graph'] == 'emulated' and summary['reached_end'], summary['end_reason']
     # on the plant simulation this start gives ~1 mm; the tracker's delay and noise may double it
     assert summary['rmse_mm'] < 3.0
-    assert summary['steps'] == len(summary['solve_ms']) > 20
+    # one step count (issue 22: the monitor had missed a report, or ended a step before the controller's last)
+    assert summary['steps'] == len(summary['solve_ms']) == summary['bag']['messages']['/fish/coil_cmd'] > 20
     # every node stopped on SIGINT with exit 0 (the times are bench/lab_soak.py's), nothing left behind
     assert set(summary['exit_codes'].values()) == {0}, summary['exit_codes']
     assert orphans(str(tmp_path)) == []
@@ -69,6 +70,52 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
     assert report['reached_end']
     assert report['rmse_mm'] == pytest.approx(summary['rmse_mm'], abs=0.3)
     print('bag report', report['rmse_mm'], 'monitor', summary['rmse_mm'])
+
+
+# run_real.py with an episode monitor that hears fish/coil_sent LATE_S after the rest of the graph: the order a
+# loaded machine can give the two sides of one match. Whatever comes first, no report may be lost.
+LATE_REPORTS = """
+import sys, time
+from fish_bringup import monitor, real
+
+class LateReports(monitor.EpisodeMonitor):
+    def __init__(self, node, *args, **kwargs):
+        super().__init__(node, *args, **kwargs)
+        self.others = getattr(self, 'topics', None) or self.controller_topics
+        sent = next(s for s in self.others if s.topic_name.endswith('fish/coil_sent'))
+        self.others.remove(sent)
+        node.destroy_subscription(sent)
+        self.late, self.ready_at = None, None
+
+    def hears_controller(self):
+        if self.late is None and self.path is not None and all(t.get_publisher_count() for t in self.others):
+            self.ready_at = self.ready_at or time.monotonic()
+            if time.monotonic() - self.ready_at > {late_s}:
+                self.late = self.node.create_subscription(monitor.DiagnosticArray, 'fish/coil_sent', self.on_sent,
+                                                          monitor.RELIABLE)
+                self.others.append(self.late)
+        return self.late is not None and super().hears_controller()
+
+monitor.EpisodeMonitor = LateReports
+sys.exit(real.main(sys.argv[1:]))
+"""
+
+
+def test_no_report_is_lost_when_the_monitor_hears_the_bridge_late(tmp_path, colcon_install, domain_id,
+                                                                  emulated_calibration):
+    """Issue 22's first race, made certain: the monitor's fish/coil_sent subscription comes 3 s after its
+    others. Before, the controller commanded once the monitor's fish/coil_cmd one matched, and the reports of
+    those 3 s were lost (summary.json: fewer steps than solve times and commands); now it holds for the
+    monitor's gate, opened once every subscription of the monitor is matched."""
+    out = tmp_path / 'run'
+    cmd = [sys.executable, '-c', LATE_REPORTS.format(late_s=3.0), '--emulate', '--controller', 'ilc',
+           '--start', 'on', '--max-steps', '6', '--calibration', emulated_calibration, '--out', str(out),
+           '--install', colcon_install, '--domain-id', str(domain_id), '--timeout', '300', '--quiet']
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=400, env=runner.ros_env(colcon_install))
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['end_reason'] == 'step_budget', summary['end_reason']
+    assert summary['steps'] == len(summary['solve_ms']) == summary['bag']['messages']['/fish/coil_cmd'] == 6
 
 
 class LabProbe(RosProbe):
@@ -117,14 +164,17 @@ def lab(tmp_path, ros_env, emulated_calibration):
         spec = lab_graph(controller, emulate=True, record=False)
         link = str(tmp_path / 'robot_link')
         params = run_real.merged_params(args, spec, emulated_calibration, link)
-        executable = CONTROLLERS[controller][1]
-        params[executable]['ros__parameters']['min_command_subscribers'] = 2   # the bridge and the probe
+        # the controller holds, as under run_real.py, for the bridge, the monitor (here this probe's fish/coil_cmd
+        # reader) and the gate (this probe's, below)
+        assert params[CONTROLLERS[controller][1]]['ros__parameters']['min_command_subscribers'] == 3
         params_file = tmp_path / 'params.yaml'
         params_file.write_text(yaml.safe_dump(params))
         probe = LabProbe(ros_env)
         graph = runner.Graph.for_spec(spec, ros_env, str(tmp_path / 'logs'), str(params_file))
         started.append((probe, graph))
         assert graph.start_spec(spec, {'link': run_real.wait_for_file(link)}) is None
+        from std_msgs.msg import Float64MultiArray
+        probe.open_gate(Float64MultiArray, 'fish/coil_cmd', seconds=120, why=f'the lab graph (logs in {graph.log_dir})')
         return probe, graph
 
     yield start

@@ -44,7 +44,8 @@ def robot_params(tmp_path, ns):
             ('path_publisher', 'path_file', str(path_csv)),
             # the plant publishes its state at each step's end itself (no camera, no radio delay to wait for)
             ('gmpc_node', 'settle_time', 0.0), ('gmpc_node', 'lookahead', 0.02),
-            ('gmpc_node', 'min_command_subscribers', 2)):        # the bridge and this test's monitor
+            # the bridge, this test's monitor and its gate (TwoRobotProbe.open_gates)
+            ('gmpc_node', 'min_command_subscribers', 3)):
         put_param(params, node, name, value)
     import yaml
     file = folder / 'params.yaml'
@@ -57,18 +58,21 @@ class TwoRobotProbe(RosProbe):
 
     def __init__(self, env, params):
         super().__init__(env, 'two_robot_probe')
-        from std_msgs.msg import Float64MultiArray
-
         from fish_bringup.monitor import EpisodeMonitor
-        self.monitors, self.commands = {}, {ns: [] for ns in ROBOTS}
+        self.monitors, self.nodes, self.commands = {}, {}, {ns: [] for ns in ROBOTS}
         for ns in ROBOTS:
-            node = self.rclpy.create_node('monitor', namespace=ns, context=self.context)
+            node = self.nodes[ns] = self.rclpy.create_node('monitor', namespace=ns, context=self.context)
             self.executor.add_node(node)
             self.monitors[ns] = EpisodeMonitor.for_controller(node, params[ns]['gmpc_node']['ros__parameters'],
                                                               MAX_STEPS)
-            # what the controller of this namespace asked for (the monitor only counts it)
-            node.create_subscription(Float64MultiArray, 'fish/coil_cmd',
-                                     lambda m, ns=ns: self.commands[ns].append(tuple(m.data)), self.reliable)
+
+    def open_gates(self):
+        """The gate each controller holds for, once its monitor's subscriptions are matched; it records what the
+        controller asked for (the monitor only counts it)."""
+        from std_msgs.msg import Float64MultiArray
+        for ns, node in self.nodes.items():
+            self.open_gate(Float64MultiArray, 'fish/coil_cmd', node=node,
+                           callback=lambda m, ns=ns: self.commands[ns].append(tuple(m.data)))
 
     def parameters(self, fqn, names):
         from rcl_interfaces.msg import Parameter as Parameter_msg
@@ -104,6 +108,7 @@ def test_two_robots_in_one_domain_keep_to_their_namespaces_and_both_reach_the_pa
 
         monitors = probe.monitors
         assert probe.spin(300, lambda: all(m.hears_controller() for m in monitors.values())), logs()
+        probe.open_gates()
 
         # names: every node, topic and service of each robot in its namespace (discovery is eventual: wait
         # until all are seen), none of them in the root
