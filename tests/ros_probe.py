@@ -112,6 +112,14 @@ class ControllerProbe(RosProbe):
                               else make_path(bezier_path() if points is None else points))
 
 
+def the_summary_agrees(summary):
+    """summary.json's one step count (issue 22): its steps, its solve times and the bag's fish/coil_cmd; the
+    count."""
+    commands = summary['bag']['messages'].get('/fish/coil_cmd', 0)
+    assert summary['steps'] == len(summary['solve_ms']) == commands, (summary['steps'], summary['solve_ms'], commands)
+    return summary['steps']
+
+
 def the_command_came_from(probe, stamp):
     """Exactly one command so far, planned from the odometry stamped `stamp`: nothing before it."""
     assert probe.spin(30, lambda: len(probe.commands) == 1 and probe.solves), 'no command for a good state'

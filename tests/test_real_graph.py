@@ -14,7 +14,7 @@ import yaml
 
 from fish_bringup import runner
 from fish_bringup.graphs import CONTROLLERS
-from ros_probe import RosProbe, level, stamp_ns
+from ros_probe import RosProbe, level, stamp_ns, the_summary_agrees
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_REAL = os.path.join(ROOT, 'ros2_ws', 'run_real.py')
@@ -52,7 +52,7 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
     # on the plant simulation this start gives ~1 mm; the tracker's delay and noise may double it
     assert summary['rmse_mm'] < 3.0
     # one step count (issue 22: the monitor had missed a report, or ended a step before the controller's last)
-    assert summary['steps'] == len(summary['solve_ms']) == summary['bag']['messages']['/fish/coil_cmd'] > 20
+    assert the_summary_agrees(summary) > 20
     # every node stopped on SIGINT with exit 0 (the times are bench/lab_soak.py's), nothing left behind
     assert set(summary['exit_codes'].values()) == {0}, summary['exit_codes']
     assert orphans(str(tmp_path)) == []
@@ -115,7 +115,7 @@ def test_no_report_is_lost_when_the_monitor_hears_the_bridge_late(tmp_path, colc
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['end_reason'] == 'step_budget', summary['end_reason']
-    assert summary['steps'] == len(summary['solve_ms']) == summary['bag']['messages']['/fish/coil_cmd'] == 6
+    assert the_summary_agrees(summary) == 6
 
 
 class LabProbe(RosProbe):

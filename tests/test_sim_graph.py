@@ -13,6 +13,7 @@ import time
 import pytest
 
 from ros_probe import the_command_came_from as one_command_from
+from ros_probe import the_summary_agrees
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_SIM = os.path.join(ROOT, 'ros2_ws', 'run_sim.py')
@@ -39,7 +40,7 @@ def test_sim_graph_reaches_the_path_end_from_above(tmp_path, colcon_install, dom
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['reached_end'] and summary['end_reason'] == 'reached_end'
     assert summary['rmse_mm'] <= 15.0
-    assert summary['steps'] == len(summary['solve_ms']) > 10
+    assert the_summary_agrees(summary) > 10
     assert summary['sim_s'] > 0.4 * summary['steps']  # each step lasts b + d >= 0.4 s of sim time
     assert (out / 'trajectory.png').stat().st_size > 10_000
     rows = (out / 'trajectory.csv').read_text().strip().splitlines()
@@ -68,7 +69,7 @@ def test_sim_graph_with_the_ilc_follows_the_paper_case(tmp_path, colcon_install,
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['controller'] == 'ilc' and summary['reached_end']
     assert summary['rmse_mm'] <= 4.6                # the paper's ILC figure
-    assert summary['steps'] == len(summary['solve_ms']) > 20
+    assert the_summary_agrees(summary) > 20
 
 
 def test_real_time_factor_paces_the_plant(tmp_path, colcon_install, domain_id):
@@ -79,7 +80,8 @@ def test_real_time_factor_paces_the_plant(tmp_path, colcon_install, domain_id):
     wall = time.monotonic() - t0
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
-    assert summary['end_reason'] == 'step_budget' and summary['steps'] == 3
+    # the controller spends the budget itself: no fourth command after the third step (it went out before)
+    assert summary['end_reason'] == 'step_budget' and the_summary_agrees(summary) == 3
     assert summary['sim_s'] > 1.2            # three steps of >= 0.4 s
     assert wall > summary['sim_s'] / 2.0
 
