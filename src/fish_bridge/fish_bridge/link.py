@@ -40,7 +40,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import serial
 
-from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
+from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range, check_on_times
 from fish_core.schema import Param, Schema
 
 from . import protocol
@@ -196,6 +196,7 @@ def undefined_status(status):
     return (f'{status_name(status)}, which protocol version {protocol.PROTOCOL_VERSION} does not define: whether it '
             'ran is unknown')
 
+
 class CommandError(ValueError):
     """A command that must not be forwarded (NaN, wrong length, out of range)."""
 
@@ -204,33 +205,14 @@ class LinkRefused(RuntimeError):
     """The link does not take commands now (e-stop latched, link closed)."""
 
 
-def check_on_times(left_s, right_s, on_time_min, on_time_max, clamp=False):
-    """Validate (b, d) in s against [on_time_min, on_time_max].
-
-    Returns (left_s, right_s, note): note is '' when the values were in range, else what clamping
-    changed (only when clamp is True; otherwise out-of-range values raise CommandError).
-    """
-    values = (float(left_s), float(right_s))
-    if not all(math.isfinite(v) for v in values):
-        raise CommandError(f'on-times must be finite, got {list(values)}')
-    out, notes = [], []
-    for side, v in zip(('left', 'right'), values):
-        if on_time_min <= v <= on_time_max:
-            out.append(v)
-            continue
-        if not clamp:
-            raise CommandError(f'{side} on-time {v} s outside [{on_time_min}, {on_time_max}] s')
-        c = min(max(v, on_time_min), on_time_max)
-        notes.append(f'{side} {v} s clamped to {c} s')
-        out.append(c)
-    return out[0], out[1], '; '.join(notes)
-
-
 def prepare_command(left_s, right_s, values):
     """A command in s -> (left_ms, right_ms, note) as the protocol sends it, checked against the BRIDGE
     values' range (clamped with a note when clamp_to_range); CommandError or ValueError when it must not go."""
-    left_s, right_s, note = check_on_times(left_s, right_s, values['on_time_min'], values['on_time_max'],
-                                           values['clamp_to_range'])
+    try:
+        left_s, right_s, note = check_on_times(left_s, right_s, values['on_time_min'], values['on_time_max'],
+                                               values['clamp_to_range'])
+    except ValueError as e:
+        raise CommandError(str(e)) from None
     return protocol.on_time_ms(left_s), protocol.on_time_ms(right_s), note
 
 

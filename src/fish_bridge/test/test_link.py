@@ -3,7 +3,7 @@
 import pytest
 
 from fish_bridge import protocol
-from fish_bridge.link import ACKED, DRY_RUN, FAILED, CommandError, LinkCore, LinkRefused, check_on_times
+from fish_bridge.link import ACKED, BRIDGE, DRY_RUN, FAILED, CommandError, LinkCore, LinkRefused, prepare_command
 from fish_bridge.protocol import Ack, AckStatus, Command, Stop
 
 
@@ -324,15 +324,13 @@ def test_not_written_attempts_are_named_in_the_failure():
     assert 'no ack after 2 attempts (2 not written: port down)' == out.detail
 
 
-def test_check_on_times():
-    assert check_on_times(0.5, 0.3, 0.0, 1.5) == (0.5, 0.3, '')
-    with pytest.raises(CommandError, match='left on-time 2.0 s outside'):
-        check_on_times(2.0, 0.3, 0.0, 1.5)
-    with pytest.raises(CommandError, match='right on-time -0.1 s outside'):
-        check_on_times(0.5, -0.1, 0.0, 1.5)
+def test_a_command_is_checked_against_the_bridge_range_as_a_command_error():
+    """fish_core.limits.check_on_times is the check (test_limits); the bridge's refusal is a CommandError."""
+    values = BRIDGE.check({'on_time_max': 1.0})
+    assert prepare_command(0.5, 0.3, values) == (500, 300, '')
+    with pytest.raises(CommandError, match='left on-time 1.2 s outside'):
+        prepare_command(1.2, 0.3, values)
     with pytest.raises(CommandError, match='finite'):
-        check_on_times(float('nan'), 0.3, 0.0, 1.5)
-    with pytest.raises(CommandError, match='finite'):
-        check_on_times(0.3, float('inf'), 0.0, 1.5, clamp=True)   # clamping never applies to NaN / inf
-    left, right, note = check_on_times(2.0, -0.1, 0.0, 1.5, clamp=True)
-    assert (left, right) == (1.5, 0.0) and 'left 2.0 s clamped to 1.5 s' in note and 'right' in note
+        prepare_command(float('nan'), 0.3, values)
+    left_ms, right_ms, note = prepare_command(1.2, 0.3, BRIDGE.check({'on_time_max': 1.0, 'clamp_to_range': True}))
+    assert (left_ms, right_ms) == (1000, 300) and note == 'left 1.2 s clamped to 1.0 s'

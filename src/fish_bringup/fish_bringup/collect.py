@@ -25,7 +25,7 @@ import sys
 import time
 
 from fish_core import startup
-from fish_core.limits import check_on_time_range
+from fish_core.limits import PAPER_ON_TIME_RANGE_S, check_on_time_range
 
 from . import cli
 from .graphs import collect_graph, graph_params, put_param
@@ -49,8 +49,8 @@ def build_parser():
     ap.add_argument('--steps', type=startup.number(int, lo=1), default=300, help='commands of the collection session')
     ap.add_argument('--seed', type=startup.number(int, lo=0), default=0,
                     help='seed of the on-times, placements and plant noise')
-    ap.add_argument('--on-time-range', type=on_time_range, default=(0.2, 0.9), metavar='MIN,MAX',
-                    help='on-times in s (Sec. 4.1; default 0.2,0.9)')
+    ap.add_argument('--on-time-range', type=on_time_range, default=PAPER_ON_TIME_RANGE_S, metavar='MIN,MAX',
+                    help='on-times in s (Sec. 4.1; default %s,%s)' % PAPER_ON_TIME_RANGE_S)
     ap.add_argument('--bags', nargs='+', default=None, help='extract from these bags instead of collecting')
     ap.add_argument('--epochs', type=startup.number(int, lo=1), default=100, help='FDM training epochs (Table 1: 100)')
     ap.add_argument('--timeout', type=startup.number(above=0.0), default=1800.0,

@@ -11,6 +11,10 @@ shortest on-time survives rounding to the wire's ms).
 
     lo, hi = check_on_time_range(values['on_time_min'], values['on_time_max'])          # a controller's
     lo, hi = check_on_time_range(values['on_time_min'], values['on_time_max'], controller=False)  # a robot's
+    b, d, note = check_on_times(b, d, lo, hi, clamp=False)     # one command against a range (ValueError)
+
+PAPER_ON_TIME_RANGE_S is the range the paper's controllers choose from (Table 2: 200-900 ms), the
+default of G-MPC and of the excitation that collects the FDM's data.
 """
 
 import math
@@ -20,6 +24,7 @@ FIRMWARE_ON_TIME_MAX_S = 1.5          # longer: ACK OUT_OF_RANGE, nothing execut
 ON_TIME_RESOLUTION_S = 0.001          # the wire carries whole milliseconds
 CONTROL_ON_TIME_MIN_S = ON_TIME_RESOLUTION_S   # the lowest on_time_min a controller may have
 FIRMWARE_ON_TIME_MAX_MS = int(round(FIRMWARE_ON_TIME_MAX_S / ON_TIME_RESOLUTION_S))   # 1500, on the wire
+PAPER_ON_TIME_RANGE_S = (0.2, 0.9)    # Table 2: G-MPC's bounds; the excitation draws from the same range
 
 
 def check_on_time_range(lo_s, hi_s, names=('on_time_min', 'on_time_max'), controller=True):
@@ -47,3 +52,25 @@ def check_on_time_range(lo_s, hi_s, names=('on_time_min', 'on_time_max'), contro
         raise ValueError(f'the on-time range is empty: {lo_name} {lo} s > {hi_name} {hi} s (need {lo_name} <= '
                          f'{hi_name})')
     return lo, hi
+
+
+def check_on_times(left_s, right_s, on_time_min, on_time_max, clamp=False):
+    """One command's on-times (b, d) in s against [on_time_min, on_time_max] s: (left_s, right_s, note).
+
+    note is '' when both were in range; with clamp, an out-of-range one is clamped into the range and note
+    says what changed; without, ValueError names the side and the value. A non-finite on-time is a
+    ValueError either way (clamping never applies to NaN or inf)."""
+    values = (float(left_s), float(right_s))
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f'on-times must be finite, got {list(values)}')
+    out, notes = [], []
+    for side, v in zip(('left', 'right'), values):
+        if on_time_min <= v <= on_time_max:
+            out.append(v)
+            continue
+        if not clamp:
+            raise ValueError(f'{side} on-time {v} s outside [{on_time_min}, {on_time_max}] s')
+        c = min(max(v, on_time_min), on_time_max)
+        notes.append(f'{side} {v} s clamped to {c} s')
+        out.append(c)
+    return out[0], out[1], '; '.join(notes)

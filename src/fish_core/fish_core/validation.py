@@ -5,9 +5,9 @@ calls check_odometry / check_path with its checked rule values (ODOMETRY_RULES, 
 thresholds are parameters, declared by the node; docs/interfaces.md, "Validation", lists each rule).
 A refused input raises Refusal, a ValueError that names the field and the value; the node computes
 nothing from it, logs one ERROR line (rate-limited), publishes an ERROR status and takes the next
-good message as usual. Coil commands are checked by fish_ros.msg_conv and the bridge's link
-(fish_bridge.link.check_on_times); on-time limits are fish_core.limits; model files by
-fish_core.fdm.load.
+good message as usual. Coil commands are checked by fish_ros.msg_conv (their form) and against a
+range by fish_core.limits.check_on_times (bridge_node, fdm_sim_node), where the on-time limits are;
+model files by fish_core.fdm.load.
 
 Odometry (nav_msgs/Odometry, REP 105: pose in world_frame, twist in body_frame):
   finite         every pose, orientation and twist value is a finite number

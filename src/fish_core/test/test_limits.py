@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from fish_core import limits
-from fish_core.limits import check_on_time_range
+from fish_core.limits import check_on_time_range, check_on_times
 
 CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MIN_S = limits.CONTROL_ON_TIME_MIN_S, limits.FIRMWARE_ON_TIME_MIN_S
 FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MAX_MS = limits.FIRMWARE_ON_TIME_MAX_S, limits.FIRMWARE_ON_TIME_MAX_MS
@@ -233,3 +233,18 @@ def test_gmpc_config_built_directly_says_why_a_zero_minimum_is_wrong():
     with pytest.raises(ValueError, match="on_time_max 1.85 s is above the firmware's limit"):
         GmpcConfig(**{**base, 'on_time_max_ms': 1850.0})
     GmpcConfig(**{**base, 'on_time_min_ms': 1.0, 'on_time_max_ms': 1500.0})
+
+
+def test_a_command_outside_a_range_is_refused_or_clamped():
+    """The one on-time check of a command (bridge_node, fdm_sim_node)."""
+    assert check_on_times(0.5, 0.3, 0.0, 1.5) == (0.5, 0.3, '')
+    with pytest.raises(ValueError, match='left on-time 2.0 s outside'):
+        check_on_times(2.0, 0.3, 0.0, 1.5)
+    with pytest.raises(ValueError, match='right on-time -0.1 s outside'):
+        check_on_times(0.5, -0.1, 0.0, 1.5)
+    with pytest.raises(ValueError, match='finite'):
+        check_on_times(float('nan'), 0.3, 0.0, 1.5)
+    with pytest.raises(ValueError, match='finite'):
+        check_on_times(0.3, float('inf'), 0.0, 1.5, clamp=True)   # clamping never applies to NaN / inf
+    left, right, note = check_on_times(2.0, -0.1, 0.0, 1.5, clamp=True)
+    assert (left, right) == (1.5, 0.0) and note == 'left 2.0 s clamped to 1.5 s; right -0.1 s clamped to 0.0 s'

@@ -34,6 +34,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from fish_core.limits import PAPER_ON_TIME_RANGE_S
 from fish_core.schema import Param, Schema
 from fish_tracker.camera_model import Camera, Intrinsics, look_at_rotation
 from fish_tracker.markers import DEFAULT_CORNER_MARKERS, DEFAULT_DICTIONARY, marker_bits, robot_marker_corners_body
@@ -515,7 +516,7 @@ class SyntheticCamera:
 
 # --- plant trajectories ---------------------------------------------------------------------
 
-def plant_samples(fps=30.0, seed=0, start=None, on_time_range_s=(0.2, 0.9), wall_margin_m=0.12):
+def plant_samples(fps=30.0, seed=0, start=None, on_time_range_s=PAPER_ON_TIME_RANGE_S, wall_margin_m=0.12):
     """Endless true (t, pose, twist) of the reference plant at t = k / fps, k = 0, 1, ...
 
     Random on-times (seeded), turning towards the tank centre when near a wall, as a data

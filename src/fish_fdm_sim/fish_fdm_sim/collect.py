@@ -19,14 +19,14 @@ from tqdm import tqdm
 
 from fish_core import dataset, startup
 from fish_core.frames import body_twist_to_world_state, relative_state, world_to_robot
-from fish_core.limits import check_on_time_range
+from fish_core.limits import PAPER_ON_TIME_RANGE_S, check_on_time_range
 from fish_core.tank import TANK_SIZE_M, near_wall, random_pose_away_from_walls
 from fish_core.units import s_to_ms, state_si_to_paper
 
 from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams
 
 
-def collect(n_tuples=300, on_time_range_s=(0.2, 0.9), seed=0, wall_margin_m=0.08,
+def collect(n_tuples=300, on_time_range_s=PAPER_ON_TIME_RANGE_S, seed=0, wall_margin_m=0.08,
             max_episode_steps=60, params=None, progress=True):
     """Run the plant with random actions; return (arrays for fish_core.dataset.save, meta)."""
     lo, hi = check_on_time_range(*on_time_range_s, names=('on-time min', 'on-time max'))
@@ -84,8 +84,8 @@ def main(argv=None):
     ap.add_argument('--out', required=True, type=startup.writable_file, help='data set file to write (.npz)')
     ap.add_argument('--tuples', type=startup.number(int, lo=1), default=300,
                     help='number of (s, a, s\') tuples (default 300)')
-    ap.add_argument('--on-time-range', type=_range, default=(0.2, 0.9), metavar='MIN,MAX',
-                    help='uniform on-time range per coil in seconds (default 0.2,0.9)')
+    ap.add_argument('--on-time-range', type=_range, default=PAPER_ON_TIME_RANGE_S, metavar='MIN,MAX',
+                    help='uniform on-time range per coil in seconds (default %s,%s)' % PAPER_ON_TIME_RANGE_S)
     ap.add_argument('--seed', type=startup.number(int, lo=0), default=0)
     # a restart pose is drawn at least wall_margin + 5 cm from every wall (tank.random_pose_away_from_walls)
     ap.add_argument('--wall-margin', type=startup.number(lo=0.0, below=TANK_SIZE_M / 2 - 0.05), default=0.08,

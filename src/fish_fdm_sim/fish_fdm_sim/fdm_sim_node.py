@@ -31,6 +31,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from fish_core.frames import BODY_FRAME, TANK_FRAME
+from fish_core.limits import check_on_times
 from fish_ros.diagnostics import Since, Updater, level_of
 from fish_ros.msg_conv import MessageError, coil_command_to_on_times, make_odometry, ns_to_stamp
 from fish_ros.params import declare_schema
@@ -39,7 +40,6 @@ from fish_ros.ros_node import RELIABLE, ConfigError, diagnostic_array, run
 from .simulator import (
     SIM,
     Lockstep,
-    check_on_times,
     check_placement,
     coil_failed_values,
     coil_sent_values,
@@ -80,7 +80,7 @@ class FdmSimNode(Node):
     def on_command(self, msg):
         try:
             left, right = coil_command_to_on_times(msg)
-            check_on_times(left, right, self.p)
+            check_on_times(left, right, self.p['on_time_min'], self.p['on_time_max'])
         except (MessageError, ValueError) as e:
             self.reject(f'rejected command: {e}')
             return

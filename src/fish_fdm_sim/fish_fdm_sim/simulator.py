@@ -266,14 +266,6 @@ class Lockstep:
         self.wall_contact = False
 
 
-def check_on_times(left_s, right_s, values):
-    """ValueError unless both on-times are inside the SIM values' [on_time_min, on_time_max]."""
-    lo, hi = values['on_time_min'], values['on_time_max']
-    for side, t in (('left', left_s), ('right', right_s)):
-        if not lo <= t <= hi:
-            raise ValueError(f'{side} on-time {t} s outside [{lo}, {hi}] s')
-
-
 def coil_sent_values(sim_ns, left_s, right_s, duration_s, seq):
     """The fish/coil_sent values of a step started at sim_ns, with the keys bridge_node uses: the command as
     the robot ran it (Lockstep.advance's 'sent' event gives the rest)."""

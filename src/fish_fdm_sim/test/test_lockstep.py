@@ -2,11 +2,11 @@
 
 import pytest
 
+from fish_core.limits import check_on_times
 from fish_fdm_sim.simulator import (
     SIM,
     Lockstep,
     PlantRobot,
-    check_on_times,
     coil_sent_values,
     make_robot,
     startup_text,
@@ -64,9 +64,9 @@ def test_a_start_outside_the_tank_and_an_out_of_range_command_are_refused():
     with pytest.raises(ValueError, match='outside'):
         make_robot(SIM.check({'model': 'plant', 'initial_pose': [0.7, 0.3, 0.0]}))
     values = SIM.check({'on_time_max': 0.9})
-    check_on_times(0.2, 0.9, values)
+    check_on_times(0.2, 0.9, values['on_time_min'], values['on_time_max'])
     with pytest.raises(ValueError, match='right on-time 1.0 s outside'):
-        check_on_times(0.2, 1.0, values)
+        check_on_times(0.2, 1.0, values['on_time_min'], values['on_time_max'])
 
 
 def test_the_status_says_stepping_or_the_rejection_with_the_sim_time():

@@ -16,7 +16,7 @@ after dropping the warm start.
 import numpy as np
 
 from fish_core.control import NonFiniteStep, PathController, Step, require_finite
-from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S
 from fish_core.schema import Param, Schema
 from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
 
@@ -40,9 +40,10 @@ GMPC = Schema('gmpc', [
     Param('contouring_weights', [1.0, 2500.0, 2.0, 0.0], 'contouring: weights on the contour error (per mm^2), the '
           'heading error (per rad^2), the progress reward (per mm) and the action rate (per normalised '
           'on-time^2); derived once, docs/method.md', lo=0.0),
-    Param('on_time_min', 0.2, 'shortest on-time the solver may choose', unit='s', lo=CONTROL_ON_TIME_MIN_S,
-          hi=FIRMWARE_ON_TIME_MAX_S),
-    Param('on_time_max', 0.9, "longest on-time the solver may choose (at most the firmware's limit)", unit='s',
+    Param('on_time_min', PAPER_ON_TIME_RANGE_S[0], 'shortest on-time the solver may choose', unit='s',
+          lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
+    Param('on_time_max', PAPER_ON_TIME_RANGE_S[1], "longest on-time the solver may choose (at most the firmware's "
+          'limit)', unit='s',
           lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),
     Param('initial_on_time', [0.55, 0.55], 'cold-start action (left, right) for every horizon step, clipped to '
           '[on_time_min, on_time_max]', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S),

@@ -19,17 +19,17 @@ import time
 import numpy as np
 
 from fish_core.control import Step
-from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, check_on_time_range
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S, check_on_time_range
 from fish_core.planning import SHELL
 from fish_core.schema import Param, Schema
 from fish_core.tank import near_wall, random_pose_away_from_walls
 from fish_core.validation import ODOMETRY_RULES, PATH_RULES
 
 EXCITATION = Schema('excitation', [
-    Param('on_time_min', 0.2, 'shortest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
-          read_only=True),
-    Param('on_time_max', 0.9, 'longest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S,
-          read_only=True),
+    Param('on_time_min', PAPER_ON_TIME_RANGE_S[0], 'shortest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S,
+          hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
+    Param('on_time_max', PAPER_ON_TIME_RANGE_S[1], 'longest on-time drawn', unit='s', lo=CONTROL_ON_TIME_MIN_S,
+          hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
     Param('seed', 0, 'seed of the on-times and of the suggested placements', lo=0, hi=2**31 - 1, read_only=True),
     Param('steps', 0, 'stop after this many commands; 0: no limit', lo=0, hi=10**7, read_only=True),
     Param('wall_margin', 0.08, 'hold and ask for a placement closer than this to a wall', unit='m', lo=0.0,
