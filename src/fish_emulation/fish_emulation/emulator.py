@@ -36,8 +36,7 @@ from fish_bridge import protocol
 from fish_bridge.protocol import Ack, AckStatus, Command, Stop
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_MS, FIRMWARE_ON_TIME_MAX_S
 from fish_core.schema import Param, Schema
-from fish_core.tank import TANK_SIZE_M
-from fish_fdm_sim.walls import BODY_RADIUS_M, validate_start
+from fish_fdm_sim.walls import PLANT_START, validate_start
 
 # robot_emulator's parameters: the firmware and its link, then the plant it swims (PlantDriver)
 EMULATOR = Schema('robot emulator', [
@@ -60,17 +59,10 @@ EMULATOR = Schema('robot emulator', [
 DRIVER = Schema('emulated plant', [
     Param('plant', True, 'run accepted commands on the reference plant in wall-clock time and publish its state',
           read_only=True),
-    Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
-    Param('initial_pose', [0.10, 0.45, 0.0], f'start pose x, y, yaw in the tank frame (x, y in [{BODY_RADIUS_M}, '
-          f'{TANK_SIZE_M - BODY_RADIUS_M}]: the centre stays the body radius from the walls)', unit='m, m, rad',
-          read_only=True),
-    Param('initial_twist', [0.0, 0.0, 0.0], "start body twist v_x, v_y, omega, within the odometry rules' "
-          'max_speed and max_turn_rate', unit='m/s, m/s, rad/s', read_only=True),
+    *PLANT_START,
     Param('idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry this often: with its stamp '
           'after a step, with the current time before the first (the robot is at rest)', unit='s', lo=0.05, hi=60.0,
           read_only=True),
-    Param('min_subscribers', 1, 'publish the first state only once this many subscribers listen on fish/odom',
-          lo=0, hi=100, read_only=True),
     Param('publish_odom', True, "publish the plant's measured state on fish/odom at each step's end; false when a "
           "camera and tracker_node measure it instead", read_only=True),
     Param('truth_rate', 0.0, 'publish the true state on fish/ground_truth at this rate, on a fixed grid of capture '

@@ -21,12 +21,11 @@ from fish_core.fdm import normalize_action
 from fish_core.frames import BODY_FRAME, body_twist_to_world_state, world_state_to_body_twist
 from fish_core.limits import FIRMWARE_ON_TIME_MAX_S, FIRMWARE_ON_TIME_MIN_S, check_on_time_range
 from fish_core.schema import Param, Schema
-from fish_core.tank import TANK_SIZE_M
 from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
 from fish_core.validation import ODOMETRY_RULES, check_odometry
 
 from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams, robot_params
-from .walls import BODY_RADIUS_M, keep_inside, validate_start
+from .walls import PLANT_START, keep_inside, validate_start
 
 STATE_FIELDS = ('x', 'y', 'yaw', 'v_x', 'v_y', 'omega')     # pose (tank frame) and body twist, as published
 MAX_QUEUED_COMMANDS = 10     # commands waiting behind a running step; more are rejected (a flood, not a controller)
@@ -40,12 +39,7 @@ SIM = Schema('fdm_sim', [
           choices=tuple(ROBOTS), read_only=True),
     Param('fdm_file', '', "FDM model file for model fdm; empty: the one shipped in fish_core for the robot",
           unit='path', read_only=True),
-    Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
-    Param('initial_pose', [0.10, 0.45, 0.0], f'start pose x, y, yaw in the tank frame (x, y in [{BODY_RADIUS_M}, '
-          f'{TANK_SIZE_M - BODY_RADIUS_M}]: the centre stays the body radius from the walls)', unit='m, m, rad',
-          read_only=True),
-    Param('initial_twist', [0.0, 0.0, 0.0], "start body twist v_x, v_y, omega (within the odometry rules' "
-          'max_speed and max_turn_rate)', unit='m/s, m/s, rad/s', read_only=True),
+    *PLANT_START,
     Param('real_time_factor', 0.0, 'sim seconds per wall second; 0 = as fast as the controller allows',
           lo=0.0, hi=100.0, read_only=True),
     Param('clock_rate', 50.0, 'wall rate of /clock ticks inside a paced step', unit='Hz', lo=1.0, hi=1000.0,
@@ -56,8 +50,6 @@ SIM = Schema('fdm_sim', [
           lo=FIRMWARE_ON_TIME_MIN_S, hi=FIRMWARE_ON_TIME_MAX_S, read_only=True),
     Param('idle_publish_period', 1.0, 'while no step runs, re-publish the last odometry (same stamp) this often, so '
           'a late or restarted controller gets a state', unit='wall s', lo=0.05, hi=60.0, read_only=True),
-    Param('min_subscribers', 1, 'publish the first state only once this many subscribers listen on fish/odom (so '
-          'none misses the start)', lo=0, hi=100, read_only=True),
     Param('min_sent_subscribers', 0, 'and this many on fish/coil_sent (a recorder)', lo=0, hi=100, read_only=True),
 ])
 

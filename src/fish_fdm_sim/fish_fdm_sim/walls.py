@@ -9,11 +9,25 @@ the component along the wall, and one pointing away from it, are kept. A corner 
 
 import math
 
+from fish_core.schema import Param, Schema
 from fish_core.tank import TANK_SIZE_M
 from fish_core.validation import ODOMETRY_RULES
 
 BODY_RADIUS_M = 0.025      # the centre stays this far from each wall (a ~5 cm robot)
 _ODOMETRY = ODOMETRY_RULES.check({})    # the defaults every controller applies to the odometry it is given
+
+# Where and how a simulated robot starts: the parameters fdm_sim_node (SIM) and robot_emulator's plant
+# (DRIVER) share, checked by validate_start.
+PLANT_START = Schema('plant start', [
+    Param('seed', 0, 'seed of the plant noise', lo=0, hi=2**31 - 1, read_only=True),
+    Param('initial_pose', [0.10, 0.45, 0.0], f'start pose x, y, yaw in the tank frame (x, y in [{BODY_RADIUS_M}, '
+          f'{TANK_SIZE_M - BODY_RADIUS_M}]: the centre stays the body radius from the walls)', unit='m, m, rad',
+          read_only=True),
+    Param('initial_twist', [0.0, 0.0, 0.0], "start body twist v_x, v_y, omega (within the odometry rules' "
+          'max_speed and max_turn_rate)', unit='m/s, m/s, rad/s', read_only=True),
+    Param('min_subscribers', 1, 'publish the first state only once this many subscribers listen on fish/odom (so '
+          'none misses the start)', lo=0, hi=100, read_only=True),
+])
 
 
 def inner_range(tank_size_m=TANK_SIZE_M, body_radius_m=BODY_RADIUS_M):
