@@ -72,7 +72,7 @@ class Controller:
         self.stops = []
         self.late_acks = 0
         self.link = None
-        self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
+        self.sent_sub = self.node.create_subscription(DiagnosticArray, 'fish/coil_sent', self.on_sent, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, qos)
 
     def on_sent(self, msg):
@@ -308,10 +308,11 @@ def main(argv=None):
     graph = runner.Graph(env, os.path.join(tmp, 'logs'), params_file)
     try:
         bridge = graph.start('fish_bridge', 'bridge_node')
-        if not ctl.spin(30, lambda: ctl.node.count_subscribers('/fish/coil_cmd') > 0 and ctl.link is not None
+        from fish_ros.matching import matched
+        # this bench's command publisher and its reader of the outcomes matched with the bridge (not merely seen)
+        if not ctl.spin(30, lambda: matched([ctl.pub, ctl.sent_sub]) and ctl.link is not None
                         and ctl.link.get('connected') == 'True'):
             raise SystemExit(f'bridge_node did not come up:\n{bridge.log_tail()}')
-        ctl.spin(0.5)
         clock_offset_ns = time.time_ns() - time.monotonic_ns()
         print(f'fault matrix: {args.commands} commands ...', flush=True)
         matrix = fault_matrix(ctl, emu, args.commands, args.commands // 2, 1.0, Faults, args.seed)
