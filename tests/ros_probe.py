@@ -73,9 +73,9 @@ class ControllerProbe(RosProbe):
         self.path_pub = self.node.create_publisher(Path, 'fish/path', self.latched)
         self.odom_pub = self.node.create_publisher(Odometry, 'fish/odom', self.reliable)
         self.commands, self.errors, self.solves, self.statuses = [], [], [], []
-        self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd', lambda m: self.commands.append(list(m.data)),
-                                      self.reliable)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
+        self.cmd_sub = self.node.create_subscription(Float64MultiArray, 'fish/coil_cmd',
+                                                     lambda m: self.commands.append(list(m.data)), self.reliable)
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, self.reliable)
 
     def on_diag(self, msg):
         self.errors += [s.message for s in msg.status if level(s) == 2]
@@ -87,10 +87,8 @@ class ControllerProbe(RosProbe):
         # matched, not merely discovered, before anything goes to the controller: its subscriptions with this
         # probe's publishers, and this probe's subscriptions with its publishers: fish/coil_cmd (the one the
         # controller counts before it commands) and /diagnostics (its status goes out once a second)
-        mine = {self.node.resolve_topic_name(t) for t in ('fish/coil_cmd', '/diagnostics')}
-        listening = [s for s in self.node.subscriptions if s.topic_name in mine]
-        self.wait_matched([self.odom_pub, *([self.path_pub] if follows_path else []), *listening], seconds=60,
-                          also=lambda: self.statuses, why='the controller did not come up')
+        self.wait_matched([self.odom_pub, *([self.path_pub] if follows_path else []), self.cmd_sub, self.diag_sub],
+                          seconds=60, also=lambda: self.statuses, why='the controller did not come up')
 
     def status_since(self, index, test):
         """A (level, message, values) status after the first `index` ones for which test() holds."""

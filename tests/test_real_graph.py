@@ -77,23 +77,23 @@ def test_the_readme_lab_command_reaches_the_path_end(tmp_path, colcon_install, d
 LATE_REPORTS = """
 import sys, time
 from fish_bringup import monitor, real
+from fish_ros.matching import matched
 
 class LateReports(monitor.EpisodeMonitor):
     def __init__(self, node, *args, **kwargs):
         super().__init__(node, *args, **kwargs)
-        self.others = getattr(self, 'topics', None) or self.controller_topics
-        sent = next(s for s in self.others if s.topic_name.endswith('fish/coil_sent'))
-        self.others.remove(sent)
+        sent = next(s for s in self.topics if s.topic_name.endswith('fish/coil_sent'))
+        self.topics.remove(sent)
         node.destroy_subscription(sent)
         self.late, self.ready_at = None, None
 
     def hears_controller(self):
-        if self.late is None and self.path is not None and all(t.get_publisher_count() for t in self.others):
+        if self.late is None and self.path is not None and matched(self.topics):
             self.ready_at = self.ready_at or time.monotonic()
             if time.monotonic() - self.ready_at > {late_s}:
                 self.late = self.node.create_subscription(monitor.DiagnosticArray, 'fish/coil_sent', self.on_sent,
                                                           monitor.RELIABLE)
-                self.others.append(self.late)
+                self.topics.append(self.late)
         return self.late is not None and super().hears_controller()
 
 monitor.EpisodeMonitor = LateReports

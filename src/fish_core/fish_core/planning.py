@@ -151,7 +151,7 @@ class Planner:
         self.goal_tolerance = values.get('goal_tolerance', 0.0)
         self.future_hold, self.predict = values['future_hold'], values['predict_state']
         self.stale_timeout, self.min_subscribers = values['stale_timeout'], values['min_command_subscribers']
-        self.max_steps = values.get('max_steps', 0)
+        self.max_steps = values['max_steps']
         self.follows_path = follows_path
         self.path = None
         self.steps = 0
