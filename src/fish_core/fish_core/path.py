@@ -192,6 +192,20 @@ def get_ref(path, pose, lookahead, heading_weight):
     return i_near, i_near + int(np.argmin(np.abs(dist - lookahead)))
 
 
+class PathGetRef:
+    """get_ref and nearest_index bound to one path: getref(pose, L, w_h) -> (i', i*), getref.nearest(pose, w_h)
+    -> i' (the interface of the compiled fish_core.getref.BlockGetRef, which gives the same indices)."""
+
+    def __init__(self, path):
+        self.path = validate_path(path)
+
+    def nearest(self, pose, heading_weight):
+        return nearest_index(self.path, np.asarray(pose, dtype=float), heading_weight)
+
+    def __call__(self, pose, lookahead, heading_weight):
+        return get_ref(self.path, np.asarray(pose, dtype=float), lookahead, heading_weight)
+
+
 def _project(path_xy, points):
     """Nearest points on the polyline: (distance (K,), segment index (K,), fraction along it (K,))."""
     a = path_xy[:-1]
@@ -228,6 +242,13 @@ def reached_end(path, point, goal_tolerance):
     """True when `point` is within goal_tolerance of the path's last point."""
     return bool(np.linalg.norm(np.asarray(point, dtype=float)[:2] - path[-1, :2]) <= goal_tolerance)
 
+
+# GetRef's parameters (SI; fish_core.units.getref_si_to_paper gives the paper's mm): G-MPC's (fish_gmpc.controller.GMPC)
+# and the defaults of an ILC whose model file does not record its demonstrator's (fish_ilc.controller)
+GETREF = Schema('getref', [
+    Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
+    Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
+])
 
 # path_publisher's parameters (fish_gmpc): which path, how dense, in which frame
 PATH = Schema('path', [

@@ -34,6 +34,11 @@ def ms_to_s(value):
     return value / MS_PER_S
 
 
+def getref_si_to_paper(lookahead, heading_weight):
+    """GetRef's parameters (L in m, w_h in m^2/rad^2) -> (L in mm, w_h in mm^2/rad^2)."""
+    return m_to_mm(lookahead), m_to_mm(m_to_mm(heading_weight))
+
+
 def state_si_to_paper(state):
     """(..., 6) state in m, rad, m/s, rad/s -> mm, rad, mm/s, rad/s."""
     return np.asarray(state, dtype=float) * _STATE_SCALE

@@ -6,11 +6,11 @@ closed_loop, the evaluation and DAgger's rollouts all use IlcController.
 """
 
 from fish_core.control import PathController, Step, require_finite
+from fish_core.getref import BlockGetRef
 from fish_core.limits import check_on_time_range
+from fish_core.path import GETREF
 from fish_core.schema import Param, Schema
-from fish_core.units import m_to_mm, ms_to_s, state_si_to_paper
-from fish_gmpc.controller import GMPC
-from fish_gmpc.gmpc_fast import BlockGetRef
+from fish_core.units import getref_si_to_paper, ms_to_s, state_si_to_paper
 
 ILC = Schema('ilc', [
     Param('lookahead', 0.0, 'look-ahead L of GetRef; 0: the one the ILC was trained with', unit='m',
@@ -21,10 +21,10 @@ ILC = Schema('ilc', [
 
 
 def trained_getref(policy):
-    """(lookahead m, heading weight m^2/rad^2) the ILC was trained with (G-MPC's defaults if unrecorded)."""
+    """(lookahead m, heading weight m^2/rad^2) the ILC was trained with (GetRef's defaults if unrecorded)."""
     expert = policy.meta.get('expert', {})
-    return (expert.get('lookahead_m', GMPC['lookahead'].default),
-            expert.get('heading_weight_m2', GMPC['heading_weight'].default))
+    return (expert.get('lookahead_m', GETREF['lookahead'].default),
+            expert.get('heading_weight_m2', GETREF['heading_weight'].default))
 
 
 class IlcController(PathController):
@@ -50,8 +50,7 @@ class IlcController(PathController):
         lookahead, heading_weight = trained_getref(self.policy)
         self.lookahead = self.values['lookahead'] or lookahead
         self.heading_weight = self.values['heading_weight'] if self.values['heading_weight'] >= 0 else heading_weight
-        self.lookahead_mm = m_to_mm(self.lookahead)
-        self.heading_weight_mm2 = m_to_mm(m_to_mm(self.heading_weight))
+        self.lookahead_mm, self.heading_weight_mm2 = getref_si_to_paper(self.lookahead, self.heading_weight)
 
     def new_path(self, path_mm):
         self.getref = BlockGetRef(path_mm)     # the compiled GetRef: the same indices, ~2 us

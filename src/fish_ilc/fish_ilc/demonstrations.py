@@ -34,7 +34,7 @@ from fish_core import dataset, fdm
 from fish_core.closed_loop import MAX_STEPS, run_episode
 from fish_core.path import bezier_path, get_ref
 from fish_core.planning import SHELL
-from fish_core.units import pose_si_to_paper, s_to_ms, state_si_to_paper
+from fish_core.units import getref_si_to_paper, pose_si_to_paper, s_to_ms, state_si_to_paper
 from fish_fdm_sim.simulator import FdmRobot, PlantRobot
 from fish_gmpc.controller import GMPC, GmpcController
 
@@ -115,9 +115,9 @@ def _init_worker(settings):
     model = fdm.load(settings.fdm_file)
     path_m = bezier_path()
     expert = GmpcController(model, settings.gmpc)
-    config = expert.solver.config                  # GetRef's parameters in mm, converted once (gmpc_config)
+    getref = getref_si_to_paper(expert.values['lookahead'], expert.values['heading_weight'])
     _WORKER.update(settings=settings, model=model, path_m=path_m, path_mm=pose_si_to_paper(path_m),
-                   expert=expert, getref=(config.lookahead_mm, config.heading_weight))
+                   expert=expert, getref=getref)
 
 
 def _demo_episode(start):

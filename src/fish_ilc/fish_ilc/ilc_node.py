@@ -7,9 +7,9 @@ fish/coil_cmd, fish/reference and /diagnostics. Parameters: the shell's (fish_co
 the ILC's (fish_ilc.controller.ILC) and model_file.
 """
 
+from fish_core.getref import warm_up
 from fish_core.planning import SHELL
 from fish_core.schema import Param, Schema
-from fish_gmpc.gmpc_fast import warm_up
 from fish_ros.controller_node import ControllerNode
 from fish_ros.ros_node import ConfigError, run
 

@@ -105,7 +105,7 @@ class IlcPolicy:
         """GetRef at s^W_k, then one forward pass: (on-times (2,) in ms, reference index).
 
         getref(pose, L, w_h), if given, replaces fish_core.path.get_ref on `path`: the nodes pass
-        the compiled equivalent (fish_gmpc.gmpc_fast.BlockGetRef), same indices, faster."""
+        the compiled equivalent (fish_core.getref.BlockGetRef), same indices, faster."""
         if getref is None:
             _, i_ref = get_ref(path, state_world[:3], lookahead_mm, heading_weight)
         else:
