@@ -17,10 +17,12 @@ import numpy as np
 
 from fish_core.control import NonFiniteStep, PathController, Step, require_finite
 from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S
+from fish_core.path import GETREF
 from fish_core.schema import Param, Schema
-from fish_core.units import m_to_mm, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
+from fish_core.units import getref_si_to_paper, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
 
-from .gmpc import COSTS, GmpcConfig, GmpcSolver
+from .costs import COSTS, make_cost
+from .gmpc import GmpcConfig, GmpcSolver
 from .solvers import MODES, make_solver
 
 GMPC = Schema('gmpc', [
@@ -30,13 +32,13 @@ GMPC = Schema('gmpc', [
     Param('iterations', 1000, 'optimisation iterations N per step', lo=0, hi=100000),
     Param('learning_rate', 0.005, 'AdamW learning rate on normalised actions', lo=1e-6, hi=10.0),
     Param('weight_decay', 0.01, 'AdamW weight decay', lo=0.0, hi=1.0),
-    Param('lookahead', 0.05, 'look-ahead distance L of GetRef', unit='m', lo=1e-3, hi=1.0),
-    Param('heading_weight', 1e-4, "w_h of GetRef's E(i)", unit='m^2/rad^2', lo=0.0, hi=10.0),
+    GETREF['lookahead'],
+    GETREF['heading_weight'],
     Param('cost_weights', [5.0, 5.0, 1.0], 'diag(W) on the x, y error in mm and the yaw error in rad (Table 2); '
           'not all zero', lo=0.0),
     Param('cost', 'lookahead', "objective: 'lookahead' (Algorithm 1: Cost against GetRef's point L ahead) or "
           "'contouring' (contour, heading, progress and action-rate terms at each predicted state's own path "
-          'parameter; docs/method.md)', choices=COSTS),
+          'parameter; docs/method.md)', choices=tuple(COSTS)),
     Param('contouring_weights', [1.0, 2500.0, 2.0, 0.0], 'contouring: weights on the contour error (per mm^2), the '
           'heading error (per rad^2), the progress reward (per mm) and the action rate (per normalised '
           'on-time^2); derived once, docs/method.md', lo=0.0),
@@ -61,14 +63,14 @@ def gmpc_config(values=None):
     paper's units (mm, ms). ValueError for a bad or inconsistent value."""
     p = GMPC.check(values)
     try:
+        cost = make_cost(p['cost'], *getref_si_to_paper(p['lookahead'], p['heading_weight']), p['cost_weights'],
+                         p['contouring_weights'])
         return GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
-                          weight_decay=p['weight_decay'], lookahead_mm=m_to_mm(p['lookahead']),
-                          heading_weight=m_to_mm(m_to_mm(p['heading_weight'])),
-                          cost_weights=tuple(p['cost_weights']), on_time_min_ms=s_to_ms(p['on_time_min']),
+                          weight_decay=p['weight_decay'], on_time_min_ms=s_to_ms(p['on_time_min']),
                           on_time_max_ms=s_to_ms(p['on_time_max']),
                           initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
                           tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'],
-                          cost=p['cost'], contouring_weights=tuple(p['contouring_weights']))
+                          cost=cost)
     except TypeError as e:
         raise ValueError(str(e)) from e
 
@@ -91,6 +93,12 @@ class GmpcController(PathController):
 
     def reset(self):
         self.previous = None
+
+    def set_model(self, model):
+        """Plan the next step through `model` (an FDM or a fish_gmpc.dynamics object): the solver, its
+        configuration and the warm start (a sequence of actions, valid under any model) stay."""
+        self.model = model
+        self.solver.model = model
 
     def check(self, values):
         full = GMPC.check({**self.values, **values})

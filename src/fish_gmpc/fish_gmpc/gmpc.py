@@ -1,8 +1,9 @@
 """Gradient-based MPC (G-MPC), Algorithm 1 of the paper, through the learned FDM. No ROS here.
 
-Two objectives: `lookahead` is Algorithm 1's Cost against GetRef's point (the paper), `contouring`
-the contour, heading, progress and action-rate terms of fish_gmpc.contouring. The optimiser, the
-rollout and the projection of the actions are the same for both.
+The solver takes a model (fish_gmpc.dynamics: the FDM today) and a cost (fish_gmpc.costs:
+`lookahead`, Algorithm 1's Cost against GetRef's point, or `contouring`), both objects; the
+optimiser, the rollout and the projection of the actions are the same for every cost. GmpcSolver
+here is the faithful mode, eager autograd; fish_gmpc.gmpc_fast the compiled one.
 
 Units inside are the paper's: positions mm, angles rad, on-times ms (fish_core.units converts).
 The optimiser works on normalised actions a' = (a - 200) / 700, so Table 2's learning rate
@@ -17,14 +18,12 @@ import numpy as np
 import torch
 
 from fish_core.fdm import denormalize_action, normalize_action
-from fish_core.frames import wrap_angle
 from fish_core.limits import check_on_time_range
-from fish_core.path import get_ref, validate_path
+from fish_core.path import PathGetRef, validate_path
 from fish_core.units import ms_to_s
 
-from .contouring import PathGeometry
-
-COSTS = ('lookahead', 'contouring')
+from .costs import COSTS
+from .dynamics import dynamics
 
 
 @dataclass(frozen=True)
@@ -36,33 +35,29 @@ class GmpcConfig:
     iterations: int              # N
     learning_rate: float
     weight_decay: float
-    lookahead_mm: float          # L_lookahead
-    heading_weight: float        # w_h in E(i), mm^2/rad^2
-    cost_weights: tuple          # diag(W) on x (mm), y (mm), yaw (rad)
     on_time_min_ms: float
     on_time_max_ms: float
     initial_on_time_ms: tuple    # the cold-start sequence, every step
     tolerance: float             # stop when the cost falls by less than this share over
     patience: int                # `patience` iterations; 0 runs all N (Algorithm 1)
     cold_restart: bool           # fast mode: also solve from the cold start, keep the lower cost
-    cost: str                    # 'lookahead' (Algorithm 1) or 'contouring' (fish_gmpc.contouring)
-    contouring_weights: tuple    # (w_c per mm^2, w_theta per rad^2, w_p per mm, w_r per normalised action^2)
+    cost: object                 # a cost of fish_gmpc.costs.COSTS, with its weights
 
     def __post_init__(self):
         if self.horizon < 1 or self.iterations < 0:
             raise ValueError('horizon must be >= 1 and iterations >= 0')
         check_on_time_range(ms_to_s(self.on_time_min_ms), ms_to_s(self.on_time_max_ms))   # ValueError: why
-        if self.lookahead_mm <= 0 or self.learning_rate <= 0:
-            raise ValueError('lookahead and learning rate must be positive')
-        if len(self.cost_weights) != 3 or len(self.initial_on_time_ms) != 2:
-            raise ValueError('cost_weights needs 3 values, initial_on_time_ms 2')
-        if self.cost not in COSTS:
-            raise ValueError(f'cost must be one of {COSTS}, got {self.cost!r}')
-        if len(self.contouring_weights) != 4 or min(self.contouring_weights) < 0:
-            raise ValueError('contouring_weights needs 4 values >= 0 (contour, heading, progress, action rate)')
-        if not any(self.cost_weights):
-            raise ValueError(f'cost_weights {list(self.cost_weights)} are all zero: the cost would not depend on '
-                             'the tracking error (at least one weight must be positive)')
+        if self.learning_rate <= 0:
+            raise ValueError('learning rate must be positive')
+        if len(self.initial_on_time_ms) != 2:
+            raise ValueError('initial_on_time_ms needs 2 values')
+        if type(self.cost) not in COSTS.values():
+            raise ValueError(f'cost must be one of {tuple(COSTS)}, got {self.cost!r}')
+
+    @property
+    def nominal_step_ms(self):
+        """b + d of a step at the middle of the on-time range: the contouring cost's unit of progress time."""
+        return self.on_time_min_ms + self.on_time_max_ms
 
 
 @dataclass
@@ -79,16 +74,23 @@ class GmpcResult:
 
 
 class GmpcSolver:
-    """solve(s^W_k, path, initial sequence) -> GmpcResult, the paper's eager-autograd solver."""
+    """solve(s^W_k, path, initial sequence) -> GmpcResult, the paper's eager-autograd solver, planning through
+    `model` (an FDM or a fish_gmpc.dynamics object; replaceable between solves) with `config` (GmpcConfig)."""
 
-    def __init__(self, fdm, config):
-        self.fdm = fdm
+    def __init__(self, model, config):
+        self.model = model
         self.config = config
-        c = self.config
-        self._dtype = next(fdm.parameters()).dtype  # float32 as trained; float64 for gradient checks
-        self._w = torch.tensor(c.cost_weights, dtype=self._dtype)
-        self._lo = float(normalize_action(c.on_time_min_ms))
-        self._hi = float(normalize_action(c.on_time_max_ms))
+        self._lo = float(normalize_action(config.on_time_min_ms))
+        self._hi = float(normalize_action(config.on_time_max_ms))
+
+    @property
+    def model(self):
+        return self._model
+
+    @model.setter
+    def model(self, model):
+        """The model the next solve plans through (the current solve, if any, keeps its own)."""
+        self._model = dynamics(model)
 
     def initial_actions(self):
         return np.tile(np.asarray(self.config.initial_on_time_ms, dtype=float), (self.config.horizon, 1))
@@ -101,86 +103,35 @@ class GmpcSolver:
         """Warm start for the next step: drop the applied action, repeat the last one."""
         return np.concatenate([actions_ms[1:], actions_ms[-1:]], axis=0)
 
-    def _rollout(self, state, a_norm, path_np, path_t):
-        """Horizon loop of Algorithm 1: J, predicted states and reference indices."""
-        c = self.config
-        if c.cost == 'contouring':
-            return self._rollout_contouring(state, a_norm, path_np)
-        s = state
-        cost = state.new_zeros(())
-        states, ref_idx = [s], []
-        for j in range(c.horizon):
-            pose = s.detach().numpy()[:3]
-            _, i_ref = get_ref(path_np, pose, c.lookahead_mm, c.heading_weight)
-            s = self.fdm.step_world(s, a_norm[j])
-            ref = path_t[i_ref]
-            err = torch.stack([s[0] - ref[0], s[1] - ref[1], wrap_angle(s[2] - ref[2])])
-            cost = cost + torch.sum(self._w * err * err)
-            states.append(s)
-            ref_idx.append(i_ref)
-        return cost, states, ref_idx
-
-    def _geometry(self, path_np):
-        key = (id(path_np), path_np.shape)
-        if getattr(self, '_geometry_key', None) != key or not np.array_equal(self._geometry_of.path, path_np):
-            g = PathGeometry(path_np)
-            self._geometry_key, self._geometry_of = key, g
-            self._geometry_t = tuple(torch.as_tensor(v, dtype=self._dtype)
-                                     for v in (g.start, g.tangent, g.length, g.arc, g.theta))
-        return self._geometry_of, self._geometry_t
-
-    def _rollout_contouring(self, state, a_norm, path_np):
-        """The contouring objective (fish_gmpc.contouring): J, predicted states and, per predicted state,
-        the path point nearest its projection. The segment of each state is chosen on detached values
-        (a discrete choice, as GetRef's); e_c, the arc length and the path heading are differentiable."""
-        c = self.config
-        w_c, w_h, w_p, w_r = c.contouring_weights
-        geo, (start, tangent, length, arc, theta) = self._geometry(path_np)
-        s = state
-        pose = s.detach().numpy()
-        k, _ = geo.first_segment(pose[:3], c.heading_weight)
-        sigma0 = float(geo.measure(k, float(pose[0]), float(pose[1]))[1])
-        cost = state.new_zeros(())
-        states, ref_idx = [s], []
-        sigma = None
-        for j in range(c.horizon):
-            s = self.fdm.step_world(s, a_norm[j])
-            x, y = float(s[0].detach()), float(s[1].detach())
-            k = geo.walk(k, x, y)
-            dx, dy = s[0] - start[k, 0], s[1] - start[k, 1]
-            f = (dx * tangent[k, 0] + dy * tangent[k, 1]) / length[k]
-            e_c = tangent[k, 0] * dy - tangent[k, 1] * dx
-            fc = torch.clamp(f, 0.0, 1.0)
-            e_h = wrap_angle(s[2] - (theta[k] + fc * (theta[k + 1] - theta[k])))
-            cost = cost + w_c * e_c * e_c + w_h * e_h * e_h
-            sigma = arc[k] + f * length[k]
-            states.append(s)
-            ref_idx.append(geo.point_index(k, x, y))
-        duration = torch.sum(denormalize_action(a_norm))          # sum of b_j + d_j over the horizon, ms
-        cost = cost - w_p * (sigma - sigma0) * (c.horizon * (c.on_time_min_ms + c.on_time_max_ms) / duration)
-        if w_r > 0 and c.horizon > 1:
-            cost = cost + w_r * torch.sum((a_norm[1:] - a_norm[:-1]) ** 2)
-        return cost, states, ref_idx
+    def checked_inputs(self, state_world, path, initial_actions_ms):
+        """(state (6,), path (M, 3), initial actions (H, 2) or None) as float arrays; ValueError if bad."""
+        state_world = np.asarray(state_world, dtype=np.float64)
+        if state_world.shape != (6,) or not np.all(np.isfinite(state_world)):
+            raise ValueError(f'state must be 6 finite values, got {state_world!r}')
+        path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
+        init = None
+        if initial_actions_ms is not None:
+            init = np.asarray(initial_actions_ms, dtype=float)
+            if init.shape != (self.config.horizon, 2) or not np.all(np.isfinite(init)):
+                raise ValueError(f'initial actions must be finite, shape ({self.config.horizon}, 2), '
+                                 f'got {init.shape}')
+        return state_world, path, init
 
     def solve(self, state_world, path, initial_actions_ms=None):
         """Optimise the next H actions from world state s^W_k (mm, rad) along path (M, 3) in mm, rad."""
         c = self.config
-        state_world = np.asarray(state_world, dtype=float)
-        if state_world.shape != (6,) or not np.all(np.isfinite(state_world)):
-            raise ValueError(f'state must be 6 finite values, got {state_world!r}')
-        path = validate_path(path)
-        init = self.initial_actions() if initial_actions_ms is None else np.asarray(initial_actions_ms, float)
-        if init.shape != (c.horizon, 2) or not np.all(np.isfinite(init)):
-            raise ValueError(f'initial actions must be finite, shape ({c.horizon}, 2), got {init.shape}')
-        path_t = torch.as_tensor(path, dtype=self._dtype)
-        s0 = torch.as_tensor(state_world, dtype=self._dtype)
-        a = torch.as_tensor(normalize_action(self.clip_actions(init)), dtype=self._dtype).clone()
+        model, cost_fn = self.model, c.cost
+        state_world, path, init = self.checked_inputs(state_world, path, initial_actions_ms)
+        init = self.initial_actions() if init is None else init
+        prepared = cost_fn.prepare(path, model.dtype, c.nominal_step_ms)
+        s0 = torch.as_tensor(state_world, dtype=model.dtype)
+        a = torch.as_tensor(normalize_action(self.clip_actions(init)), dtype=model.dtype).clone()
         a.requires_grad_(True)
         opt = torch.optim.AdamW([a], lr=c.learning_rate, weight_decay=c.weight_decay)
         history = []
         iterations = 0
         for _ in range(c.iterations):
-            cost, _, _ = self._rollout(s0, a, path, path_t)
+            cost, _, _ = cost_fn.rollout(model, s0, a, prepared)
             opt.zero_grad()
             cost.backward()
             opt.step()
@@ -193,14 +144,10 @@ class GmpcSolver:
                 if before - history[-1] <= c.tolerance * abs(before):
                     break
         with torch.no_grad():
-            cost, states, ref_idx = self._rollout(s0, a, path, path_t)
+            cost, states, ref_idx = cost_fn.rollout(model, s0, a, prepared)
             init_cost = history[0] if history else float(cost)
-        actions_ms = denormalize_action(a.detach().numpy().astype(float))
-        actions_ms = self.clip_actions(actions_ms)
-        if c.cost == 'contouring':     # the reference: the path point at the first predicted state
-            i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)[0], ref_idx[0]
-        else:
-            i_near, i_ref = get_ref(path, state_world[:3], c.lookahead_mm, c.heading_weight)
+        actions_ms = self.clip_actions(denormalize_action(a.detach().numpy().astype(float)))
+        i_near, i_ref = cost_fn.reference_indices(state_world, ref_idx, PathGetRef(path))
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=init_cost,
                           iterations=iterations, plan=torch.stack(states).numpy().astype(float),
                           references=path[ref_idx], nearest_index=i_near, reference_index=i_ref)

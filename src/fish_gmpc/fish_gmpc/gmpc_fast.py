@@ -5,101 +5,49 @@ differs is how it is computed and how much of it is needed:
 
 - the whole iteration (rollout, hand-written reverse-mode gradient, AdamW step, clipping) runs
   in one Numba-compiled loop in float64, instead of ~300 eager autograd ops per iteration;
-- GetRef is exact but skips blocks of path points that cannot hold the answer (each block of
-  BLOCK points has a bounding circle: a lower bound on E(i) and on | |p_i - s| - L | for all its
-  points), so it costs a few dozen operations instead of two passes over the whole path;
+- GetRef is the compiled, exact one of fish_core.getref (blocks of path points with bounding
+  circles), a few dozen operations instead of two passes over the whole path;
 - warm start from the previous solution shifted by one step, plus a cold start from the
   configured initial action; the lower final cost wins;
 - early stop when the best cost falls by less than `tolerance` (relative) over `patience`
   iterations, with N as the cap, and the lowest-cost sequence evaluated is returned (the cost is
   not monotone in the iterations: GetRef's choice of reference point jumps).
 
-The gradient is checked against autograd in the tests (src/fish_gmpc/test/test_gmpc_fast.py).
-Compiled code is cached on disk (Numba cache=True), so only the very first start compiles.
+The kernels read their inputs as a few named structures: the model's Net (fish_gmpc.dynamics), the
+path's PathData, the cost's CostInputs (fish_gmpc.costs; its `kind` picks the compiled rollout of
+that cost) and the optimiser's Adam. The gradient is checked against autograd in the tests
+(src/fish_gmpc/test/test_gmpc_fast.py). Compiled code is cached on disk (Numba cache=True), so only
+the very first start compiles.
 """
 
 import math
-import os
 import time
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
+from fish_core import getref
 from fish_core.fdm import ACTION_OFFSET_MS, ACTION_SCALE_MS, normalize_action
-from fish_core.path import validate_path
+from fish_core.getref import BlockGetRef, nearest, path_blocks, reference, wrap
 
 from .contouring import PathGeometry
-from .gmpc import COSTS, GmpcResult, GmpcSolver
+from .costs import COSTS, CostInputs, LookaheadCost
+from .dynamics import Net
+from .gmpc import GmpcResult, GmpcSolver
 
-BLOCK = 16
-TWO_PI = 2.0 * math.pi
-
-
-@njit(cache=True)
-def _wrap(a):
-    """Wrap to [-pi, pi); its derivative is 1, as for atan2(sin a, cos a)."""
-    return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
-
-
-@njit(cache=True)
-def _nearest(path, bcx, bcy, brad, px, py, pth, wh, hint):
-    """argmin_i E(i) with the lowest index on ties, exactly as numpy.argmin over the whole path."""
-    m = path.shape[0]
-    nb = bcx.shape[0]
-    best = np.inf
-    bi = -1
-    h = min(max(hint, 0) // BLOCK, nb - 1)
-    for k in range(nb + 1):
-        b = h if k == 0 else k - 1
-        if k > 0 and b == h:
-            continue
-        dc = math.sqrt((bcx[b] - px) ** 2 + (bcy[b] - py) ** 2) - brad[b]
-        lb = dc * dc if dc > 0.0 else 0.0
-        if lb > best:
-            continue
-        for i in range(b * BLOCK, min(m, (b + 1) * BLOCK)):
-            dx = path[i, 0] - px
-            dy = path[i, 1] - py
-            dh = _wrap(path[i, 2] - pth)
-            e = dx * dx + dy * dy + wh * dh * dh
-            if e < best or (e == best and i < bi):
-                best = e
-                bi = i
-    return bi
+# One path as the kernels read it: its points (M, 3), GetRef's block circles (fish_core.getref) and the
+# contouring geometry's segments (fish_gmpc.contouring.PathGeometry: start, unit tangent, length, arc length).
+PathData = namedtuple('PathData', 'points block_x block_y block_r seg_start seg_tangent seg_length seg_arc')
+# The optimiser: N, AdamW's learning rate and weight decay, the normalised action bounds, the early stop
+# (tolerance, patience) and `behind`: a restart still above this cost after `patience` iterations stops (inf: never).
+Adam = namedtuple('Adam', 'iterations learning_rate weight_decay lo hi tolerance patience behind')
+# What one rollout fills: dJ/da' (H, 2), the reference index per predicted state (H,), the states (H + 1, 6).
+Rollout = namedtuple('Rollout', 'grad refs states')
 
 
-@njit(cache=True)
-def _reference(path, bcx, bcy, brad, px, py, i0, lookahead, hint):
-    """argmin_{i >= i0} | |p_i - s| - L | with the lowest index on ties (GetRef step 2)."""
-    m = path.shape[0]
-    nb = bcx.shape[0]
-    best = np.inf
-    bi = -1
-    first = i0 // BLOCK
-    h = min(max(hint, i0) // BLOCK, nb - 1)
-    for k in range(nb + 1):
-        b = h if k == 0 else first + k - 1
-        if k > 0 and b == h:
-            continue
-        if b >= nb:
-            break
-        dc = math.sqrt((bcx[b] - px) ** 2 + (bcy[b] - py) ** 2)
-        lo = dc - brad[b]
-        hi = dc + brad[b]
-        if lo > lookahead:
-            lb = lo - lookahead
-        elif hi < lookahead:
-            lb = lookahead - hi
-        else:
-            lb = 0.0
-        if lb > best:
-            continue
-        for i in range(max(i0, b * BLOCK), min(m, (b + 1) * BLOCK)):
-            err = abs(math.sqrt((path[i, 0] - px) ** 2 + (path[i, 1] - py) ** 2) - lookahead)
-            if err < best or (err == best and i < bi):
-                best = err
-                bi = i
-    return bi
+def rollout_buffers(horizon):
+    return Rollout(np.zeros((horizon, 2)), np.empty(horizon, dtype=np.int64), np.empty((horizon + 1, 6)))
 
 
 @njit(cache=True)
@@ -113,8 +61,10 @@ def _workspace(H, nh):
 
 
 @njit(cache=True)
-def _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs):
+def _fdm_forward(j, a, states, net, work):
     """states[j + 1] = FDM step from states[j] with the normalised action a[j] (keeps what backward needs)."""
+    zin, pre1, pre2, h1, h2, nxt, _, cs, _, _, _, _, _, _ = work
+    w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd = net
     nh = w1.shape[0]
     x, y, th, vx, vy, om = (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4], states[j, 5])
     c = math.cos(th)
@@ -158,8 +108,11 @@ def _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, 
 
 
 @njit(cache=True)
-def _fdm_backward(j, g, grad, states, w1, w2, w3, ssd, nsd, pre1, pre2, nxt, cs, gpre2, gpre1, gz):
+def _fdm_backward(j, g, out, net, work):
     """Reverse mode through step j: g = dJ/ds_{j+1} in, dJ/ds_j (through the dynamics) out; grad[j] = dJ/da_j."""
+    _, pre1, pre2, _, _, nxt, _, cs, gpre2, gpre1, gz, _, _, _ = work
+    w1, w2, w3, ssd, nsd = net.w1, net.w2, net.w3, net.state_std, net.next_std
+    grad, states = out.grad, out.states
     nh = w1.shape[0]
     c, sn = cs[j, 0], cs[j, 1]
     n0, n1, n3, n4 = nxt[j, 0], nxt[j, 1], nxt[j, 3], nxt[j, 4]
@@ -223,12 +176,26 @@ def _walk(gstart, gtan, glen, k, x, y):
 
 
 @njit(cache=True)
-def _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-             lookahead, wh, cw, want_grad, grad, refs, states, work):
-    """Algorithm 1's J of the action sequence a (H, 2, normalised) from world state s0; fills refs (H,),
-    states (H + 1, 6) and, when want_grad, grad (H, 2) = dJ/da by reverse mode."""
+def _backward(a, gstage, out, net, work):
+    """dJ/da (H, 2) into out.grad, from each predicted state's cost gradient on its (x, y, theta), gstage (H, 3)."""
+    g = work[11]
+    g[:] = 0.0               # dJ/ds_{j+1} from the steps after j
+    for j in range(a.shape[0] - 1, -1, -1):
+        g[0] += gstage[j, 0]
+        g[1] += gstage[j, 1]
+        g[2] += gstage[j, 2]
+        _fdm_backward(j, g, out, net, work)
+
+
+@njit(cache=True)
+def _rollout_lookahead(s0, a, path, net, cost_in, want_grad, out, work):
+    """Algorithm 1's J of the action sequence a (H, 2, normalised) from world state s0 (LookaheadCost); fills
+    out.refs, out.states and, when want_grad, out.grad = dJ/da by reverse mode."""
     H = a.shape[0]
-    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, gstage, _ = work
+    err, gstage = work[6], work[12]
+    states, refs = out.states, out.refs
+    points = path.points
+    cw = cost_in.weights
     for d in range(6):
         states[0, d] = s0[d]
     cost = 0.0
@@ -236,15 +203,16 @@ def _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu,
     hint_r = 0
     for j in range(H):
         x, y, th = states[j, 0], states[j, 1], states[j, 2]
-        i_near = _nearest(path, bcx, bcy, brad, x, y, th, wh, hint_n)
-        i_ref = _reference(path, bcx, bcy, brad, x, y, i_near, lookahead, hint_r + i_near - hint_n)
+        i_near = nearest(points, path.block_x, path.block_y, path.block_r, x, y, th, cost_in.heading_weight, hint_n)
+        i_ref = reference(points, path.block_x, path.block_y, path.block_r, x, y, i_near, cost_in.lookahead,
+                          hint_r + i_near - hint_n)
         hint_n = i_near
         hint_r = i_ref
         refs[j] = i_ref
-        _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs)
-        e0 = states[j + 1, 0] - path[i_ref, 0]
-        e1 = states[j + 1, 1] - path[i_ref, 1]
-        e2 = _wrap(states[j + 1, 2] - path[i_ref, 2])
+        _fdm_forward(j, a, states, net, work)
+        e0 = states[j + 1, 0] - points[i_ref, 0]
+        e1 = states[j + 1, 1] - points[i_ref, 1]
+        e2 = wrap(states[j + 1, 2] - points[i_ref, 2])
         err[j, 0] = e0
         err[j, 1] = e1
         err[j, 2] = e2
@@ -255,40 +223,31 @@ def _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu,
         gstage[j, 0] = 2.0 * cw[0] * err[j, 0]
         gstage[j, 1] = 2.0 * cw[1] * err[j, 1]
         gstage[j, 2] = 2.0 * cw[2] * err[j, 2]
-    _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work)
+    _backward(a, gstage, out, net, work)
     return cost
 
 
 @njit(cache=True)
-def _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work):
-    """dJ/da (H, 2) into grad, from each predicted state's cost gradient on its (x, y, theta), gstage (H, 3)."""
-    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, _, _ = work
-    g[:] = 0.0               # dJ/ds_{j+1} from the steps after j
-    for j in range(a.shape[0] - 1, -1, -1):
-        g[0] += gstage[j, 0]
-        g[1] += gstage[j, 1]
-        g[2] += gstage[j, 2]
-        _fdm_backward(j, g, grad, states, w1, w2, w3, ssd, nsd, pre1, pre2, nxt, cs, gpre2, gpre1, gz)
-
-
-@njit(cache=True)
-def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-                        gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work):
-    """The contouring J (fish_gmpc.contouring) of a (H, 2, normalised) from s0, whose segment is k0 and arc
-    length sigma0, with ccw = (w_c, w_theta, w_p, w_r, nominal step duration b + d in ms); fills refs (H,)
-    with the path point nearest each predicted state's projection, states (H + 1, 6) and, when want_grad,
-    grad (H, 2) = dJ/da by reverse mode."""
+def _rollout_contouring(s0, a, path, net, cost_in, want_grad, out, work):
+    """The contouring J (fish_gmpc.contouring) of a (H, 2, normalised) from s0, whose segment is cost_in.k0 and
+    arc length cost_in.sigma0, with cost_in.weights = (w_c, w_theta, w_p, w_r, nominal step b + d in ms); fills
+    out.refs with the path point nearest each predicted state's projection, out.states and, when want_grad,
+    out.grad = dJ/da by reverse mode."""
     H = a.shape[0]
-    zin, pre1, pre2, h1, h2, nxt, err, cs, gpre2, gpre1, gz, g, gstage, seg = work
+    err, gstage, seg = work[6], work[12], work[13]
+    states, refs, grad = out.states, out.refs, out.grad
+    points, gstart, gtan, glen, garc = path.points, path.seg_start, path.seg_tangent, path.seg_length, path.seg_arc
+    ccw = cost_in.weights
     wc, wth, wp, wr, t_mid = ccw[0], ccw[1], ccw[2], ccw[3], ccw[4]
-    m = path.shape[0]
+    sigma0 = cost_in.sigma0
+    m = points.shape[0]
     for d in range(6):
         states[0, d] = s0[d]
     cost = 0.0
-    k = k0
+    k = cost_in.k0
     sigma = sigma0
     for j in range(H):
-        _fdm_forward(j, a, states, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, zin, pre1, pre2, h1, h2, nxt, cs)
+        _fdm_forward(j, a, states, net, work)
         x, y = states[j + 1, 0], states[j + 1, 1]
         k = _walk(gstart, gtan, glen, k, x, y)
         seg[j] = k
@@ -297,9 +256,9 @@ def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu
         dy = y - gstart[k, 1]
         f = (dx * tx + dy * ty) / glen[k]
         ec = tx * dy - ty * dx
-        dth = path[k + 1, 2] - path[k, 2]
+        dth = points[k + 1, 2] - points[k, 2]
         fc = min(max(f, 0.0), 1.0)
-        eh = _wrap(states[j + 1, 2] - (path[k, 2] + fc * dth))
+        eh = wrap(states[j + 1, 2] - (points[k, 2] + fc * dth))
         err[j, 0] = ec
         err[j, 1] = eh
         err[j, 2] = f
@@ -322,14 +281,14 @@ def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu
         tx, ty = gtan[k, 0], gtan[k, 1]
         ec, eh, f = err[j, 0], err[j, 1], err[j, 2]
         # d e_c / dp = (-t_y, t_x); d theta_path / dp = dtheta / len * t inside the segment
-        dthp = (path[k + 1, 2] - path[k, 2]) / glen[k] if 0.0 < f < 1.0 else 0.0
+        dthp = (points[k + 1, 2] - points[k, 2]) / glen[k] if 0.0 < f < 1.0 else 0.0
         gstage[j, 0] = 2.0 * wc * ec * (-ty) - 2.0 * wth * eh * dthp * tx
         gstage[j, 1] = 2.0 * wc * ec * tx - 2.0 * wth * eh * dthp * ty
         gstage[j, 2] = 2.0 * wth * eh
     k = seg[H - 1]                      # the progress reward: d sigma_H / dp_H = t
     gstage[H - 1, 0] -= wp * scale * gtan[k, 0]
     gstage[H - 1, 1] -= wp * scale * gtan[k, 1]
-    _backward(a, gstage, grad, states, w1, w2, w3, ssd, nsd, work)
+    _backward(a, gstage, out, net, work)
     dt = wp * (sigma - sigma0) * scale / duration * ACTION_SCALE_MS    # the progress term through the duration
     for j in range(H):
         grad[j, 0] += dt
@@ -346,22 +305,17 @@ def _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu
 
 
 @njit(cache=True)
-def _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh, cw,
-          gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work):
-    """kind 0: Algorithm 1's look-ahead cost (_rollout); 1: the contouring cost (_rollout_contouring)."""
-    if kind == 0:
-        return _rollout(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-                        lookahead, wh, cw, want_grad, grad, refs, states, work)
-    return _rollout_contouring(s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-                               gstart, gtan, glen, garc, k0, sigma0, ccw, want_grad, grad, refs, states, work)
+def _cost(s0, a, path, net, cost_in, want_grad, out, work):
+    """J of a from s0 by the compiled rollout of cost_in.kind (fish_gmpc.costs: 0 lookahead, 1 contouring)."""
+    if cost_in.kind == 0:
+        return _rollout_lookahead(s0, a, path, net, cost_in, want_grad, out, work)
+    return _rollout_contouring(s0, a, path, net, cost_in, want_grad, out, work)
 
 
 @njit(cache=True)
-def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd,
-              lookahead, wh, cw, gstart, gtan, glen, garc, k0, sigma0, ccw, iterations, lr, wd, lo, hi,
-              tolerance, patience, behind):
+def _optimise(s0, a0, path, net, cost_in, adam):
     """AdamW (PyTorch's update: betas 0.9/0.999, eps 1e-8, decoupled weight decay) with clipping, on the
-    cost `kind` (_cost).
+    cost cost_in (_cost).
 
     Returns (the lowest-cost sequence evaluated, its cost, iterations run). Stops early when the
     best cost fell by less than `tolerance` (relative) over the last `patience` iterations, or (with
@@ -369,21 +323,21 @@ def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, s
     that has not caught up with an earlier start; inf: never).
     """
     H = a0.shape[0]
+    iterations, lr, wd, lo, hi = adam.iterations, adam.learning_rate, adam.weight_decay, adam.lo, adam.hi
+    tolerance, patience, behind = adam.tolerance, adam.patience, adam.behind
     a = a0.copy()
     best_a = a0.copy()
     best = np.inf
     m = np.zeros((H, 2))
     v = np.zeros((H, 2))
-    grad = np.empty((H, 2))
-    refs = np.empty(H, dtype=np.int64)
-    states = np.empty((H + 1, 6))
+    out = Rollout(np.empty((H, 2)), np.empty(H, dtype=np.int64), np.empty((H + 1, 6)))
+    grad = out.grad
     history = np.empty(patience + 1)   # best cost so far, ring buffer
-    work = _workspace(H, w1.shape[0])
+    work = _workspace(H, net.w1.shape[0])
     b1m, b2m, eps = 0.9, 0.999, 1e-8
     it = 0
     for t in range(1, iterations + 1):
-        cost = _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh,
-                     cw, gstart, gtan, glen, garc, k0, sigma0, ccw, True, grad, refs, states, work)
+        cost = _cost(s0, a, path, net, cost_in, True, out, work)
         if cost < best:
             best = cost
             best_a[:, :] = a
@@ -405,40 +359,17 @@ def _optimise(kind, s0, a0, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, s
             if before - best <= tolerance * abs(before):
                 break
     if iterations == 0 or it == iterations:
-        cost = _cost(kind, s0, a, path, bcx, bcy, brad, w1, b1, w2, b2, w3, b3, smu, ssd, nmu, nsd, lookahead, wh,
-                     cw, gstart, gtan, glen, garc, k0, sigma0, ccw, False, grad, refs, states, work)
+        cost = _cost(s0, a, path, net, cost_in, False, out, work)
         if cost < best:
             best = cost
             best_a[:, :] = a
     return best_a, best, it
 
 
-def path_blocks(path):
-    """Bounding circles of the path's blocks of BLOCK points: (centre x, centre y, radius) arrays."""
-    n = (len(path) + BLOCK - 1) // BLOCK
-    cx, cy, rad = np.empty(n), np.empty(n), np.empty(n)
-    for b in range(n):
-        pts = path[b * BLOCK:(b + 1) * BLOCK, :2]
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        cx[b], cy[b] = 0.5 * (lo + hi)
-        rad[b] = np.max(np.hypot(pts[:, 0] - cx[b], pts[:, 1] - cy[b])) * (1 + 1e-12) + 1e-12
-    return cx, cy, rad
-
-
-class BlockGetRef:
-    """fish_core.path.get_ref, exactly, for one path, in compiled code (~2 us instead of ~60 us)."""
-
-    def __init__(self, path):
-        self.path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
-        self.blocks = path_blocks(self.path)
-        self.hint = 0
-
-    def __call__(self, pose, lookahead, heading_weight):
-        i_near = _nearest(self.path, *self.blocks, float(pose[0]), float(pose[1]), float(pose[2]),
-                          float(heading_weight), self.hint)
-        i_ref = _reference(self.path, *self.blocks, float(pose[0]), float(pose[1]), i_near, float(lookahead), i_near)
-        self.hint = i_near
-        return int(i_near), int(i_ref)
+def path_data(path):
+    """The PathData of one checked, contiguous float64 path (M, 3), and its PathGeometry."""
+    g = PathGeometry(path)
+    return PathData(path, *path_blocks(path), g.start, g.tangent, g.length, g.arc), g
 
 
 class FastGmpcSolver(GmpcSolver):
@@ -446,136 +377,98 @@ class FastGmpcSolver(GmpcSolver):
 
     mode = 'fast'
 
-    def __init__(self, fdm, config):
-        super().__init__(fdm, config)
-        net = fdm.net
-        f64 = lambda t: np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)  # noqa: E731
-        self._net = (f64(net[0].weight), f64(net[0].bias), f64(net[2].weight), f64(net[2].bias),
-                     f64(net[4].weight), f64(net[4].bias), f64(fdm.state_mean), f64(fdm.state_std),
-                     f64(fdm.next_mean), f64(fdm.next_std))
-        self._cw = np.asarray(self.config.cost_weights, dtype=np.float64)
-        c = self.config
-        self._ccw = np.array([*c.contouring_weights, c.on_time_min_ms + c.on_time_max_ms], dtype=np.float64)
-        self._kind = COSTS.index(self.config.cost)
+    def __init__(self, model, config):
+        super().__init__(model, config)
         self._path_key = None
 
-    def _blocks(self, path):
-        self._path_data(path)
-        return self._block_data
-
-    def _path_data(self, path):
-        """The path's GetRef blocks and its contouring geometry (start, tangent, length, arc), once per path."""
+    def _path(self, path):
+        """(PathData, PathGeometry, compiled GetRef) of `path`, once per path."""
         key = hash(path.tobytes())  # ~2 us for a 600-point path; recomputing the blocks costs ~100 us
         if key != self._path_key:
-            g = PathGeometry(path)
-            self._path_key, self._block_data = key, path_blocks(path)
-            self._geometry_data = (g.start, g.tangent, g.length, g.arc)
-        return self._block_data, self._geometry_data
+            data, geometry = path_data(path)
+            self._path_key, self._path_of = key, (data, geometry, BlockGetRef(path))
+        return self._path_of
 
-    def _start(self, state_world, path, blocks, geometry):
-        """(i', the current state's segment, its arc length): GetRef's nearest point, then the walk."""
+    def _cost_inputs(self, state_world, path):
+        """(PathData, the cost's CostInputs at state_world, the compiled GetRef on path)."""
         c = self.config
-        x, y = float(state_world[0]), float(state_world[1])
-        i_near = _nearest(path, *blocks, x, y, float(state_world[2]), c.heading_weight, 0)
-        start, tangent, length, arc = geometry
-        k0 = _walk(start, tangent, length, min(i_near, len(length) - 1), x, y)
-        return i_near, k0, float(arc[k0] + _fraction(start, tangent, length, k0, x, y) * length[k0])
+        data, geometry, path_getref = self._path(path)
+        i_near = path_getref.nearest(state_world[:3], c.cost.heading_weight)
+        return data, c.cost.kernel_inputs(state_world, geometry, i_near, c.nominal_step_ms), path_getref
 
     def rollout(self, state_world, path, actions_ms, want_grad=True):
         """(J, dJ/da' for normalised actions (H, 2), reference indices, states): for tests and tools."""
-        path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
-        state_world = np.asarray(state_world, dtype=np.float64)
+        state_world, path, _ = self.checked_inputs(state_world, path, None)
         a = np.ascontiguousarray(normalize_action(np.asarray(actions_ms, dtype=np.float64)))
-        grad = np.zeros_like(a)
-        refs = np.empty(len(a), dtype=np.int64)
-        states = np.empty((len(a) + 1, 6))
-        c = self.config
-        blocks, geometry = self._path_data(path)
-        _, k0, sigma0 = self._start(state_world, path, blocks, geometry)
-        cost = _cost(self._kind, state_world, a, path, *blocks, *self._net, c.lookahead_mm, c.heading_weight,
-                     self._cw, *geometry, k0, sigma0, self._ccw, want_grad, grad, refs, states,
-                     _workspace(len(a), self._net[0].shape[0]))
-        return cost, grad, refs, states
+        data, cost_in, _ = self._cost_inputs(state_world, path)
+        out = rollout_buffers(len(a))
+        cost = _cost(state_world, a, data, self.model.kernel, cost_in, want_grad, out,
+                     _workspace(len(a), self.model.kernel.w1.shape[0]))
+        return cost, out.grad, out.refs, out.states
 
     def solve(self, state_world, path, initial_actions_ms=None):
         c = self.config
-        state_world = np.asarray(state_world, dtype=np.float64)
-        if state_world.shape != (6,) or not np.all(np.isfinite(state_world)):
-            raise ValueError(f'state must be 6 finite values, got {state_world!r}')
-        path = np.ascontiguousarray(validate_path(path), dtype=np.float64)
-        starts = []
-        if initial_actions_ms is not None:
-            init = np.asarray(initial_actions_ms, dtype=float)
-            if init.shape != (c.horizon, 2) or not np.all(np.isfinite(init)):
-                raise ValueError(f'initial actions must be finite, shape ({c.horizon}, 2), got {init.shape}')
-            starts.append(init)
-        if initial_actions_ms is None or c.cold_restart:
+        net = self.model.kernel         # the model of this solve, whatever set_model does meanwhile
+        state_world, path, warm = self.checked_inputs(state_world, path, initial_actions_ms)
+        starts = [] if warm is None else [warm]
+        if warm is None or c.cold_restart:
             starts.append(self.initial_actions())
-        blocks, geometry = self._path_data(path)
-        i_near, k0, sigma0 = self._start(state_world, path, blocks, geometry)
+        data, cost_in, path_getref = self._cost_inputs(state_world, path)
+        out = rollout_buffers(c.horizon)
+        work = _workspace(c.horizon, net.w1.shape[0])
+
+        def evaluate(actions_ms):
+            a = np.ascontiguousarray(normalize_action(actions_ms), dtype=np.float64)
+            return _cost(state_world, a, data, net, cost_in, False, out, work)
+
         best = None
         total = 0
         initial_cost = None
         for init in starts:
-            a0 = np.ascontiguousarray(normalize_action(self.clip_actions(init)), dtype=np.float64)
+            init = self.clip_actions(init)
             if initial_cost is None:
-                initial_cost = self.rollout(state_world, path, self.clip_actions(init), want_grad=False)[0]
-            # contouring: a restart still behind the warm start's result after `patience` iterations stops
-            behind = best[0] if best is not None and self._kind == 1 else np.inf
-            a, _, it = _optimise(self._kind, state_world, a0, path, *blocks, *self._net, c.lookahead_mm,
-                                 c.heading_weight, self._cw, *geometry, k0, sigma0, self._ccw, c.iterations,
-                                 c.learning_rate, c.weight_decay, self._lo, self._hi, c.tolerance, c.patience,
-                                 behind)
+                initial_cost = evaluate(init)
+            # a restart still behind an earlier start's result after `patience` iterations stops (contouring)
+            behind = best[0] if best is not None and c.cost.restart_stops_behind else np.inf
+            adam = Adam(c.iterations, c.learning_rate, c.weight_decay, self._lo, self._hi, c.tolerance, c.patience,
+                        behind)
+            a, _, it = _optimise(state_world, np.ascontiguousarray(normalize_action(init), dtype=np.float64), data,
+                                 net, cost_in, adam)
             total += it
             actions_ms = self.clip_actions(a * ACTION_SCALE_MS + ACTION_OFFSET_MS)
-            cost, _, refs, states = self.rollout(state_world, path, actions_ms, want_grad=False)
+            cost = evaluate(actions_ms)
             # a start that went non-finite (NaN actions can still give a finite cost: the ReLU maps NaN to 0)
             # never wins over one that did not; the controller refuses a non-finite result
             finite = bool(np.isfinite(cost) and np.all(np.isfinite(actions_ms)))
             if best is None or (finite and (not best[4] or cost < best[0])):
-                best = (cost, actions_ms, refs, states, finite)
+                best = (cost, actions_ms, out.refs.copy(), out.states.copy(), finite)
         cost, actions_ms, refs, states, _ = best
-        if self._kind == 0:
-            i_ref = _reference(path, *blocks, state_world[0], state_world[1], i_near, c.lookahead_mm, i_near)
-        else:                           # the path point at the first predicted state's projection
-            i_ref = refs[0]
+        i_near, i_ref = c.cost.reference_indices(state_world, refs, path_getref)
         return GmpcResult(actions_ms=actions_ms, cost=float(cost), initial_cost=float(initial_cost),
                           iterations=total, plan=states, references=path[refs], nearest_index=int(i_near),
                           reference_index=int(i_ref), extra={'starts': len(starts)})
 
 
-KERNELS = (_optimise, _cost, _nearest, _reference, _walk, _fraction, _workspace)   # the ones called from Python
+KERNELS = (_optimise, _cost, _workspace) + getref.KERNELS      # the ones called from Python
 
 
 def kernel_cache():
-    """(cached, folder): whether Numba's on-disk cache holds every kernel warm_up() prepares (None: cannot
-    tell), and where that cache is. For the start-up message: loading takes ~1 s, compiling tens of s."""
-    try:
-        files = [f._cache._cache_file._index_path for f in KERNELS]
-        return all(os.path.exists(p) for p in files), os.path.dirname(files[0])
-    except AttributeError:      # Numba's cache internals moved: say nothing we do not know
-        return None, ''
+    """(cached, folder) of every kernel warm_up() prepares (fish_core.getref.kernel_cache)."""
+    return getref.kernel_cache(KERNELS)
 
 
 def warm_up():
-    """Compile the kernels, or load them from Numba's on-disk cache, for every entry solve() uses, with both
-    costs; returns (seconds, compiled)."""
+    """Compile the kernels, or load them from Numba's on-disk cache, for every entry solve() uses, with every
+    cost of fish_gmpc.costs.COSTS; returns (seconds, compiled)."""
     t0 = time.perf_counter()
     path = np.column_stack([np.arange(40.0), np.zeros(40), np.zeros(40)])
-    blocks = (np.array([7.5, 23.5, 36.0]), np.zeros(3), np.array([7.6, 7.6, 4.1]))
-    g = PathGeometry(path)
-    geometry = (g.start, g.tangent, g.length, g.arc)
-    net = (np.zeros((8, 8)), np.zeros(8), np.zeros((8, 8)), np.zeros(8), np.zeros((6, 8)), np.zeros(6),
-           np.zeros(6), np.ones(6), np.zeros(6), np.ones(6))
+    data, geometry = path_data(path)
+    net = Net(np.zeros((8, 8)), np.zeros(8), np.zeros((8, 8)), np.zeros(8), np.zeros((6, 8)), np.zeros(6),
+              np.zeros(6), np.ones(6), np.zeros(6), np.ones(6))
     s0, a0 = np.zeros(6), np.zeros((2, 2))
-    for kind in range(len(COSTS)):
-        _optimise(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), 2,
-                  0.005, 0.01, 0.0, 1.0, 1e-4, 1, np.inf)
-        _cost(kind, s0, a0, path, *blocks, *net, 5.0, 1.0, np.ones(3), *geometry, 0, 0.0, np.ones(5), False,
-              np.zeros((2, 2)), np.empty(2, dtype=np.int64), np.empty((3, 6)), _workspace(2, 8))
-    i = _nearest(path, *blocks, 0.0, 0.0, 0.0, 1.0, 0)
-    _reference(path, *blocks, 0.0, 0.0, i, 5.0, i)
-    _walk(*geometry[:3], 0, 0.0, 0.0)
-    _fraction(*geometry[:3], 0, 0.0, 0.0)
-    compiled = any(sum(f.stats.cache_misses.values()) for f in KERNELS)
-    return time.perf_counter() - t0, compiled
+    for cost in COSTS.values():
+        cost_in = CostInputs(cost.kernel, 5.0, 1.0, np.ones(3 if cost is LookaheadCost else 5), 0, 0.0)
+        _optimise(s0, a0, data, net, cost_in, Adam(2, 0.005, 0.01, 0.0, 1.0, 1e-4, 1, np.inf))
+        _cost(s0, a0, data, net, cost_in, False, rollout_buffers(2), _workspace(2, 8))
+    BlockGetRef(path)((0.0, 0.0, 0.0), 5.0, 1.0)
+    return time.perf_counter() - t0, getref.compiled_any(KERNELS)

@@ -43,9 +43,9 @@ class GmpcNode(ControllerNode):
             self.get_logger().info(f'G-MPC kernels {"compiled" if compiled else "loaded from cache"} in '
                                    f'{seconds:.1f} s')
         self.start(controller)
-        c = controller.config
-        self.get_logger().info(f'G-MPC {controller.values["mode"]}: H={c.horizon} N={c.iterations} '
-                               f'L={c.lookahead_mm} mm, on-times [{c.on_time_min_ms}, {c.on_time_max_ms}] ms, '
+        c, v = controller.config, controller.values
+        self.get_logger().info(f'G-MPC {v["mode"]}, cost {v["cost"]}: H={c.horizon} N={c.iterations} '
+                               f'L={v["lookahead"]} m, on-times [{c.on_time_min_ms}, {c.on_time_max_ms}] ms, '
                                f'FDM {fdm_file or "shipped"}')
 
 

@@ -18,18 +18,19 @@ MODES = ('fast', 'faithful')
 class FaithfulGmpcSolver(GmpcSolver):
     mode = 'faithful'
 
-    def __init__(self, fdm, config):
-        super().__init__(fdm, dataclasses.replace(config, tolerance=0.0))
+    def __init__(self, model, config):
+        super().__init__(model, dataclasses.replace(config, tolerance=0.0))
 
     def solve(self, state_world, path, initial_actions_ms=None):
         return super().solve(state_world, path, None)
 
 
-def make_solver(mode, fdm, config):
-    """A solver for `mode` ('fast' or 'faithful') with `config` (a GmpcConfig)."""
+def make_solver(mode, model, config):
+    """A solver for `mode` ('fast' or 'faithful') planning through `model` (an FDM or a fish_gmpc.dynamics
+    object) with `config` (a GmpcConfig, whose cost is one of fish_gmpc.costs.COSTS)."""
     if mode not in MODES:
         raise ValueError(f'G-MPC mode must be one of {MODES}, got {mode!r}')
     if mode == 'faithful':
-        return FaithfulGmpcSolver(fdm, config)
+        return FaithfulGmpcSolver(model, config)
     from .gmpc_fast import FastGmpcSolver
-    return FastGmpcSolver(fdm, config)
+    return FastGmpcSolver(model, config)

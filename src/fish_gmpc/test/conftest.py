@@ -12,7 +12,9 @@ def _assert_fast_rollout_matches_autograd(fast, faithful, state, actions, path_m
     """Same references, cost and states to rounding, and the hand-written gradient equals autograd's."""
     cost, grad, refs, states = fast.rollout(state, path_mm, actions)
     a = torch.tensor(fdm.normalize_action(actions), requires_grad=True)
-    j, torch_states, torch_refs = faithful._rollout(torch.tensor(state), a, path_mm, torch.tensor(path_mm))
+    c = faithful.config
+    prepared = c.cost.prepare(np.asarray(path_mm, dtype=float), faithful.model.dtype, c.nominal_step_ms)
+    j, torch_states, torch_refs = c.cost.rollout(faithful.model, torch.tensor(state), a, prepared)
     j.backward()
     assert list(refs) == torch_refs
     np.testing.assert_allclose(cost, float(j.detach()), rtol=1e-10)

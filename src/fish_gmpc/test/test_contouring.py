@@ -135,7 +135,7 @@ def test_fast_ends_as_low_as_faithful(model, state):
 def test_the_parameter_selects_it_and_bad_values_are_refused(model):
     step = GmpcController(model, {**CONTOURING, 'iterations': 50}).step(np.array([0.1, 0.45, 0, 0, 0, 0]), PATH_M)
     assert step.plan.shape == (11, 3) and step.reference == pytest.approx(tuple(PATH_M[step.reference_index]))
-    assert gmpc_config().cost == 'lookahead'                     # Algorithm 1 stays the default
+    assert gmpc_config().cost.name == 'lookahead'                     # Algorithm 1 stays the default
     with pytest.raises(ValueError, match='cost'):
         gmpc_config({'cost': 'mpcc'})
     with pytest.raises(ValueError, match='contouring_weights'):

@@ -25,7 +25,7 @@ def model():
 
 def test_the_schema_converts_to_the_papers_units_in_one_place():
     c = gmpc_config({'lookahead': 0.02, 'heading_weight': 2e-4, 'on_time_min': 0.25, 'initial_on_time': [0.3, 0.4]})
-    assert c.lookahead_mm == pytest.approx(20.0) and c.heading_weight == pytest.approx(200.0)
+    assert c.cost.lookahead_mm == pytest.approx(20.0) and c.cost.heading_weight == pytest.approx(200.0)
     assert c.on_time_min_ms == pytest.approx(250.0) and c.on_time_max_ms == pytest.approx(900.0)
     assert c.initial_on_time_ms == pytest.approx((300.0, 400.0))
     assert (c.horizon, c.iterations, c.tolerance, c.patience) == (10, 1000, 1e-4, 50)   # Table 2, fast mode
@@ -103,7 +103,7 @@ COST_WEIGHTS = [
 @pytest.mark.parametrize('weights, refused', COST_WEIGHTS)
 def test_cost_weights_are_not_negative_and_not_all_zero(model, weights, refused):
     if refused is None:
-        assert gmpc_config({'cost_weights': weights}).cost_weights == tuple(weights)
+        assert gmpc_config({'cost_weights': weights}).cost.weights == tuple(weights)
         GmpcController(model).configure({'cost_weights': weights})
         return
     with pytest.raises(ValueError, match=refused):
@@ -112,3 +112,25 @@ def test_cost_weights_are_not_negative_and_not_all_zero(model, weights, refused)
     with pytest.raises(ValueError, match=refused):          # at run time too (a parameter change)
         controller.configure({'cost_weights': weights})
     assert controller.values['cost_weights'] == [5.0, 5.0, 1.0]
+
+
+@pytest.mark.parametrize('mode', ['fast', 'faithful'])
+def test_the_model_is_replaced_between_two_steps_without_rebuilding_the_controller(model, mode):
+    """set_model: the next step plans through the new model, with the same solver, configuration and warm start
+    (as a controller built on the new model and handed the same warm start would)."""
+    other = fdm.load(assets.shipped(assets.fdm_for('fast')))
+    values = {'mode': mode, 'iterations': 30 if mode == 'faithful' else 200}
+    controller = GmpcController(model, values)
+    controller.step(ABOVE, PATH_M)
+    solver, warm = controller.solver, controller.previous.copy()
+    same_model = GmpcController(model, values)
+    same_model.step(ABOVE, PATH_M)
+    controller.set_model(other)
+    assert controller.solver is solver and controller.solver.model.fdm is other
+    swapped = controller.step(MOVING, PATH_M)
+    fresh = GmpcController(other, values)
+    fresh.path_mm(PATH_M)               # the path is not new to it: the warm start below stays
+    fresh.previous = warm
+    expected = fresh.step(MOVING, PATH_M)
+    assert swapped.action == expected.action and np.array_equal(swapped.plan, expected.plan)
+    assert not np.allclose(swapped.plan, same_model.step(MOVING, PATH_M).plan)    # the model did change the plan

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from fish_core import assets, fdm
+from fish_core.getref import BlockGetRef, nearest, reference
 from fish_core.path import bezier_path, get_ref
 from fish_core.units import pose_si_to_paper
 from fish_gmpc.controller import gmpc_config
 from fish_gmpc.gmpc import GmpcSolver
-from fish_gmpc.gmpc_fast import FastGmpcSolver, _nearest, _reference
+from fish_gmpc.gmpc_fast import FastGmpcSolver
 from fish_gmpc.solvers import make_solver
 
 PATH_MM = np.ascontiguousarray(pose_si_to_paper(bezier_path()))
@@ -30,15 +31,14 @@ def random_states(n, seed):
 
 
 @pytest.mark.parametrize('wh', [0.0, 100.0, 1e5])
-def test_block_getref_equals_the_full_scan(model, wh):
-    solver = FastGmpcSolver(model, dataclasses.replace(gmpc_config(), heading_weight=wh))
-    blocks = solver._blocks(PATH_MM)
+def test_block_getref_equals_the_full_scan(wh):
+    blocks = BlockGetRef(PATH_MM).blocks
     rng = np.random.default_rng(1)
     for s in random_states(400, 2):
         expect = get_ref(PATH_MM, s[:3], 50.0, wh)
         hint = int(rng.integers(0, len(PATH_MM)))
-        i_near = _nearest(PATH_MM, *blocks, s[0], s[1], s[2], wh, hint)
-        i_ref = _reference(PATH_MM, *blocks, s[0], s[1], i_near, 50.0, hint)
+        i_near = nearest(PATH_MM, *blocks, s[0], s[1], s[2], wh, hint)
+        i_ref = reference(PATH_MM, *blocks, s[0], s[1], i_near, 50.0, hint)
         assert (i_near, i_ref) == expect
 
 
