@@ -12,8 +12,8 @@ from unittest import mock
 import pytest
 
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'bench')
-BENCHES = ('bag_fdm', 'bridge', 'gmpc_costs', 'gmpc_speed', 'ilc_speed', 'lab_soak', 'latency', 'node_startup',
-           'tracker')
+BENCHES = ('bag_fdm', 'bridge', 'gmpc_costs', 'gmpc_revisions', 'gmpc_speed', 'ilc_speed', 'lab_soak', 'latency',
+           'node_startup', 'tracker')
 
 
 def load(name):
