@@ -17,13 +17,18 @@ actions everywhere:
         Drop what is carried between steps (the warm start). Called on a new path: step() calls it
         itself when it is handed a path object it has not seen, so a caller passes a new path as a
         new array, and calls reset() between episodes that reuse one path.
-    configure(values)
-        Apply SI parameter changes (a partial dict by name, checked with `schema`; ValueError if
-        bad, and nothing changes). The caller applies them between steps, never during one.
-    check(values)
-        The full parameter values configure(values) would give, or ValueError: nothing is applied.
+    prepare(values) -> prepared
+        What apply() needs for the full parameter `values` (the schema's Values, checked once by the
+        caller: the node's parameter callback; a plain dict is checked here, ValueError if bad): the
+        core's configuration, built once per change. Nothing is applied.
+    apply(prepared)
+        Run with it from the next step on. The shell prepares a change when it is set and applies it
+        on its worker between steps, never during one.
+    configure(changes)
+        prepare + apply of some values changed (a partial dict by name, checked with the current
+        ones; ValueError if bad, and nothing changes): for callers without a node.
     schema
-        The component's fish_core.schema.Schema (what configure() accepts).
+        The component's fish_core.schema.Schema, with its rules.
     done
         True once the controller has nothing more to send (the excitation after `steps`).
 """

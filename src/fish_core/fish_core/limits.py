@@ -74,3 +74,8 @@ def check_on_times(left_s, right_s, on_time_min, on_time_max, clamp=False):
         notes.append(f'{side} {v} s clamped to {c} s')
         out.append(c)
     return out[0], out[1], '; '.join(notes)
+
+
+def on_time_range_rule(values):
+    """The schema rule of a controller's on_time_min and on_time_max (fish_core.schema: GMPC, EXCITATION)."""
+    check_on_time_range(values['on_time_min'], values['on_time_max'])

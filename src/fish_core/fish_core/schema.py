@@ -9,7 +9,13 @@ derives its own configuration from the checked values, and docs/interfaces.md is
         Param('horizon', 10, 'prediction horizon H', unit='steps', lo=1, hi=100, read_only=True),
         Param('mode', 'fast', 'solver', choices=('fast', 'faithful')),
         ...])
-    values = GMPC.check({'horizon': 12})     # defaults filled in, types and ranges checked
+    values = GMPC.check({'horizon': 12})     # defaults filled in, types, ranges and the schema's rules checked
+    values = GMPC.check({'lookahead': 0.03}, base=values)    # a change: only it and the rules are checked
+
+Checked once: check() returns Values, which a schema hands back as they are (no second check), and a
+component's part of a node's checked values is taken with part(), not checked again. A node checks its
+parameters when they are declared and when they change; the core builds its config from Values and
+trusts it.
 """
 
 import math
@@ -106,12 +112,22 @@ def format_value(v):
     return _fmt(v)
 
 
-class Schema:
-    """The parameters of one component, in order."""
+class Values(dict):
+    """Parameter values by name that `schema` checked: every parameter, each value and the schema's rules."""
 
-    def __init__(self, component, params):
+    def __init__(self, schema, values):
+        super().__init__(values)
+        self.schema = schema
+
+
+class Schema:
+    """The parameters of one component, in order, and its rules: checks of several values together (each a
+    function of the full values by name that raises ValueError saying why, e.g. an empty on-time range)."""
+
+    def __init__(self, component, params, rules=()):
         self.component = component
         self.params = tuple(params)
+        self.rules = tuple(rules)
         names = [p.name for p in self.params]
         if len(set(names)) != len(names):
             raise ValueError(f'{component}: parameter names repeat: {names}')
@@ -127,7 +143,7 @@ class Schema:
         return name in self._by_name
 
     def __add__(self, other):
-        return Schema(f'{self.component}+{other.component}', self.params + other.params)
+        return Schema(f'{self.component}+{other.component}', self.params + other.params, self.rules + other.rules)
 
     def names(self):
         return [p.name for p in self.params]
@@ -135,19 +151,33 @@ class Schema:
     def defaults(self):
         return {p.name: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default) for p in self.params}
 
-    def check(self, values=None, partial=False):
-        """The defaults updated with `values`, each checked; ValueError for an unknown name or a bad value.
-        With partial=True only the given values are checked and returned."""
+    def check(self, values=None, base=None):
+        """Values: `base` (checked Values of this schema; default: the defaults) updated with `values`, each
+        given value checked, then the rules on the whole; ValueError for an unknown name, a bad value or a
+        broken rule. Values this schema checked come back as they are."""
+        if isinstance(values, Values) and values.schema is self and base is None:
+            return values
         values = dict(values or {})
         unknown = sorted(set(values) - set(self._by_name))
         if unknown:
             raise ValueError(f'{self.component}: unknown parameter(s) {", ".join(unknown)}; '
                              f'known: {", ".join(self.names())}')
-        out = {} if partial else self.defaults()
+        out = Values(self, self.defaults() if base is None else base)
         for name, value in values.items():
             out[name] = self._by_name[name].check(value)
+        for rule in self.rules:
+            rule(out)
         return out
 
+    def part(self, values):
+        """This schema's part of `values`: without a second check when they are Values of a schema that has
+        every parameter and rule of this one (a node's whole schema, of which this is a component), else
+        check()."""
+        if isinstance(values, Values) and set(self.names()) <= set(values.schema.names()) \
+                and set(self.rules) <= set(values.schema.rules):
+            return Values(self, {name: values[name] for name in self.names()})
+        return self.check({name: values[name] for name in self.names() if name in values})
+
     def subset(self, names, component=None):
-        """A schema of just these parameters (e.g. the ones a wrapper forwards)."""
+        """A schema of just these parameters (e.g. the ones a wrapper forwards), without the rules."""
         return Schema(component or self.component, [self._by_name[n] for n in names])

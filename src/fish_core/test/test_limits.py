@@ -224,17 +224,6 @@ def test_each_component_refuses_a_range_the_firmware_would_not_take(component, v
     assert words in str(e.value)
 
 
-def test_gmpc_config_built_directly_says_why_a_zero_minimum_is_wrong():
-    from fish_gmpc.controller import gmpc_config
-    from fish_gmpc.gmpc import GmpcConfig
-    base = gmpc_config().__dict__
-    with pytest.raises(ValueError, match='on_time_min 0.0 s is too short for a controller'):
-        GmpcConfig(**{**base, 'on_time_min_ms': 0.0})
-    with pytest.raises(ValueError, match="on_time_max 1.85 s is above the firmware's limit"):
-        GmpcConfig(**{**base, 'on_time_max_ms': 1850.0})
-    GmpcConfig(**{**base, 'on_time_min_ms': 1.0, 'on_time_max_ms': 1500.0})
-
-
 def test_a_command_outside_a_range_is_refused_or_clamped():
     """The one on-time check of a command (bridge_node, fdm_sim_node)."""
     assert check_on_times(0.5, 0.3, 0.0, 1.5) == (0.5, 0.3, '')

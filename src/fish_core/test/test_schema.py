@@ -16,7 +16,30 @@ S = Schema('demo', [
 def test_defaults_fill_in_what_is_not_given():
     assert S.check({'horizon': 12}) == {'horizon': 12, 'lookahead': 0.05, 'mode': 'fast', 'warm_start': True,
                                         'weights': [5.0, 5.0, 1.0]}
-    assert S.check({'lookahead': 1}, partial=True) == {'lookahead': 1.0}
+    base = S.check({'horizon': 12})
+    assert S.check({'lookahead': 1}, base=base) == {**base, 'lookahead': 1.0} and base['lookahead'] == 0.05
+
+
+def test_values_are_checked_once_and_rules_see_the_whole():
+    calls = []
+
+    def rule(v):
+        calls.append(dict(v))
+        if v['mode'] == 'faithful' and v['horizon'] > 50:
+            raise ValueError('faithful with horizon > 50 is too slow')
+
+    s = Schema('ruled', list(S), rules=[rule])
+    values = s.check({'horizon': 60})
+    assert s.check(values) is values and len(calls) == 1        # checked Values come back unchecked
+    with pytest.raises(ValueError, match='too slow'):
+        s.check({'mode': 'faithful'}, base=values)              # the change alone is fine, the whole is not
+    node = s + Schema('node', [Param('file', '', 'f')])
+    whole = node.check({'horizon': 12})
+    assert len(calls) == 3                                      # the node's schema has the component's rules
+    part = s.part(whole)
+    assert part.schema is s and s.check(part) is part and len(calls) == 3     # taken as they are
+    assert part == {k: v for k, v in whole.items() if k != 'file'}
+    assert s.part({'horizon': 13})['horizon'] == 13 and len(calls) == 4       # a plain dict is checked
 
 
 @pytest.mark.parametrize('values, words', [

@@ -16,7 +16,7 @@ after dropping the warm start.
 import numpy as np
 
 from fish_core.control import NonFiniteStep, PathController, Step, require_finite
-from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S, on_time_range_rule
 from fish_core.path import GETREF
 from fish_core.schema import Param, Schema
 from fish_core.units import getref_si_to_paper, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
@@ -24,6 +24,14 @@ from fish_core.units import getref_si_to_paper, ms_to_s, pose_paper_to_si, s_to_
 from .costs import COSTS, make_cost
 from .gmpc import GmpcConfig, GmpcSolver
 from .solvers import MODES, make_solver
+
+
+def _weights_rule(values):
+    """Algorithm 1's Cost must depend on the tracking error (the look-ahead cost's diag(W) not all zero)."""
+    if values['cost'] == 'lookahead' and not any(values['cost_weights']):
+        raise ValueError(f'cost_weights {list(values["cost_weights"])} are all zero: the cost would not depend on '
+                         'the tracking error (at least one weight must be positive)')
+
 
 GMPC = Schema('gmpc', [
     Param('mode', 'fast', "solver: 'fast' (compiled, warm-started, early stop) or 'faithful' (Algorithm 1 "
@@ -55,24 +63,20 @@ GMPC = Schema('gmpc', [
     Param('tolerance', 1e-4, 'fast mode: early stop when the best cost falls by less than this share over '
           '`patience` iterations; 0 runs all N', lo=0.0, hi=1.0),
     Param('patience', 50, 'fast mode: window of the early stop', unit='iterations', lo=1, hi=10000),
-])
+], rules=[on_time_range_rule, _weights_rule])
 
 
 def gmpc_config(values=None):
-    """SI parameter values (GMPC; missing ones take their defaults) -> the solver's GmpcConfig in the
-    paper's units (mm, ms). ValueError for a bad or inconsistent value."""
+    """SI parameter values (GMPC; checked once: Values pass through, a dict is checked, ValueError if bad) ->
+    the solver's GmpcConfig in the paper's units (mm, ms)."""
     p = GMPC.check(values)
-    try:
-        cost = make_cost(p['cost'], *getref_si_to_paper(p['lookahead'], p['heading_weight']), p['cost_weights'],
-                         p['contouring_weights'])
-        return GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
-                          weight_decay=p['weight_decay'], on_time_min_ms=s_to_ms(p['on_time_min']),
-                          on_time_max_ms=s_to_ms(p['on_time_max']),
-                          initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
-                          tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'],
-                          cost=cost)
-    except TypeError as e:
-        raise ValueError(str(e)) from e
+    cost = make_cost(p['cost'], *getref_si_to_paper(p['lookahead'], p['heading_weight']), p['cost_weights'],
+                     p['contouring_weights'])
+    return GmpcConfig(horizon=p['horizon'], iterations=p['iterations'], learning_rate=p['learning_rate'],
+                      weight_decay=p['weight_decay'], on_time_min_ms=s_to_ms(p['on_time_min']),
+                      on_time_max_ms=s_to_ms(p['on_time_max']),
+                      initial_on_time_ms=tuple(s_to_ms(np.asarray(p['initial_on_time'], float))),
+                      tolerance=p['tolerance'], patience=p['patience'], cold_restart=p['cold_restart'], cost=cost)
 
 
 class GmpcController(PathController):
@@ -83,9 +87,8 @@ class GmpcController(PathController):
     def __init__(self, model, values=None):
         super().__init__()
         self.model = model
-        self.values = GMPC.check(values)
-        self.solver = make_solver(self.values['mode'], model, gmpc_config(self.values))
         self.previous = None           # the last optimised sequence (ms): the next warm start
+        self.apply(self.prepare(values))
 
     @property
     def config(self):
@@ -100,16 +103,22 @@ class GmpcController(PathController):
         self.model = model
         self.solver.model = model
 
-    def check(self, values):
-        full = GMPC.check({**self.values, **values})
-        gmpc_config(full)
-        return full
+    def prepare(self, values):
+        """(values, config) for apply(): `values` (GMPC Values, or a dict checked here) and the solver's config,
+        built once; ValueError if bad."""
+        values = GMPC.check(values)
+        return values, gmpc_config(values)
 
-    def configure(self, values):
-        full = self.check(values)
-        self.solver = make_solver(full['mode'], self.model, gmpc_config(full))
-        self.values = full
+    def apply(self, prepared):
+        """Run with prepare()'s result from the next step on (between steps): a new solver, a cold start."""
+        values, config = prepared
+        self.solver = make_solver(values['mode'], self.model, config)
+        self.values = values
         self.reset()
+
+    def configure(self, changes):
+        """Change some values (checked with the current ones; ValueError if bad, nothing changed)."""
+        self.apply(self.prepare(GMPC.check(changes, base=self.values)))
 
     def step(self, state_si, path_si):
         path_mm = self.path_mm(path_si)

@@ -9,7 +9,7 @@ cost's compiled rollout). `reference_indices` gives the (i', i*) a solve reports
 - contouring: contour, heading, progress and action-rate terms at each predicted state's own path
   parameter (fish_gmpc.contouring; docs/method.md).
 
-Units are the paper's: mm, rad, ms.
+Units are the paper's: mm, rad, ms. The weights were checked by the G-MPC schema (fish_gmpc.controller.GMPC).
 """
 
 from collections import namedtuple
@@ -41,15 +41,6 @@ class LookaheadCost:
     name: ClassVar[str] = 'lookahead'
     kernel: ClassVar[int] = 0
     restart_stops_behind: ClassVar[bool] = False     # a cold restart always runs to its own stop
-
-    def __post_init__(self):
-        if self.lookahead_mm <= 0:
-            raise ValueError('lookahead must be positive')
-        if len(self.weights) != 3:
-            raise ValueError('cost_weights needs 3 values')
-        if not any(self.weights):
-            raise ValueError(f'cost_weights {list(self.weights)} are all zero: the cost would not depend on '
-                             'the tracking error (at least one weight must be positive)')
 
     def prepare(self, path, dtype, nominal_step_ms):
         """What rollout() needs of one path, once per solve."""
@@ -90,10 +81,6 @@ class ContouringCost:
     name: ClassVar[str] = 'contouring'
     kernel: ClassVar[int] = 1
     restart_stops_behind: ClassVar[bool] = True      # a cold restart behind the warm start stops early
-
-    def __post_init__(self):
-        if len(self.weights) != 4 or min(self.weights) < 0:
-            raise ValueError('contouring_weights needs 4 values >= 0 (contour, heading, progress, action rate)')
 
     def prepare(self, path, dtype, nominal_step_ms):
         g = PathGeometry(path)
@@ -150,9 +137,8 @@ COSTS = {cost.name: cost for cost in (LookaheadCost, ContouringCost)}
 
 
 def make_cost(name, lookahead_mm, heading_weight, cost_weights, contouring_weights):
-    """The cost `name` of COSTS with its weights (the other cost's are not used); ValueError if bad."""
-    if name not in COSTS:
-        raise ValueError(f'cost must be one of {tuple(COSTS)}, got {name!r}')
+    """The cost `name` of COSTS with its weights (the other cost's are not used), from values the G-MPC schema
+    checked (fish_gmpc.controller.GMPC)."""
     if name == LookaheadCost.name:
         return LookaheadCost(float(lookahead_mm), float(heading_weight), tuple(cost_weights))
     return ContouringCost(float(heading_weight), tuple(contouring_weights))

@@ -18,11 +18,8 @@ import numpy as np
 import torch
 
 from fish_core.fdm import denormalize_action, normalize_action
-from fish_core.limits import check_on_time_range
 from fish_core.path import PathGetRef, validate_path
-from fish_core.units import ms_to_s
 
-from .costs import COSTS
 from .dynamics import dynamics
 
 
@@ -30,7 +27,7 @@ from .dynamics import dynamics
 class GmpcConfig:
     """The solver's configuration in the paper's units. Built from the SI parameters by
     fish_gmpc.controller.gmpc_config(), the one place their defaults (fish_gmpc.controller.GMPC) and
-    the unit conversion live."""
+    the unit conversion live; the schema checked them, the solver trusts it."""
     horizon: int                 # H
     iterations: int              # N
     learning_rate: float
@@ -42,17 +39,6 @@ class GmpcConfig:
     patience: int                # `patience` iterations; 0 runs all N (Algorithm 1)
     cold_restart: bool           # fast mode: also solve from the cold start, keep the lower cost
     cost: object                 # a cost of fish_gmpc.costs.COSTS, with its weights
-
-    def __post_init__(self):
-        if self.horizon < 1 or self.iterations < 0:
-            raise ValueError('horizon must be >= 1 and iterations >= 0')
-        check_on_time_range(ms_to_s(self.on_time_min_ms), ms_to_s(self.on_time_max_ms))   # ValueError: why
-        if self.learning_rate <= 0:
-            raise ValueError('learning rate must be positive')
-        if len(self.initial_on_time_ms) != 2:
-            raise ValueError('initial_on_time_ms needs 2 values')
-        if type(self.cost) not in COSTS.values():
-            raise ValueError(f'cost must be one of {tuple(COSTS)}, got {self.cost!r}')
 
     @property
     def nominal_step_ms(self):

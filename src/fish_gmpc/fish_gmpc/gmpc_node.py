@@ -30,7 +30,7 @@ class GmpcNode(ControllerNode):
         except fdm.ModelError as e:
             raise ConfigError(str(e)) from e
         try:
-            controller = GmpcController(model, {name: self.params[name] for name in GMPC.names()})
+            controller = GmpcController(model, GMPC.part(self.params))
         except ValueError as e:
             raise ConfigError(f'invalid G-MPC parameters: {e}') from e
         if controller.values['mode'] == 'fast':

@@ -40,17 +40,23 @@ class IlcController(PathController):
                                                                        "the ILC model's on-time max"))
         self.method = policy.meta.get('method', 'unknown')
         self.getref = None
-        self.configure(values or {})
+        self.apply(self.prepare(values))
 
-    def check(self, values):
-        return ILC.check({**getattr(self, 'values', {}), **values})
-
-    def configure(self, values):
-        self.values = self.check(values)
+    def prepare(self, values):
+        """(values, L m, w_h m^2/rad^2) for apply(): `values` (ILC Values, or a dict checked here; ValueError if
+        bad) and GetRef's parameters they select."""
+        values = ILC.check(values)
         lookahead, heading_weight = trained_getref(self.policy)
-        self.lookahead = self.values['lookahead'] or lookahead
-        self.heading_weight = self.values['heading_weight'] if self.values['heading_weight'] >= 0 else heading_weight
+        return (values, values['lookahead'] or lookahead,
+                values['heading_weight'] if values['heading_weight'] >= 0 else heading_weight)
+
+    def apply(self, prepared):
+        self.values, self.lookahead, self.heading_weight = prepared
         self.lookahead_mm, self.heading_weight_mm2 = getref_si_to_paper(self.lookahead, self.heading_weight)
+
+    def configure(self, changes):
+        """Change some values (checked with the current ones; ValueError if bad, nothing changed)."""
+        self.apply(self.prepare(ILC.check(changes, base=self.values)))
 
     def new_path(self, path_mm):
         self.getref = BlockGetRef(path_mm)     # the compiled GetRef: the same indices, ~2 us

@@ -27,7 +27,7 @@ class IlcNode(ControllerNode):
         model_file = self.params['model_file']
         try:
             _, policy = load(model_file or assets.shipped(assets.ILC_DAGGER))
-            controller = IlcController(policy, {name: self.params[name] for name in ILC.names()})
+            controller = IlcController(policy, ILC.part(self.params))
         except (ModelError, ValueError) as e:
             raise ConfigError(str(e)) from e
         seconds, compiled = warm_up()

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from fish_core.control import Step
-from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S, check_on_time_range
+from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S, on_time_range_rule
 from fish_core.planning import SHELL
 from fish_core.schema import Param, Schema
 from fish_core.tank import near_wall, random_pose_away_from_walls
@@ -41,7 +41,7 @@ EXCITATION = Schema('excitation', [
     Param('rest_speed', 0.02, 'and moves slower than this', unit='m/s', lo=0.0, hi=1.0, read_only=True),
     Param('placement_retry', 5.0, 'repeat the placement request this often while holding', unit='wall s',
           lo=0.1, hi=600.0, read_only=True),
-])
+], rules=[on_time_range_rule])
 
 # the bag cut (bag_to_dataset) drops a step whose start state is older than 0.1 s at the command
 SHELL_PARAMETERS = Schema('excitation_shell', [
@@ -55,7 +55,7 @@ class ExcitationPolicy:
     schema = EXCITATION
 
     def __init__(self, values=None, clock=time.monotonic):
-        self.values = self.check(values or {})
+        self.values = EXCITATION.check(values)
         self.clock = clock
         self.rng = np.random.default_rng(self.values['seed'])
         self.sent = 0                # commands so far
@@ -67,13 +67,16 @@ class ExcitationPolicy:
         self.placement = None        # (pose, why) not yet taken
         self.done = False
 
-    def check(self, values):
-        full = EXCITATION.check({**getattr(self, 'values', {}), **values})
-        check_on_time_range(full['on_time_min'], full['on_time_max'])       # ValueError says why
-        return full
+    def prepare(self, values):
+        """`values` (EXCITATION Values, or a dict checked here; ValueError if bad) for apply()."""
+        return EXCITATION.check(values)
 
-    def configure(self, values):
-        self.values = self.check(values)
+    def apply(self, prepared):
+        self.values = prepared
+
+    def configure(self, changes):
+        """Change some values (checked with the current ones; ValueError if bad, nothing changed)."""
+        self.apply(self.prepare(EXCITATION.check(changes, base=self.values)))
 
     def reset(self):
         """Nothing is carried between steps but the episode count and the generator, which a reset keeps."""

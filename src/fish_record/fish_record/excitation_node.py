@@ -30,7 +30,7 @@ class ExcitationNode(ControllerNode):
     def __init__(self):
         super().__init__('excitation_node', PARAMETERS)
         try:
-            policy = ExcitationPolicy({name: self.params[name] for name in EXCITATION.names()})
+            policy = ExcitationPolicy(EXCITATION.part(self.params))
         except ValueError as e:
             raise ConfigError(str(e)) from e
         self.place_pub = self.create_publisher(PoseWithCovarianceStamped, 'initialpose', RELIABLE)

@@ -44,7 +44,6 @@ class ControllerNode(Node):
         self.odometry_rules = {n: self.params[n] for n in ODOMETRY_RULES.names()}
         self.path_rules = {n: self.params[n] for n in PATH_RULES.names()} if self.follows_path else None
         self.planner = Planner(self.params, time.monotonic(), self.follows_path)
-        self.accepted = {}                      # run-time changes accepted so far (queued or applied)
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self.running = None                     # the Future of the step being computed
         self.cmd_pub = self.ref_pub = self.plan_pub = None      # made by start(), once the controller is ready
@@ -65,7 +64,8 @@ class ControllerNode(Node):
             self.ref_pub = self.create_publisher(PoseStamped, 'fish/reference', RELIABLE)
         if self.publishes_plan:
             self.plan_pub = self.create_publisher(Path, 'fish/plan', RELIABLE)
-        self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes))
+        self.add_on_set_parameters_callback(checked_changes(self, controller.schema, self.queue_changes,
+                                                            controller.values))
         if self.follows_path:
             # raw: the pose count is checked before rclpy builds a Python message of each pose
             self.create_subscription(Path, 'fish/path', self.on_path, LATCHED, raw=True)
@@ -77,19 +77,20 @@ class ControllerNode(Node):
     def on_no_command(self, stamp_ns):
         """After the controller sent nothing for a state (worker thread)."""
 
-    def queue_changes(self, changes):
-        """Check run-time changes now (ValueError refuses them), apply them on the worker between steps."""
-        self.controller.check({**self.accepted, **changes})
-        self.accepted.update(changes)
-        self.pool.submit(self._configure, dict(changes))
+    def queue_changes(self, values):
+        """A run-time change, checked (`values`: the controller's after it): prepared now (ValueError refuses
+        it), applied on the worker between steps."""
+        self.pool.submit(self._configure, self.controller.prepare(values))
 
-    def _configure(self, changes):
+    def _configure(self, prepared):
         try:
-            self.controller.configure(changes)
+            before = dict(self.controller.values)
+            self.controller.apply(prepared)
+            changed = {k: v for k, v in self.controller.values.items() if before.get(k) != v}
             self.get_logger().info(f'applied before step {self.steps + 1}: '
-                                   + ', '.join(f'{k} = {v!r}' for k, v in changes.items()))
+                                   + ', '.join(f'{k} = {v!r}' for k, v in changed.items()))
         except Exception as e:
-            self.report_error(f'parameter change {changes!r} not applied: {e!r}')
+            self.report_error(f'parameter change not applied: {e!r}')
 
     def moment(self):
         # running is read before the clock: a step finishing on the worker moves the step end before it is done

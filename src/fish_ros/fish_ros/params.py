@@ -1,7 +1,7 @@
 """Declare a node's parameters from its component's schema (fish_core.schema), and check changes with it.
 
     values = declare_schema(node, GMPC)          # a dict by name, checked; ConfigError if a value is bad
-    node.add_on_set_parameters_callback(checked_changes(node, GMPC, apply))
+    node.add_on_set_parameters_callback(checked_changes(node, GMPC, apply, GMPC.part(values)))
 
 The descriptor of each parameter carries the schema's description (with its unit), its range and
 read-only flag, so `ros2 param describe` shows what docs/interfaces.md says. A bad value at start-up
@@ -106,28 +106,36 @@ def declare_schema(node, schema, complete=True):
             value = node.get_parameter(param.name).value
         except ParameterUninitializedException:
             value = []                          # an empty-list default, not given
-        values[param.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else value
+        values[param.name] = _plain(value)
     try:
         return schema.check(values)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
 
-def checked_changes(node, schema, apply):
-    """An on-set-parameters callback: check the changed values of `schema`'s parameters with the schema,
-    log each accepted change at INFO with its old and new value, and call apply(changed values by name).
-    `apply` may raise ValueError to refuse the change (its message goes back to the caller)."""
+def _plain(value):
+    """A parameter value as the schema takes it: rclpy gives arrays as array('d', ...) or numpy."""
+    return list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else value
+
+
+def checked_changes(node, schema, apply, values):
+    """An on-set-parameters callback: check the changed values of `schema`'s parameters once, with the schema
+    and its rules on the whole (the first change builds on `values`, its checked Values; each accepted change
+    on the last), call apply(the Values after the change) and log each change at INFO with its old and new
+    value. `apply` may raise ValueError to refuse the change (its message goes back to the caller)."""
+    current = [values]
+
     def callback(changes):
-        mine = {c.name: c.value for c in changes if c.name in schema}
+        mine = {c.name: _plain(c.value) for c in changes if c.name in schema}
         if not mine:
             return SetParametersResult(successful=True)
         try:
-            checked = schema.check(mine, partial=True)
-            old = {n: node.get_parameter(n).value for n in checked}
+            checked = schema.check(mine, base=current[0])
             apply(checked)
         except ValueError as e:
             return SetParametersResult(successful=False, reason=str(e))
-        for name, value in checked.items():
-            node.get_logger().info(f'parameter {name}: {old[name]!r} -> {value!r}')
+        for name in mine:
+            node.get_logger().info(f'parameter {name}: {current[0][name]!r} -> {checked[name]!r}')
+        current[0] = checked
         return SetParametersResult(successful=True)
     return callback

@@ -61,7 +61,7 @@ class LiveView(Node):
         super().__init__('live_view')
         p = declare_schema(self, PARAMETERS)
         self.scene = LiveScene(p)
-        self.add_on_set_parameters_callback(checked_changes(self, PARAMETERS, self.scene.configure))
+        self.add_on_set_parameters_callback(checked_changes(self, PARAMETERS, self.scene.configure, p))
         self.pub, self.published = self.create_publisher(MarkerArray, 'fish/markers', LATCHED), 0
         self.rejected, self.since = 0, Since()
         self.updater = Updater(self, 'scene', self.resolve_topic_name('fish/markers'), lambda: (
