@@ -297,7 +297,7 @@ def _channel_qos(mf, channel):
     """The offered QoS profiles rosbag2 keeps in an mcap channel's metadata ([] if none)."""
     from rosbags.rosbag2.metadata import parse_qos
     try:
-        return parse_qos(mf.channel_metadata.get(channel, {}).get('offered_qos_profiles', ''))
+        return parse_qos(mf.channels[channel].metadata.get('offered_qos_profiles', ''))
     except Exception:
         return []
 
