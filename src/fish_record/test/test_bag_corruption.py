@@ -116,10 +116,13 @@ def zero_crcs(bag):
 
 
 def damage_summary(bag):
+    from mcap.stream_reader import StreamReader
     mcap = storage_file(bag)
-    size = os.path.getsize(mcap)
-    summary_start = struct.unpack_from('<Q', open(mcap, 'rb').read()[-37 + 9:], 0)[0]
-    damage(mcap, summary_start + (size - 37 - summary_start) // 2, 64)
+    footer_at = os.path.getsize(mcap) - 37     # the footer record (29 bytes) and the closing magic
+    with open(mcap, 'rb') as f:
+        f.seek(footer_at)
+        start = next(StreamReader(f, skip_magic=True).records).summary_start
+    damage(mcap, start + (footer_at - start) // 2, 64)
 
 
 def overcount(bag):
