@@ -3,8 +3,9 @@ and player_node (a process from the source tree, DDS discovery off). Each case b
 good synthetic session (3 mcap chunks, or one sqlite3 file) and damages it one way; per tool and mode
 (strict, --allow-partial / allow_partial:=true) the table gives the exit status and what the output
 must say. Every refusal is one `[fatal] ...` line naming the bag or its file, never a Traceback; a
-partial read says how much it skipped. The loss counts are checked against an independent reader (the
-mcap package) in test_a_damaged_chunk_costs_exactly_its_messages."""
+partial read says how much it skipped. The loss counts are checked against the mcap package's own
+message reader (make_reader().iter_messages(), which fish_record.mcap_file does not use: it shares
+only the package's record parsers) in test_a_damaged_chunk_costs_exactly_its_messages."""
 
 import glob
 import math
