@@ -1,4 +1,4 @@
-"""What the ros2_ws/run_*.py entry points share: run a fish_bringup module from the built workspace.
+"""What the ros2_ws/*.py entry points share: run a fish_bringup (or fish_experiments) module from the built workspace.
 
 `make build` puts the install's packages on the venv's import path; without it, say what to do.
 """

@@ -71,7 +71,7 @@ def test_stats_leave_out_missing_values():
 
 
 def test_results_live_section_reads_the_figures_under_the_header(tmp_path):
-    from fish_bringup.results import live_section
+    from fish_experiments.results import live_section
     _bench = load('_bench')
     wire = {'n': 12, 'median': 41.5, 'p99': 77.0, 'min': 30.0, 'max': 78.0}
     column = {'stamp_to_wire_ms': wire, 'stages': {'solve_ms': dict(wire, median=9.5)}}

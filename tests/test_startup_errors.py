@@ -291,9 +291,12 @@ CLI_CASES = [
     ('fish_bringup.sim', ['--out', '/proc/redteam_out'], "--out: '/proc/redteam_out': cannot make a file in /proc"),
     ('fish_bringup.real', ['--out', '/proc/x/y'], 'cannot make a file in /proc'),
     ('fish_bringup.collect', ['--out', '/proc/x'], 'cannot make a file in /proc'),
-    ('fish_bringup.results', ['--no-run', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], 'results.json, which '
+    ('fish_experiments.results', ['--no-run', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], 'results.json, which '
      'does not exist'),
-    ('fish_bringup.results', ['--jobs', '0', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'], '--jobs: must be at least'),
+    ('fish_experiments.results', ['--jobs', '0', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'],
+     '--jobs: must be at least'),
+    ('fish_experiments.results', ['--executor', 'cluster', '--out', '{tmp}/none', '--doc', '{tmp}/r.md'],
+     "--executor 'cluster': expected 'local', 'ray'"),
 ]
 
 

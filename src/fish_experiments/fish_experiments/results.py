@@ -1,7 +1,14 @@
 #!/usr/bin/env python3
 """Regenerate docs/results.md: the paper's G-MPC and ILC results reproduced with this project.
 
-    python ros2_ws/results.py [--sections gmpc,ilc] [--jobs 2] [--out out/results] [--doc docs/results.md]
+    python ros2_ws/results.py [--sections gmpc,ilc] [--jobs 2] [--executor local|ray|ray://HOST:PORT]
+                              [--out out/results] [--doc docs/results.md]
+
+The graph episodes (gmpc, robots, ilc) and the robots section's loop episodes run on the executor of
+`--executor` (fish_experiments.executors): this machine's pool (default), a Ray started here on loopback
+(`ray`), or a Ray cluster (README, "Running a sweep on a cluster"); the numbers and the doc are the same.
+Each graph episode takes a ROS domain of its own where it runs (fish_experiments.domains); this process
+never imports rclpy. results.json records the commit and host of every episode.
 
 - gmpc: every case is one run_sim.py episode (separate node processes, its own ROS domain), G-MPC as
   in Algorithm 1 (cold start, N = 1000), on the learned-FDM simulation and on the reference plant,
@@ -12,7 +19,7 @@
   and the ILC from the paper's three starts, next to the same controllers on the plant simulation
   (run_sim.py --model plant); real time, one episode at a time (~6 min).
 - robots: three robots (default, slow, fast; PLANT.md) x {FDM sim, plant} x G-MPC with L = 50 mm, L = 20 mm and
-  contouring (fish_bringup.three_robots): the paper's three starts through the ROS graph (fast mode; faithful
+  contouring (fish_experiments.three_robots): the paper's three starts through the ROS graph (fast mode; faithful
   contouring on the default robot), and without ROS the same starts, the 27-start grid and two paths of our own
   (~40 min; `--sections robots-loop` reruns only the ROS-free part, ~5 min, keeping the graph runs).
 - live: the latency and soak figures of the lab graph, from bench/latency.py and bench/lab_soak.py's last
@@ -22,10 +29,8 @@ every graph episode, so an interrupted or failed run loses nothing that finished
 stops the running episodes (SIGINT: they stop their nodes) and queues no more; exit status 130.
 """
 
-import concurrent.futures
 import json
 import os
-import queue
 import shutil
 import signal
 import subprocess
@@ -36,13 +41,14 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from fish_bringup.cli import MAX_DOMAIN_ID
+from fish_bringup.runner import ros_env
 from fish_core import startup
 from fish_ilc.assets import EXPERT_COSTS, ILC_BC, ILC_DAGGER, for_cost, tag
 from fish_ilc.assets import shipped as ilc_file
 
-from . import three_robots, verdicts
-from .cli import MAX_DOMAIN_ID
-from .runner import ros_env, use_env_here
+from . import domains, three_robots, verdicts
+from .executors import code_commit, executor_spec, host, make_executor
 
 RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
 RUN_REAL = 'fish_bringup.real'
@@ -101,13 +107,13 @@ class Episodes:
         self._running = set()
         self._stopping = False
 
-    def run(self, cmd):
-        """Run cmd to its end, output captured: (exit status, stderr). Interrupted if the run is stopping,
-        before it starts or because stop() ended it."""
+    def run(self, cmd, env=None):
+        """Run cmd (in env, default this process's) to its end, output captured: (exit status, stderr).
+        Interrupted if the run is stopping, before it starts or because stop() ended it."""
         with self._lock:
             if self._stopping:
                 raise Interrupted()
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
             self._running.add(proc)
         try:
             _, stderr = proc.communicate()
@@ -137,12 +143,12 @@ class Episodes:
 EPISODES = Episodes()
 
 
-def run_case(name, arguments, out_root, domain_id, extra, script=None):
+def run_case(name, arguments, out_root, domain_id, extra, script=None, env=None):
     out = os.path.join(out_root, name)
     cmd = [sys.executable, '-m', script or RUN_SIM, *arguments, '--out', out, '--domain-id', str(domain_id), '--quiet',
            *extra]
     t0 = time.monotonic()
-    returncode, stderr = EPISODES.run(cmd)
+    returncode, stderr = EPISODES.run(cmd, env)
     summary_file = os.path.join(out, 'summary.json')
     if not os.path.exists(summary_file):
         raise RuntimeError(f'{name} wrote no summary (exit {returncode}):\n{stderr[-3000:]}')
@@ -150,6 +156,52 @@ def run_case(name, arguments, out_root, domain_id, extra, script=None):
         summary = json.load(f)
     summary['case_wall_s'] = time.monotonic() - t0
     return name, summary
+
+
+DOMAINS_PER_HOST = 40        # graph episodes one host runs at once, at most: domain_base .. + 39
+EPISODE_FILES = ('summary.json', 'trajectory.csv', 'trajectory.png')   # what comes back to the driver's --out
+
+
+def warm_up_kernels():
+    """The fast G-MPC kernels into Numba's cache of this worker's install, once, before its first graph
+    episode (on a fresh install two gmpc_nodes compiling at once can take longer than an episode's start-up
+    allows)."""
+    from fish_gmpc.gmpc_fast import warm_up
+    warm_up()
+
+
+def graph_episode(task):
+    """One graph episode where it runs (a thread of results.py, a Ray worker): a ROS domain of its own on this
+    host from `first` .. first + count - 1, discovery on loopback and this host's install (runner.ros_env),
+    then run_sim.py or run_real.py as a process of its own (rclpy is imported there, not here).
+    (name, summary, {file name: bytes} of EPISODE_FILES), so a driver on another host gets them too."""
+    name, arguments, out_root, first, count, extra, script = task
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    with domains.claimed(first, count) as domain:
+        env = ros_env(domain_id=domain)
+        try:
+            name, summary = run_case(name, arguments, out_root, domain, extra, script, env)
+        except KeyboardInterrupt:        # (a cancelled Ray task): stop the episode's nodes first
+            EPISODES.stop()
+            raise
+    files = {}
+    for f in EPISODE_FILES:
+        path = os.path.join(out_root, name, f)
+        if os.path.exists(path):
+            with open(path, 'rb') as fh:
+                files[f] = fh.read()
+    return name, summary, files
+
+
+def keep_files(out_root, name, files):
+    """Write an episode's returned files into this host's --out, where they are not yet (another host's)."""
+    folder = os.path.join(out_root, name)
+    os.makedirs(folder, exist_ok=True)
+    for f, data in files.items():
+        path = os.path.join(folder, f)
+        if not os.path.exists(path):
+            with open(path, 'wb') as fh:
+                fh.write(data)
 
 
 def fmt(v, digits=2):
@@ -531,13 +583,16 @@ def main(argv=None):
     ap.add_argument('--sections', default='gmpc,robots,ilc,real,live',
                     help='comma-separated: gmpc, robots (robots-loop: its ROS-free part only), ilc, real, live')
     ap.add_argument('--jobs', type=startup.number(int, lo=1), default=2,
-                    help='episodes run at once (default 2: one per core)')
+                    help='episodes run at once (default 2: one per core; on a Ray cluster: its CPUs)')
+    ap.add_argument('--executor', type=executor_spec, default='local',
+                    help="where the episodes run: 'local' (this machine's pool, default), 'ray' (a Ray started "
+                         "here, loopback only), 'ray://HOST:PORT' or HOST:PORT (a Ray cluster)")
     ap.add_argument('--out', default=os.path.join('out', 'results'), type=startup.writable_dir)
     ap.add_argument('--doc', default=os.path.join('docs', 'results.md'), type=startup.writable_file)
     ap.add_argument('--only', default='', help='run only graph cases whose name contains this text or one of these '
                     "comma-separated texts (and robots loop episodes whose key robot|model|objective|path|start does, "
                     "e.g. 'slow|plant|')")
-    # the cases take domains domain_base + 0 .. ~55 (the lab graph's from + 40)
+    # the cases take domains domain_base + 0 .. + 39 (DOMAINS_PER_HOST), the lab graph's + 40 .. + 59
     ap.add_argument('--domain-base', type=startup.number(int, lo=0, hi=MAX_DOMAIN_ID - 60), default=60,
                     help='first ROS_DOMAIN_ID used')
     ap.add_argument('--set', action='append', default=[], help='extra run_sim.py --set for every case')
@@ -591,56 +646,44 @@ def save(results, results_file):
 
 def run(args, sections, results, results_file, bench_dir):
     """Run the chosen sections, saving results.json after every graph episode; then the plots and the doc."""
-    env = ros_env()
-    use_env_here(env)
-    os.makedirs(args.out, exist_ok=True)
+    with make_executor(args.executor, args.jobs) as executor:
+        return run_on(executor, args, sections, results, results_file, bench_dir)
+
+
+def run_on(executor, args, sections, results, results_file, bench_dir):
+    ros_env()                           # (a clear error here when there is no install)
+    out_root = os.path.abspath(args.out)
+    os.makedirs(out_root, exist_ok=True)
     fig_dir = os.path.join(os.path.dirname(args.doc), 'results')
     os.makedirs(fig_dir, exist_ok=True)
     only = args.only.split(',')
     todo = [c for c in graph_cases(sections) if any(o in c[0] for o in only)]
-    if todo:
-        # the fast G-MPC kernels into Numba's cache of this install now, not by two gmpc_nodes at once in their
-        # first episodes (on a fresh install that can take longer than an episode's start-up allows)
-        from fish_gmpc.gmpc_fast import warm_up
-        warm_up()
     extra = [x for s in args.set for x in ('--set', s)]
     t0 = time.monotonic()
-    domains = queue.Queue()             # one ROS domain per running episode: domain_base .. domain_base + jobs - 1
-    for i in range(args.jobs):
-        domains.put(args.domain_base + i)
 
-    def run_in_a_free_domain(name, arguments):
-        domain = domains.get()
-        try:
-            return run_case(name, arguments, args.out, domain, extra)
-        finally:
-            domains.put(domain)
-
-    def finished(name, summary):
-        results['graph'][name] = summary
+    def finished(name, summary, files, commit, host):
+        keep_files(out_root, name, files)
+        results['graph'][name] = dict(summary, commit=commit, host=host)
         save(results, results_file)
         tqdm.write(f"{name}: RMSE {fmt(summary['rmse_mm'])} mm, {summary['steps']} steps, "
                    f"reached {summary['reached_end']}, {summary['case_wall_s']:.0f} s")
 
-    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_in_a_free_domain, name, arguments) for name, _, arguments in todo]
-        try:
-            for fut in tqdm(concurrent.futures.as_completed(futures), total=len(futures), desc='episodes'):
-                finished(*fut.result())
-        except KeyboardInterrupt:        # before the pool's exit waits for the episodes: stop them first
-            EPISODES.stop()
-            for fut in futures:
-                fut.cancel()
-            raise
-    if 'real' in sections:
+    tasks = [(name, arguments, out_root, args.domain_base, DOMAINS_PER_HOST, extra, None)
+             for name, _, arguments in todo]
+    for done in executor.as_completed(graph_episode, tasks, desc='episodes', init=(warm_up_kernels,), threads=True):
+        finished(*done.value, done.commit, done.host)
+    if 'real' in sections:              # real time, one at a time, on this machine
         from fish_emulation.lens import emulated_calibration
-        calibration, _ = emulated_calibration(os.path.join(args.out, 'calibration'), seed=0)
+        calibration, _ = emulated_calibration(os.path.join(out_root, 'calibration'), seed=0)
         todo_real = [c for c in real_cases(calibration) if any(o in c[0] for o in only)]
-        for i, (name, script, arguments) in enumerate(tqdm(todo_real, desc='lab-graph episodes')):
-            finished(*run_case(name, arguments, args.out, args.domain_base + 40 + i, [], script))
+        local = make_executor('local', 1)
+        real_tasks = [(name, arguments, out_root, args.domain_base + 40, 20, [], script)
+                      for name, script, arguments in todo_real]
+        for done in local.as_completed(graph_episode, real_tasks, desc='lab-graph episodes'):
+            finished(*done.value, done.commit, done.host)
         todo += todo_real
     if 'robots' in sections or 'robots-loop' in sections:
-        loop = three_robots.run_loop(args.jobs, only)
+        loop = three_robots.run_loop(executor, only)
         if args.only and results.get('robots'):          # a part rerun: the other episodes keep their results
             for k in ('summaries', 'trajectories'):
                 loop[k] = {**results['robots'][k], **loop[k]}
@@ -649,6 +692,10 @@ def run(args, sections, results, results_file, bench_dir):
                                os.path.join(fig_dir, f'{three_robots.PREFIX}per_start.csv'))
     if 'ilc' in sections:
         results['ilc'] = ilc_in_process(fig_dir)
+    minutes = (time.monotonic() - t0) / 60
+    # where and how long: results.json only (the doc is the same from any executor or host)
+    results['last_run'] = {'sections': sections, 'graph_episodes': len(todo), 'minutes': round(minutes, 1),
+                           'executor': args.executor, 'jobs': executor.jobs, 'commit': code_commit(), 'host': host()}
     save(results, results_file)
     if results.get('robots'):
         three_robots.plots(args.out, results['robots'], fig_dir)
@@ -659,13 +706,13 @@ def run(args, sections, results, results_file, bench_dir):
         if os.path.exists(png):
             shutil.copy(png, os.path.join(fig_dir, f'{name}.png'))
     header = (f'Generated by `make results` (last run {time.strftime("%Y-%m-%d")}: sections {", ".join(sections)}, '
-              f'{len(todo)} graph episodes in {(time.monotonic() - t0) / 60:.1f} min on this machine'
+              f'{len(todo)} graph episodes'
               + ('' if set(sections) >= {'gmpc', 'ilc', 'real'} else '; the other sections are from earlier runs')
               + '). Per-run summaries are in out/results/.')
     text = render(results, args.doc, header, sections, bench_dir)   # (reads the doc it replaces)
     with open(args.doc, 'w') as f:
         f.write(text)
-    print(f'wrote {args.doc}')
+    print(f'wrote {args.doc} ({len(todo)} graph episodes in {minutes:.1f} min, --executor {args.executor})')
     return 0
 
 

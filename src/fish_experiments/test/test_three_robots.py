@@ -1,9 +1,10 @@
-"""The three-robot section's cases, loop episode and doc text, without ROS (fish_bringup.three_robots)."""
+"""The three-robot section's cases, loop episode and doc text, without ROS (fish_experiments.three_robots)."""
 
 import pytest
 
-from fish_bringup import sim, three_robots
-from fish_bringup.three_robots import (
+from fish_bringup import sim
+from fish_experiments import three_robots
+from fish_experiments.three_robots import (
     AGREE_MM,
     OBJECTIVES,
     STARTS,

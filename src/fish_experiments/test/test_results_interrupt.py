@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from fish_bringup.results import Episodes, Interrupted
+from fish_experiments.results import Episodes, Interrupted
 
 EPISODE = r'''
 import os, signal, sys

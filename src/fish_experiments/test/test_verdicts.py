@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from fish_bringup import cli, results, verdicts
+from fish_bringup import cli
+from fish_experiments import results, verdicts
 
 
 def test_met_and_compare_decide_from_the_numbers():

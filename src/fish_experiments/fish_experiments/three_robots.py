@@ -3,27 +3,25 @@ L = 50 mm and L = 20 mm, and contouring) on the default, slow and fast robots (f
 each on its own FDM sim and on its plant, from the paper's three starts, the 27-start grid and paths of
 our own (fish_core.path.NAMED_PATHS).
 
-fish_bringup.results runs it (`--sections robots`, or `robots-loop` for the ROS-free part alone):
+fish_experiments.results runs it (`--sections robots`, or `robots-loop` for the ROS-free part alone):
 - graph_cases(): the paper's three starts through the ROS graph (run_sim.py --robot, one process per node),
   fast mode on every robot, and faithful contouring on the default robot (faithful L = 50 / 20 mm are the
   G-MPC section's own runs);
-- run_loop(): every case again without ROS (fish_core.closed_loop, the same controller object and robots),
-  from the paper's starts (to show the loop gives the graph's numbers), the grid and the own paths;
+- run_loop(): every case again without ROS (fish_core.closed_loop, the same controller object and robots), on
+  the executor of `--executor` (fish_experiments.executors: the local pool or Ray), from the paper's starts
+  (to show the loop gives the graph's numbers), the grid and the own paths;
 - section(): the doc's text, tables and verdicts from both.
 """
 
-import concurrent.futures
 import csv
-import multiprocessing
 import os
 
 import numpy as np
-from tqdm import tqdm
 
+from fish_bringup.cli import STARTS as PAPER_STARTS
 from fish_fdm_sim.plant import DEFAULT_ROBOT, ROBOTS, THRUST_SCALE, steady_step
 
 from . import verdicts
-from .cli import STARTS as PAPER_STARTS
 
 PREFIX = 'robots_'
 # objective -> gmpc_node parameters (fish_gmpc.controller.GMPC); contouring with its schema defaults
@@ -131,22 +129,19 @@ def loop_episode(item):
     return key, summary, [[float(s[0]), float(s[1])] for s in ep.states]
 
 
-def run_loop(workers=2, only=('',)):
-    """{key: summary} of every loop episode (whose key contains one of the texts `only`) and {key: trajectory}
-    of those not on the grid."""
+def run_loop(executor, only=('',)):
+    """{key: summary} of every loop episode (whose key contains one of the texts `only`), each with the commit
+    and host it ran on, and {key: trajectory} of those not on the grid; on `executor`
+    (fish_experiments.executors), in the order of loop_items() whichever finishes first."""
     items = [it for it in loop_items() if any(o in it[0] for o in only)]
+    done = sorted(executor.as_completed(loop_episode, items, desc='loop episodes', init=(_init_worker,)),
+                  key=lambda d: d.index)
     summaries, trajectories = {}, {}
-    ctx = multiprocessing.get_context('spawn')
-    with concurrent.futures.ProcessPoolExecutor(max(1, workers), mp_context=ctx, initializer=_init_worker) as pool:
-        try:
-            for key, summary, traj in tqdm(pool.map(loop_episode, items, chunksize=4), total=len(items),
-                                           desc='loop episodes', unit='episode'):
-                summaries[key] = summary
-                if not key.split('|')[-1].startswith('g'):
-                    trajectories[key] = traj
-        except KeyboardInterrupt:       # the queued episodes are dropped; only the running chunks end
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    for d in done:
+        key, summary, traj = d.value
+        summaries[key] = dict(summary, commit=d.commit, host=d.host)
+        if not key.split('|')[-1].startswith('g'):
+            trajectories[key] = traj
     return {'summaries': summaries, 'trajectories': trajectories}
 
 
