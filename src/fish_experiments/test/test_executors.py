@@ -102,3 +102,34 @@ def test_results_robots_loop_writes_the_same_doc_from_local_and_ray(tmp_path):
         assert run['last_run']['executor'] == spec
         assert all(s['commit'] == executors.code_commit() and s['host'] == executors.host()
                    for s in run['robots']['summaries'].values())
+
+
+def test_dagger_demonstrations_and_labels_are_the_same_on_ray(ray_executor):
+    import numpy as np
+
+    from fish_core import assets
+    from fish_ilc import demonstrations
+    settings = demonstrations.ExpertSettings(fdm_file=assets.shipped(assets.FDM), max_steps=3)
+    starts = [(0.10, 0.45, 0.0), (0.05, 0.35, 0.1)]
+    local, local_summaries = demonstrations.collect_demonstrations(starts, settings, workers=2)
+    remote, remote_summaries = demonstrations.collect_demonstrations(starts, settings, executor=ray_executor)
+    assert local_summaries == remote_summaries
+    for k in local:
+        np.testing.assert_array_equal(local[k], remote[k])
+    states = [[np.array([0.10, 0.45, 0.0, 0.0, 0.0, 0.0])], [np.array([0.05, 0.35, 0.1, 0.01, 0.0, 0.0])]]
+    rows = demonstrations.label_rollouts(states, settings, workers=2)
+    assert repr(rows) == repr(demonstrations.label_rollouts(states, settings, executor=ray_executor))
+
+
+def test_a_graph_episode_on_ray_takes_its_own_domain_and_returns_its_files(ray_executor, tmp_path):
+    """One short run_sim.py episode as a Ray task: domains from the test's own range, the files back here,
+    and no rclpy in this (the driver's) process."""
+    from fish_experiments import results
+    first = 180 + os.getpid() % 20          # (a range of this test's own)
+    task = ('probe', ['--controller', 'gmpc', '--model', 'fdm', '--start', 'on', '--set', 'gmpc_node.mode=fast',
+                      '--max-steps', '2', '--no-record'], str(tmp_path), first, 2, [], None)
+    (done,) = ray_executor.as_completed(results.graph_episode, [task], threads=True)
+    name, summary, files = done.value
+    assert name == 'probe' and summary['steps'] == 2
+    assert set(files) == set(results.EPISODE_FILES) and json.loads(files['summary.json'])['steps'] == 2
+    assert 'rclpy' not in sys.modules

@@ -2,7 +2,8 @@
 
 G-MPC runs in closed loop on the learned-FDM simulation from a set of starts on the target path;
 at every step it records s_k (world, paper units), p_ref,k+1 (the GetRef point of s_k) and the
-first optimised action a*_k. Episodes run in parallel worker processes.
+first optimised action a*_k. Episodes run in parallel worker processes, or on an executor passed in
+(fish_experiments.executors: the local pool or Ray; this package does not import it).
 
 Demonstration file (.npz, N records):
 
@@ -136,8 +137,11 @@ def _label_states(states_si):
     return [record(w['path_mm'], s, w['expert'].step(s, w['path_m']), w['getref']) for s in states_si]
 
 
-def parallel_map(fn, items, settings, workers, desc):
-    """fn over items in `workers` spawned processes (in this process when workers <= 1), in order."""
+def parallel_map(fn, items, settings, workers, desc, executor=None):
+    """fn over items in `workers` spawned processes (in this process when workers <= 1), in order; on
+    `executor` instead when given (its map(fn, items, desc=..., init=(callable, *args)))."""
+    if executor is not None:
+        return executor.map(fn, items, desc=desc, init=(_init_worker, settings))
     if workers <= 1:
         _init_worker(settings)
         return [fn(x) for x in tqdm(items, desc=desc, unit='episode')]
@@ -183,16 +187,16 @@ def _sigint_held():
             previous_handler(signal.SIGINT, None)
 
 
-def collect_demonstrations(starts, settings, workers=2):
+def collect_demonstrations(starts, settings, workers=2, executor=None):
     """G-MPC episodes from every start: (records dict of arrays, per-episode summaries)."""
-    results = parallel_map(_demo_episode, starts, settings, workers, 'G-MPC demonstrations')
+    results = parallel_map(_demo_episode, starts, settings, workers, 'G-MPC demonstrations', executor)
     rows = [(ep, *r) for ep, (records, _) in enumerate(results) for r in records]
     return to_arrays(rows, round_index=0), [s for _, s in results]
 
 
-def label_rollouts(state_sequences, settings, workers=2):
+def label_rollouts(state_sequences, settings, workers=2, executor=None):
     """DAgger's labelling: G-MPC's action at every state the ILC visited (SI world states)."""
-    results = parallel_map(_label_states, state_sequences, settings, workers, 'G-MPC labels')
+    results = parallel_map(_label_states, state_sequences, settings, workers, 'G-MPC labels', executor)
     return [(ep, *r) for ep, records in enumerate(results) for r in records]
 
 

@@ -16,7 +16,8 @@ the contouring cost (docs/method.md). With either the ILC's input is GetRef's po
 
 Writes DIR/demonstrations.npz (BC data), DIR/dagger_demonstrations.npz (everything DAgger
 gathered), DIR/ilc_bc.pt and DIR/ilc_dagger.pt, each model with its training report; with
-`--cost contouring` the same names with _contouring (fish_ilc.assets.for_cost). Ctrl-C stops
+`--cost contouring` the same names with _contouring (fish_ilc.assets.for_cost). `python -m
+fish_experiments.ilc --executor ray ...` runs the same with the G-MPC episodes on Ray. Ctrl-C stops
 it and its worker processes at once (one line, exit status 130); the files already written stay.
 """
 
@@ -90,7 +91,9 @@ def _schema_number(name):
     return startup.number(lo=GMPC[name].lo, hi=GMPC[name].hi)
 
 
-def main(argv=None):
+def main(argv=None, make_executor=None):
+    """The command line; make_executor(workers), when given, is the executor the G-MPC episodes run on
+    (fish_experiments.ilc passes --executor's); else --workers local processes."""
     ap = startup.parser(__doc__)
     ap.add_argument('--out-dir', required=True, type=startup.writable_dir)
     ap.add_argument('--fdm', default=assets.shipped(assets.FDM), type=startup.existing_file,
@@ -115,7 +118,10 @@ def main(argv=None):
             model = fdm.load(args.fdm)
         except fdm.ModelError as e:
             ap.error(f'--fdm {e}')
-        return run(args, model)
+        if make_executor is None:
+            return run(args, model)
+        with make_executor(args.workers) as executor:
+            return run(args, model, executor)
     except startup.Fatal as e:
         return startup.fatal(f'{ap.prog}: {e}')
     except KeyboardInterrupt:       # Ctrl-C: the worker pool is stopped (demonstrations.parallel_map), then leave
@@ -133,7 +139,7 @@ def _write(path, save):
         raise startup.Fatal(startup.write_error('--out-dir', path, e)) from None
 
 
-def run(args, model):
+def run(args, model, executor=None):
     """Demonstrations, BC, DAgger rounds, writing each file into --out-dir as it is done."""
     _write(args.out_dir, lambda p: os.makedirs(p, exist_ok=True))
     settings = demos.ExpertSettings(fdm_file=os.path.abspath(args.fdm), gmpc={
@@ -145,7 +151,7 @@ def run(args, model):
     path_m = bezier_path()
     t0 = time.monotonic()
     starts = demos.grid_starts()
-    data, summaries = demos.collect_demonstrations(starts, settings, args.workers)
+    data, summaries = demos.collect_demonstrations(starts, settings, args.workers, executor)
     reached = sum(s['reached_end'] for s in summaries)
     print(f'{len(data["state"])} demonstrations from {len(starts)} G-MPC episodes ({reached} reached the end), '
           f'median RMSE {np.median([s["rmse_mm"] for s in summaries]):.2f} mm')
@@ -178,7 +184,7 @@ def run(args, model):
         if r > 1:   # these rollouts are also the previous round's policy judged on the grid
             rounds[-1]['grid_worst_ratio'], rounds[-1]['grid_mean_rmse_mm'] = judge(r - 1, net, report,
                                                                                     roll[:len(starts)])
-        rows = demos.label_rollouts(visited, settings, args.workers)
+        rows = demos.label_rollouts(visited, settings, args.workers, executor)
         new = demos.to_arrays(rows, round_index=r)
         data = demos.concat(data, new, episode_offset=len(all_starts))
         all_starts += roll_starts
