@@ -36,9 +36,11 @@ test: build
 
 # Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores, plus 1-2.5 h
 # for the three-robot section: `$(PY) ros2_ws/results.py --sections robots` alone, `--sections robots-loop`
-# for its ROS-free part, ~10 min).
+# for its ROS-free part, ~10 min). EXECUTOR=ray runs the episodes on a Ray started here (loopback only),
+# EXECUTOR=ray://HOST:PORT on a cluster (README, "Running a sweep on a cluster"); the doc is the same.
+EXECUTOR ?= local
 results: build
-	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md
+	$(PY) ros2_ws/results.py --out $(OUT)/results --doc docs/results.md --executor $(EXECUTOR)
 
 # Every benchmark in bench/ (not bench/_*.py: shared code), each writing bench/results/<name>.json (not tests).
 bench: build
@@ -58,12 +60,13 @@ fdm: $(REQ_STAMP)
 	  --out $(FDM_DATA)/fdm$(ROBOT_SUFFIX).pt
 
 # Regenerate the ILCs: G-MPC demonstrations (27 grid starts), BC (Table 3) and DAgger, once with Algorithm 1's
-# look-ahead G-MPC as the expert and once with the contouring one (files *_contouring); ~15 min each.
+# look-ahead G-MPC as the expert and once with the contouring one (files *_contouring); ~15 min each. The G-MPC
+# episodes run on EXECUTOR (as for results: local, ray, ray://HOST:PORT; a cluster's workers need `make build`).
 ILC_EXPERT_COSTS := lookahead contouring
 ilc: $(REQ_STAMP)
 	set -e; for cost in $(ILC_EXPERT_COSTS); do \
-	  PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc $(PY) -m fish_ilc.train \
-	    --out-dir src/fish_ilc/fish_ilc/data --cost $$cost; done
+	  PYTHONPATH=src/fish_core:src/fish_fdm_sim:src/fish_gmpc:src/fish_ilc:src/fish_bringup:src/fish_experiments \
+	    $(PY) -m fish_experiments.ilc --executor $(EXECUTOR) --out-dir src/fish_ilc/fish_ilc/data --cost $$cost; done
 
 # The data-collection chain on recorded topics: excitation -> rosbag2 -> data set -> FDM (docs/recording.md).
 collect: build

@@ -47,7 +47,7 @@ from fish_core import startup
 from fish_ilc.assets import EXPERT_COSTS, ILC_BC, ILC_DAGGER, for_cost, tag
 from fish_ilc.assets import shipped as ilc_file
 
-from . import domains, three_robots, verdicts
+from . import domains, harness, three_robots, verdicts
 from .executors import code_commit, executor_spec, host, make_executor
 
 RUN_SIM = 'fish_bringup.sim'      # run as python -m, so each episode is a process of its own
@@ -477,7 +477,7 @@ def live_section(bench_dir):
             return None
         with open(path) as f:
             data = json.load(f)
-        return data['figures'] if 'bench' in data and 'figures' in data else data   # bench/_bench.py's header
+        return harness.figures(data)
 
     latency, quiet, loaded = load('latency'), load('lab_soak'), load('lab_soak_loaded')
     if not (latency or quiet or loaded):
