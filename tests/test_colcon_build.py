@@ -23,8 +23,8 @@ def console_scripts(package):
 
 
 def test_every_package_is_built_and_indexed(colcon_install):
-    assert PACKAGES == ['fish_bridge', 'fish_bringup', 'fish_core', 'fish_emulation', 'fish_fdm_sim', 'fish_gmpc',
-                        'fish_ilc', 'fish_record', 'fish_ros', 'fish_tracker', 'fish_viz']
+    assert PACKAGES == ['fish_bridge', 'fish_bringup', 'fish_core', 'fish_emulation', 'fish_experiments',
+                        'fish_fdm_sim', 'fish_gmpc', 'fish_ilc', 'fish_record', 'fish_ros', 'fish_tracker', 'fish_viz']
     for pkg in PACKAGES:
         prefix = os.path.join(colcon_install, pkg)
         assert os.path.isfile(os.path.join(prefix, 'share', 'ament_index', 'resource_index', 'packages', pkg))

@@ -122,14 +122,25 @@ def test_dagger_demonstrations_and_labels_are_the_same_on_ray(ray_executor):
 
 
 def test_a_graph_episode_on_ray_takes_its_own_domain_and_returns_its_files(ray_executor, tmp_path):
-    """One short run_sim.py episode as a Ray task: domains from the test's own range, the files back here,
-    and no rclpy in this (the driver's) process."""
+    """One short run_sim.py episode as a Ray task: a domain from the test's own range, the files back here,
+    and no rclpy imported in this (the driver's) process by it (results.py's own run: the test above)."""
     from fish_experiments import results
     first = 180 + os.getpid() % 20          # (a range of this test's own)
+    had_rclpy = 'rclpy' in sys.modules      # (another test of this session may have imported it)
     task = ('probe', ['--controller', 'gmpc', '--model', 'fdm', '--start', 'on', '--set', 'gmpc_node.mode=fast',
                       '--max-steps', '2', '--no-record'], str(tmp_path), first, 2, [], None)
     (done,) = ray_executor.as_completed(results.graph_episode, [task], threads=True)
     name, summary, files = done.value
     assert name == 'probe' and summary['steps'] == 2
     assert set(files) == set(results.EPISODE_FILES) and json.loads(files['summary.json'])['steps'] == 2
-    assert 'rclpy' not in sys.modules
+    assert ('rclpy' in sys.modules) == had_rclpy
+
+
+def test_the_start_layer_and_the_ilc_import_nothing_of_the_experiments():
+    src = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    for pkg in ('fish_bringup', 'fish_ilc'):
+        for folder, _, names in os.walk(os.path.join(src, pkg, pkg)):
+            for name in names:
+                if name.endswith('.py'):
+                    text = open(os.path.join(folder, name)).read()
+                    assert 'import fish_experiments' not in text and 'from fish_experiments' not in text, name
