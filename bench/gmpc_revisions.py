@@ -88,12 +88,16 @@ def run_worker(tree, steps):
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def main(argv=None):
+def parser():
     ap = _bench.parser(__doc__, '2 rounds of 15 steps per start (~2 min)')
     ap.add_argument('--against', default='HEAD', metavar='REV', help='the revision to compare with (default HEAD: '
                                                                       'the working tree against its last commit)')
     ap.add_argument('--rounds', type=int, default=None, help='rounds of (old, new) workers (default 5; --quick 2)')
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
     session = _bench.Session('gmpc_revisions', args, argv)
     rounds = args.rounds or (2 if args.quick else 5)
     steps = 15 if args.quick else 40

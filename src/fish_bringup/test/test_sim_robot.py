@@ -7,6 +7,8 @@ import pytest
 from fish_bringup import sim
 from fish_bringup.graphs import sim_graph
 from fish_core import assets, fdm
+from fish_fdm_sim.fdm_sim_node import PARAMETERS as FDM_SIM
+from fish_gmpc.gmpc_node import PARAMETERS as GMPC_NODE
 
 
 def params_of(argv, controller='gmpc'):
@@ -30,8 +32,9 @@ def test_the_default_robot_keeps_the_shipped_fdm():
 
 
 def test_without_robot_the_params_file_decides():
-    p = params_of([])
-    assert p['fdm_sim_node']['robot'] == 'default' and p['gmpc_node']['fdm_file'] == ''
+    p = params_of([])           # sim.yaml sets neither: the nodes' defaults, the default robot and its shipped FDM
+    assert 'robot' not in p['fdm_sim_node'] and 'fdm_file' not in p['gmpc_node']
+    assert FDM_SIM['robot'].default == 'default' and GMPC_NODE['fdm_file'].default == ''
 
 
 def test_a_set_fdm_file_wins_and_the_ilc_gets_none():
