@@ -15,7 +15,7 @@ import os
 import sys
 
 from fish_core import assets, startup
-from fish_fdm_sim.plant import DEFAULT_ROBOT, ROBOTS
+from fish_fdm_sim.plant import DEFAULT_ROBOT, DISTURBANCES, ROBOTS
 
 from . import cli
 from .graphs import CONTROLLERS, graph_params, load_params, put_param, sim_graph
@@ -33,12 +33,26 @@ def build_parser():
                     help='robot variant (src/fish_fdm_sim/PLANT.md): the simulation runs its plant or its FDM and '
                          "gmpc_node plans with its FDM (the ILC has none); default: the params file's "
                          f'({DEFAULT_ROBOT})')
+    ap.add_argument('--disturbance', type=disturbance_names, default=None, metavar='NAME[,NAME]',
+                    help=f'with --model plant: disturbances on, at their documented magnitudes (src/fish_fdm_sim/'
+                         f'PLANT.md, Disturbances): {", ".join(DISTURBANCES)}')
     ap.add_argument('--seed', type=startup.number(int, lo=0), default=None,
                     help='plant noise seed (default: params file)')
     ap.add_argument('--real-time-factor', type=startup.number(lo=0.0), default=None,
                     help='0: fast as possible; 1: live')
     cli.add_graph_options(ap, 'out/sim', 'gmpc_node.iterations=100')
     return ap
+
+
+def disturbance_names(text):
+    """argparse type of --disturbance: comma-separated names of fish_fdm_sim.plant.DISTURBANCES."""
+    import argparse
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    unknown = [n for n in names if n not in DISTURBANCES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f'--disturbance {text!r}: names among {", ".join(DISTURBANCES)}, '
+                                         'comma-separated')
+    return names
 
 
 def merged_params(args, spec):
@@ -58,6 +72,8 @@ def merged_params(args, spec):
     put('fdm_sim_node', 'min_sent_subscribers', 1 + bool(args.record))
     put(CONTROLLERS[args.controller][1], 'min_command_subscribers', listeners)
     put('fdm_sim_node', 'initial_pose', [float(v) for v in args.start])
+    if args.disturbance:
+        put('fdm_sim_node', 'disturbances', args.disturbance)
     if args.seed is not None:
         put('fdm_sim_node', 'seed', args.seed)
     if args.real_time_factor is not None:
@@ -77,8 +93,10 @@ def run(args):
     spec = sim_graph(args.controller, args.record)
     cli.check_sets(spec, args.set)
     cli.check_sections('--params', args.params, spec)
+    if args.disturbance and args.model != 'plant':
+        raise startup.Fatal('--disturbance needs --model plant: the learned FDM is the undisturbed robot')
     info = {'controller': args.controller, 'model': args.model, 'robot': args.robot or DEFAULT_ROBOT,
-            'start': list(args.start),
+            'disturbances': args.disturbance or [], 'start': list(args.start),
             'path': args.path or 'paper_bezier'}
     return run_episode('run_sim.py', args, spec, merged_params(args, spec), info,
                        f'{args.controller} on {args.model}, start {tuple(args.start)}', args.out)

@@ -54,6 +54,15 @@ class PlantParams:
     yaw_noise_rad: float = math.radians(0.5)
     velocity_noise_m_s: float = 0.001
     yaw_rate_noise_rad_s: float = 0.01
+    # --- disturbances (PLANT.md, "Disturbances"; all off by default, each on by its own parameter) -----------
+    current_x_m_s: float = 0.0         # uniform water current in the tank frame (m/s): drag acts on the
+    current_y_m_s: float = 0.0         # body's velocity through the water, not over the ground
+    circulation_m_s: float = 0.0       # circulation around the tank centre, counter-clockwise: water speed at
+    circulation_radius_m: float = 0.2  # this radius; a Rankine vortex (rigid inside it, falling as 1/r outside)
+    battery_fade_s: float = 0.0        # thrust falls linearly with plant time to battery_floor at this time
+    battery_floor: float = 0.6         # (a sagging battery), then stays there; 0: no fade
+    thrust_step_at: int = 0            # from this step on (1 = the first) thrust x thrust_step_factor; 0: never
+    thrust_step_factor: float = 0.6
     # --- tank --------------------------------------------------------------------------------
     tank_size_m: float = TANK_SIZE_M   # fish_core.tank
     body_radius_m: float = BODY_RADIUS_M   # the centre stays this far from the walls (fish_fdm_sim.walls)
@@ -66,6 +75,65 @@ class PlantParams:
 
     def as_dict(self):
         return asdict(self)
+
+    def thrust_factor(self, time_s, step):
+        """The battery's and the thrust step's factor on k_T at plant time time_s, in step `step` (1-based)."""
+        factor = 1.0
+        if self.battery_fade_s > 0.0:
+            factor *= 1.0 - (1.0 - self.battery_floor) * min(1.0, time_s / self.battery_fade_s)
+        if self.thrust_step_at > 0 and step >= self.thrust_step_at:
+            factor *= self.thrust_step_factor
+        return factor
+
+    def water(self, x, y):
+        """The water's velocity (m/s, tank frame) at (x, y): the uniform current plus the circulation."""
+        wx, wy = self.current_x_m_s, self.current_y_m_s
+        if self.circulation_m_s:
+            c = 0.5 * self.tank_size_m
+            dx, dy = x - c, y - c
+            r = math.hypot(dx, dy)
+            if r > 1e-9:
+                R = self.circulation_radius_m
+                speed = self.circulation_m_s * (r / R if r <= R else R / r)
+                wx -= speed * dy / r
+                wy += speed * dx / r
+        return wx, wy
+
+    @property
+    def has_current(self):
+        return bool(self.current_x_m_s or self.current_y_m_s or self.circulation_m_s)
+
+
+# run_sim.py --disturbance NAME[,NAME]: the disturbances with their documented magnitudes (PLANT.md,
+# "Disturbances"), set from the default robot's motion and the session length, never from a controller's result.
+# The current is ~0.3x the default robot's steady speed (17.6 mm/s at 550, 550 ms); the battery fades to 60 % over
+# a 5-episode session of the default robot (SESSION_S, measured in PLANT.md).
+SESSION_S = 190.0
+DISTURBANCES = {
+    'current': {'current_x_m_s': 0.005},
+    'circulation': {'circulation_m_s': 0.005},
+    'battery': {'battery_fade_s': SESSION_S, 'battery_floor': 0.6},
+    'thrust_step': {'thrust_step_at': 10, 'thrust_step_factor': 0.6},
+}
+
+
+DISTURBANCE_FIELDS = ('current_x_m_s', 'current_y_m_s', 'circulation_m_s', 'circulation_radius_m', 'battery_fade_s',
+                      'battery_floor', 'thrust_step_at', 'thrust_step_factor')
+
+
+def disturbed(params):
+    """Whether any disturbance of `params` is on."""
+    return params.has_current or params.battery_fade_s > 0.0 or params.thrust_step_at > 0
+
+
+def with_disturbances(params, names):
+    """`params` with the disturbances `names` (DISTURBANCES) on; ValueError naming the known ones for another."""
+    changes = {}
+    for name in names:
+        if name not in DISTURBANCES:
+            raise ValueError(f'unknown disturbance {name!r}: one of {", ".join(DISTURBANCES)}')
+        changes.update(DISTURBANCES[name])
+    return replace(params, **changes)
 
 
 # The robot variants (PLANT.md, "Robot variants"): the reference plant and two robots whose fin
@@ -142,6 +210,7 @@ class Plant:
         self.rng = np.random.default_rng(seed)
         self.state = PlantState()
         self.time_s = 0.0
+        self.steps = 0          # control steps run (the thrust step counts them); a reset keeps it, as it keeps time
 
     def reset(self, pose, twist=(0.0, 0.0, 0.0), fin=0.0):
         x, y, yaw = (float(p) for p in pose)
@@ -174,6 +243,7 @@ class Plant:
             if not (math.isfinite(t) and FIRMWARE_ON_TIME_MIN_S <= t <= p.max_on_time_s):
                 raise ValueError(f'{name} on-time {t!r} s is outside [{FIRMWARE_ON_TIME_MIN_S}, {p.max_on_time_s}] s')
         delay = p.link_delay_s + p.link_jitter_s * self.rng.random()
+        self.steps += 1
         self.state.wall_contact = False
         self._phase(delay, coil=0.0, trace=trace)
         f0 = self.state.fin
@@ -213,7 +283,8 @@ class Plant:
         if n == 0:
             return
         dt = duration_s / n
-        gain = p.thrust_gain * max(0.0, 1.0 + p.thrust_noise * self.rng.standard_normal())
+        gain = p.thrust_gain * max(0.0, 1.0 + p.thrust_noise * self.rng.standard_normal()) \
+            * p.thrust_factor(self.time_s, self.steps)
         wn2 = p.fin_natural_freq ** 2
         c_fin = 2.0 * p.fin_damping_ratio * p.fin_natural_freq
         dead_steps = int(round(p.dead_time_s / dt))
@@ -222,6 +293,7 @@ class Plant:
         b_ou = p.yaw_disturbance_std * math.sqrt(1.0 - a_ou * a_ou)
         noise = self.rng.standard_normal(n) * b_ou if b_ou > 0 else np.zeros(n)
         t0 = trace[-1][0] if trace is not None else 0.0
+        current = p.has_current
         for i in range(n):
             target = coil * p.fin_hold_angle_rad if i >= dead_steps else 0.0
             # fin: damped torsional spring pulled towards the coil's hold angle (0 when off)
@@ -232,18 +304,22 @@ class Plant:
                 s.fin = math.copysign(p.fin_limit_rad, s.fin)
                 s.fin_rate = 0.0
             s.disturbance = a_ou * s.disturbance + noise[i]
+            c, sn = math.cos(s.yaw), math.sin(s.yaw)
+            ur, vr = s.u, s.v                 # the velocity through the water (relative to a current)
+            if current:
+                wx, wy = p.water(s.x, s.y)
+                ur, vr = s.u - (c * wx + sn * wy), s.v - (-sn * wx + c * wy)
             thrust = gain * s.fin_rate * s.fin_rate * math.cos(s.fin)
             sway = -p.sway_gain * s.fin_rate
-            moment = -p.recoil_gain * s.fin_rate + p.rudder_gain * s.u * s.fin + s.disturbance
+            moment = -p.recoil_gain * s.fin_rate + p.rudder_gain * ur * s.fin + s.disturbance
             du = (thrust + p.mass_sway_kg * s.v * s.r
-                  - p.drag_surge_lin * s.u - p.drag_surge_quad * s.u * abs(s.u)) / p.mass_surge_kg
+                  - p.drag_surge_lin * ur - p.drag_surge_quad * ur * abs(ur)) / p.mass_surge_kg
             dv = (sway - p.mass_surge_kg * s.u * s.r
-                  - p.drag_sway_lin * s.v - p.drag_sway_quad * s.v * abs(s.v)) / p.mass_sway_kg
+                  - p.drag_sway_lin * vr - p.drag_sway_quad * vr * abs(vr)) / p.mass_sway_kg
             dr = (moment - p.drag_yaw_lin * s.r - p.drag_yaw_quad * s.r * abs(s.r)) / p.inertia_yaw
             s.u += du * dt
             s.v += dv * dt
             s.r += dr * dt
-            c, sn = math.cos(s.yaw), math.sin(s.yaw)
             s.x += (c * s.u - sn * s.v) * dt
             s.y += (sn * s.u + c * s.v) * dt
             s.yaw += s.r * dt

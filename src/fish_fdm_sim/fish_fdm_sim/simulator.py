@@ -24,7 +24,7 @@ from fish_core.schema import Param, Schema
 from fish_core.units import s_to_ms, state_paper_to_si, state_si_to_paper
 from fish_core.validation import ODOMETRY_RULES, check_odometry
 
-from .plant import DEFAULT_ROBOT, ROBOTS, Plant, PlantParams, robot_params
+from .plant import DEFAULT_ROBOT, DISTURBANCES, ROBOTS, Plant, PlantParams, robot_params, with_disturbances
 from .walls import PLANT_START, keep_inside, validate_start
 
 STATE_FIELDS = ('x', 'y', 'yaw', 'v_x', 'v_y', 'omega')     # pose (tank frame) and body twist, as published
@@ -40,6 +40,8 @@ SIM = Schema('fdm_sim', [
     Param('fdm_file', '', "FDM model file for model fdm; empty: the one shipped in fish_core for the robot",
           unit='path', read_only=True),
     *PLANT_START,
+    Param('disturbances', [], "model plant: disturbances switched on, each with its documented magnitude (PLANT.md, "
+          f"Disturbances): {', '.join(DISTURBANCES)}", items='str', any_length=True, read_only=True),
     Param('real_time_factor', 0.0, 'sim seconds per wall second; 0 = as fast as the controller allows',
           lo=0.0, hi=100.0, read_only=True),
     Param('clock_rate', 50.0, 'wall rate of /clock ticks inside a paced step', unit='Hz', lo=1.0, hi=1000.0,
@@ -55,13 +57,17 @@ SIM = Schema('fdm_sim', [
 
 
 def make_robot(values):
-    """The robot of checked SIM values; ValueError for a start state outside the tank, fish_core.fdm.ModelError
-    for an FDM file that cannot be loaded."""
+    """The robot of checked SIM values; ValueError for a start state outside the tank or disturbances that are
+    unknown or asked of the FDM, fish_core.fdm.ModelError for an FDM file that cannot be loaded."""
     check_on_time_range(values['on_time_min'], values['on_time_max'], controller=False)
     validate_start(values['initial_pose'], values['initial_twist'])
+    params = with_disturbances(robot_params(values['robot']), values['disturbances'])
+    if values['disturbances'] and values['model'] == 'fdm':
+        raise ValueError(f"disturbances {values['disturbances']} need model: plant (the learned FDM is the "
+                         'undisturbed robot it was fitted to)')
     if values['model'] == 'fdm':
         return FdmRobot(fdm_model.load(values['fdm_file'] or assets.shipped(assets.fdm_for(values['robot']))))
-    return PlantRobot(seed=values['seed'], params=robot_params(values['robot']))
+    return PlantRobot(seed=values['seed'], params=params)
 
 
 @dataclass

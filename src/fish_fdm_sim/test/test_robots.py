@@ -8,7 +8,15 @@ import pytest
 from fish_core import assets, dataset, fdm
 from fish_core.fdm_train import evaluate, split
 from fish_fdm_sim.collect import collect
-from fish_fdm_sim.plant import DEFAULT_ROBOT, ROBOTS, PlantParams, robot_params, steady_step
+from fish_fdm_sim.plant import (
+    DEFAULT_ROBOT,
+    DISTURBANCE_FIELDS,
+    ROBOTS,
+    PlantParams,
+    disturbed,
+    robot_params,
+    steady_step,
+)
 from fish_fdm_sim.simulator import SIM, FdmRobot, make_robot
 
 # variant -> (lowest, highest) steady-speed ratio to the reference plant under a repeated action
@@ -63,7 +71,10 @@ def test_an_fdm_file_given_wins_over_the_robots():
 def test_shipped_data_and_fdm_are_the_variants(robot):
     data, meta = dataset.load(assets.shipped(assets.dataset_for(robot)))
     assert meta['count'] == 300
-    assert meta['plant_params'] == ROBOTS[robot].as_dict()
+    # the data sets predate the disturbance parameters (PLANT.md): every other one is recorded, and they are off
+    recorded, now = meta['plant_params'], ROBOTS[robot].as_dict()
+    assert set(now) - set(recorded) <= set(DISTURBANCE_FIELDS) and not disturbed(ROBOTS[robot])
+    assert recorded == {k: v for k, v in now.items() if k in recorded}
     model = fdm.load(assets.shipped(assets.fdm_for(robot)))
     assert model.meta['datasets'][0]['sha256'] == dataset.file_sha256(assets.shipped(assets.dataset_for(robot)))
     _, held_out = split(data, 0.2, model.meta['seed'])      # as fdm_train splits by default
