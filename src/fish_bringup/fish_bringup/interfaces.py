@@ -94,7 +94,8 @@ NODES = {
     'path_publisher': Interface(
         (pub('fish/path', PATH, LATCHED), DIAGNOSTICS),
         statuses=(Status('path_publisher: path', ('points', 'source', 'frame_id', 'subscribers')),)),
-    'gmpc_node': controller('gmpc_node', ('mode', 'iterations', 'cost', 'initial_cost', 'nearest_index'),
+    'gmpc_node': controller('gmpc_node', ('mode', 'iterations', 'cost', 'initial_cost', 'nearest_index',
+                                          'model_error_ratio'),
                             pub('fish/plan', PATH), sub('fish/path', PATH, LATCHED)),
     'ilc_node': controller('ilc_node', ('method',), sub('fish/path', PATH, LATCHED)),
     'excitation_node': controller('excitation_node', ('episode', 'episode_step'),

@@ -13,6 +13,9 @@ actions everywhere:
         NonFiniteStep: the solve gave a non-finite cost, action or plan; nothing is sent, and the
         controller has already dropped what it carries (reset()), so the next good state solves
         clean. The shell reports it (ERROR log and status) like any failed step.
+    observe(state_si)                   (optional)
+        The measured state the next step is planned from, before the shell predicts it ahead: the
+        end of the last step's transition (G-MPC's live model error, fish_core.model_error).
     reset()
         Drop what is carried between steps (the warm start). Called on a new path: step() calls it
         itself when it is handed a path object it has not seen, so a caller passes a new path as a
@@ -48,6 +51,7 @@ class Step:
     reference: tuple | None = None      # that point (x, y, yaw) in m, m, rad
     plan: np.ndarray | None = None      # (H + 1, 3) predicted poses s_k .. s_k+H in m, m, rad (G-MPC)
     diagnostics: dict = field(default_factory=dict)   # key -> str or number, for /diagnostics
+    warning: str = ''                   # the step went out, but something is wrong (WARN status and log)
 
 
 class NonFiniteStep(ArithmeticError):

@@ -266,6 +266,9 @@ class Planner:
                   'on_time_s': f'{left:.4f},{right:.4f}', 'reference_index': '' if ref is None else ref,
                   'state_stamp_ns': stamp_ns, 'state_received_ns': clock_ns,
                   'predicted_s': f'{max(ahead_s, 0.0):.4f}', 'send_ns': send_ns, 'step_end_ns': step_end}
+        if step.warning:
+            return Decision(REPORT, self._throttled('step_warning', 10.0, wall, WARNING, step.warning),
+                            (WARN, step.warning, values))
         if solve_ms * 1e-3 <= left + right:
             return Decision(REPORT, (), (OK, 'solved', values))
         return Decision(REPORT, self._throttled('overrun', 10.0, wall, WARNING, f'solve took {solve_ms:.0f} ms, longer '

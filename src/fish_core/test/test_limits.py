@@ -117,10 +117,14 @@ def test_an_ilc_model_trained_outside_the_limits_is_refused(lo_ms, hi_ms, words)
 
 
 def shipped_params():
+    """(file, node) -> the values the node runs with from that file: its schema's defaults and what the file sets."""
+    from fish_bringup.interfaces_doc import schema_of
     out = {}
     for path in sorted((SRC / 'fish_bringup' / 'params').glob('*.yaml')):
         for key, section in (yaml.safe_load(path.read_text()) or {}).items():
-            out[(path.name, key.split('/')[-1])] = section.get('ros__parameters', {})
+            node = key.split('/')[-1]
+            given = (section or {}).get('ros__parameters') or {}
+            out[(path.name, node)] = {**schema_of(node).defaults(), **given}
     return out
 
 

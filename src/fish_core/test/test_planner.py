@@ -242,6 +242,17 @@ def test_a_solve_longer_than_its_step_is_a_throttled_warning():
     assert p.commanded(step(0.2, 0.25), plan, 13 * S, 440.0, 0.0, T0 + 30).status[:2] == (OK, 'solved')
 
 
+def test_a_step_the_controller_warns_about_is_a_throttled_warning_with_its_values():
+    p = planner()
+    plan = (10 * S, AT_START, 10 * S)
+    warned = Step(action=(0.3, 0.4), diagnostics={'model_error_ratio': 4.5}, warning='model no longer fits')
+    d = p.commanded(warned, plan, 10 * S, 3.0, 0.0, T0)
+    assert d.status[0] == WARN and d.status[1] == 'model no longer fits'
+    assert d.status[2]['model_error_ratio'] == '4.5' and d.logs == ((WARNING, 'model no longer fits'),)
+    assert p.commanded(warned, plan, 11 * S, 3.0, 0.0, T0 + 1.0).logs == ()         # throttled, status still WARN
+    assert p.commanded(step(), plan, 12 * S, 3.0, 0.0, T0 + 2.0).status[:2] == (OK, 'solved')
+
+
 def test_the_planning_state_is_predicted_to_the_effect_time_unless_switched_off():
     moving = (0.1, 0.4, 0.0, 0.02, 0.0, 0.0)
     state, ahead_s = planner(settle_time=0.04).planning_state(10 * S, moving, 10 * S + 60 * MS)

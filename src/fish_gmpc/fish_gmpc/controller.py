@@ -17,6 +17,7 @@ import numpy as np
 
 from fish_core.control import NonFiniteStep, PathController, Step, require_finite
 from fish_core.limits import CONTROL_ON_TIME_MIN_S, FIRMWARE_ON_TIME_MAX_S, PAPER_ON_TIME_RANGE_S, on_time_range_rule
+from fish_core.model_error import MODEL_ERROR, ModelErrorMonitor
 from fish_core.path import GETREF
 from fish_core.schema import Param, Schema
 from fish_core.units import getref_si_to_paper, ms_to_s, pose_paper_to_si, s_to_ms, state_si_to_paper
@@ -63,6 +64,7 @@ GMPC = Schema('gmpc', [
     Param('tolerance', 1e-4, 'fast mode: early stop when the best cost falls by less than this share over '
           '`patience` iterations; 0 runs all N', lo=0.0, hi=1.0),
     Param('patience', 50, 'fast mode: window of the early stop', unit='iterations', lo=1, hi=10000),
+    *MODEL_ERROR,
 ], rules=[on_time_range_rule, _weights_rule])
 
 
@@ -88,20 +90,31 @@ class GmpcController(PathController):
         super().__init__()
         self.model = model
         self.previous = None           # the last optimised sequence (ms): the next warm start
+        self.measured = None           # observe(): the measured state of this step
+        self.transition = None         # (measured state, action) of the last step: its transition ends at the next
         self.apply(self.prepare(values))
+        self.model_error = ModelErrorMonitor(model, MODEL_ERROR.part(self.values))
 
     @property
     def config(self):
         return self.solver.config
 
     def reset(self):
+        """Drop the warm start and the step in flight (a new path or episode: the robot may be put elsewhere); the
+        model error's window stays, it is about the robot."""
         self.previous = None
+        self.transition = None
+
+    def observe(self, state_si):
+        self.measured = np.asarray(state_si, dtype=float)
 
     def set_model(self, model):
         """Plan the next step through `model` (an FDM or a fish_gmpc.dynamics object): the solver, its
-        configuration and the warm start (a sequence of actions, valid under any model) stay."""
+        configuration and the warm start (a sequence of actions, valid under any model) stay; the model error
+        judges the new model from its own validation error."""
         self.model = model
         self.solver.model = model
+        self.model_error.set_model(model)
 
     def prepare(self, values):
         """(values, config) for apply(): `values` (GMPC Values, or a dict checked here) and the solver's config,
@@ -122,6 +135,10 @@ class GmpcController(PathController):
 
     def step(self, state_si, path_si):
         path_mm = self.path_mm(path_si)
+        measured, self.measured = (state_si if self.measured is None else self.measured), None
+        if self.transition is not None:
+            self.model_error.observe(*self.transition, measured)
+        self.transition = None
         v = self.values
         warm = v['mode'] == 'fast' and v['warm_start'] and self.previous is not None
         result = self.solver.solve(state_si_to_paper(state_si), path_mm,
@@ -133,8 +150,13 @@ class GmpcController(PathController):
             raise
         self.previous = result.actions_ms
         b, d = (float(x) for x in ms_to_s(result.actions_ms[0]))
+        self.transition = (measured, (b, d))
+        me = self.model_error
         return Step(action=(b, d), reference_index=result.reference_index,
                     reference=self.reference(path_si, result.reference_index),
                     plan=pose_paper_to_si(result.plan[:, :3]),
                     diagnostics={'mode': v['mode'], 'iterations': result.iterations, 'cost': result.cost,
-                                 'initial_cost': result.initial_cost, 'nearest_index': result.nearest_index})
+                                 'initial_cost': result.initial_cost, 'nearest_index': result.nearest_index,
+                                 'model_error_ratio': '' if not me.window else me.ratio},
+                    warning=(f'model no longer fits the robot: its one-step error is {me.ratio:.1f}x its validation '
+                             f'error over the last {len(me.window)} steps') if me.lost else '')

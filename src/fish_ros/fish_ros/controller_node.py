@@ -145,6 +145,8 @@ class ControllerNode(Node):
                 self.report_error(f'rejected odometry: predicted {ahead_s:.3f} s ahead to the command time, {e}; '
                                   'no command')
                 return
+            if hasattr(self.controller, 'observe'):
+                self.controller.observe(plan[1])        # the measured state, before the prediction
             step = self.controller.step(state, path_si)
             if step is None:
                 self.on_no_command(plan[0])
