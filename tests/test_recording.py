@@ -349,7 +349,7 @@ def test_excitation_drives_the_bridge_and_the_recorded_session_gives_tuples(tmp_
     # the chain is what this test checks, not its speed: on a loaded machine a command can leave the
     # bridge some hundred ms after the state it was planned from (338 ms seen), which the cut's 0.1 s
     # data-quality bounds would drop (each drop rule has its unit test in test_bag_dataset.py)
-    from fish_record.bag_dataset import CutSettings
+    from fish_core.transitions import CutSettings
     arrays, meta, summary = extract([str(tmp_path / 'bag')], CutSettings(max_start_age=10.0, max_end_lag=10.0))
     assert meta['command_topics'] == ['/fish/coil_sent']
     assert summary['commands'] == steps and summary['tuples'] == steps, summary['bags'][0]['dropped_steps']

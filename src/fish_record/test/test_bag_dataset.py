@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from fish_core.episode import measure
+from fish_core.episode import Command, measure
 from fish_core.frames import body_twist_to_world_state
+from fish_core.transitions import CutSettings, cut
 from fish_core.units import state_si_to_paper
 from fish_record.bag import BagError, BagWriter
-from fish_record.bag_dataset import Command, CutSettings, cut, extract, main
+from fish_record.bag_dataset import extract, main
 from synthetic_bags import RELIABLE, command_cdr, odom_cdr, sent_cdr
 
 V = 0.02            # m/s along the heading
