@@ -329,7 +329,7 @@ def _no_space(*_args, **_kwargs):
     raise OSError(28, 'No space left on device')
 
 
-def _tiny_demonstrations(starts, settings, workers):
+def _tiny_demonstrations(starts, settings, workers, executor=None):
     import numpy as np
     return {'state': np.zeros((2, 6)), 'features': np.zeros((2, 8)), 'action': np.full((2, 2), 500.0)}, \
         [{'rmse_mm': 1.0, 'reached_end': True}]
