@@ -1,4 +1,4 @@
-# Two commands matter (README): `make sim` and `make test`. Both create .venv and build ros2_ws on
+# Two commands matter (README): `make sim` and `make test` (`make test-fast`: its in-process tier, while working). Both create .venv and build ros2_ws on
 # first use; re-running only redoes what changed.
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -10,7 +10,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 OUT ?= out
 
-.PHONY: sim test build fdm ilc collect results bench clean
+.PHONY: sim test test-fast build fdm ilc collect results bench clean
 
 $(REQ_STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,9 +30,17 @@ build: $(BUILD_STAMP)
 sim: build
 	$(PY) ros2_ws/run_sim.py --controller gmpc --model fdm --start above --out $(OUT)/sim
 
+# The whole suite, CI's command (.ci/run): lint, the in-process tier and the slow tier (tests marked integration:
+# node processes, the start scripts, colcon builds, Ray; conftest.py marks them by the fixtures they use).
 test: build
 	$(VENV)/bin/ruff check --quiet .
 	$(PY) -m pytest
+
+# The in-process tier alone (no node processes; ~1 min): what to run while working. An in-process test that
+# starts a node process fails (conftest.py, refuse_slow_processes).
+test-fast: build
+	$(VENV)/bin/ruff check --quiet .
+	$(PY) -m pytest -m 'not integration and not slow'
 
 # Regenerate docs/results.md (the paper's tables, reproduced with the ROS graph; ~30 min on 2 cores, plus 1-2.5 h
 # for the three-robot section: `$(PY) ros2_ws/results.py --sections robots` alone, `--sections robots-loop`

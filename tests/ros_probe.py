@@ -1,6 +1,7 @@
 """An in-test rclpy node with a context of its own, for the topic-level tests."""
 
 import os
+import sys
 import time
 
 
@@ -135,3 +136,51 @@ def exit_of_lone_node(ros_env, tmp_path, package, executable, ros_args, timeout_
             time.sleep(0.05)
         assert not node.alive(), f'{executable} kept running with a bad parameter'
     return node.proc.returncode, node.log_tail(50)
+
+
+class NodeStarted(Exception):
+    """The node was built and passed every start-up check: run() went on to spin it (not refused)."""
+
+
+def entry_point(package, executable):
+    """The main() the installed `executable` of `package` runs: its console_scripts line in setup.cfg."""
+    import configparser
+    import importlib
+    cfg = configparser.ConfigParser()
+    cfg.read(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'src', package, 'setup.cfg'))
+    for line in cfg['options.entry_points']['console_scripts'].splitlines():
+        name, _, target = line.partition('=')
+        if name.strip() == executable:
+            module, _, function = target.strip().partition(':')
+            return getattr(importlib.import_module(module), function)
+    raise LookupError(f'{package} has no executable {executable}')
+
+
+def exit_of_node_in_process(monkeypatch, tmp_path, package, executable, ros_args):
+    """The node's main() in this process, with the arguments its process would get ([executable, --ros-args,
+    ...], as fish_bringup.runner.NodeProcess starts it): the exit status fish_ros.ros_node.run returns (2 for
+    a refusal) instead of os._exit. A node that is not refused raises NodeStarted where run() would start
+    spinning it. The caller sets ROS_DOMAIN_ID (the domain_id fixture); rclpy's logs go to tmp_path; the
+    signal handlers and switch interval run() sets are put back."""
+    import signal
+
+    import rclpy.executors
+
+    from fish_ros import ros_node
+
+    def started(*_args, **_kwargs):
+        raise NodeStarted(f'{executable} {" ".join(ros_args)}: not refused')
+
+    monkeypatch.setenv('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST')
+    monkeypatch.setattr(ros_node, '_leave', lambda status, exit_now: status)
+    monkeypatch.setattr(rclpy.executors, 'SingleThreadedExecutor', started)
+    monkeypatch.setattr(rclpy.executors, 'MultiThreadedExecutor', started)
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    interval = sys.getswitchinterval()
+    try:
+        return entry_point(package, executable)([executable, '--ros-args', *ros_args])
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+        sys.setswitchinterval(interval)

@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PROBE = r'''
@@ -57,6 +59,7 @@ print(json.dumps(out))
 '''
 
 
+@pytest.mark.integration        # a process that builds and spins gmpc_node
 def test_gmpc_node_checks_once_and_builds_its_config_once_per_change(domain_id):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=os.pathsep.join(os.path.join(ROOT, 'src', d) for d in sorted(os.listdir(os.path.join(

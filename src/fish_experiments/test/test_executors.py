@@ -92,6 +92,7 @@ def run_results(tmp_path, executor, name):
     return doc.read_text(), json.loads((out / 'results.json').read_text()), 'RCLPY True' in r.stdout
 
 
+@pytest.mark.integration        # results.py in a process, with a Ray of its own
 def test_results_robots_loop_writes_the_same_doc_from_local_and_ray(tmp_path):
     local_doc, local_json, local_rclpy = run_results(tmp_path, 'local', 'local')
     ray_doc, ray_json, ray_rclpy = run_results(tmp_path, 'ray', 'ray')

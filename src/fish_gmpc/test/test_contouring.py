@@ -119,6 +119,7 @@ def test_each_term_is_what_the_docs_say(model):
     assert sigma - sigma0 > 0 and list(refs) == sorted(refs)
 
 
+@pytest.mark.slow               # the faithful solver, ~3.5 s a row
 @pytest.mark.parametrize('state', [(100.0, 450.0, 0.0, 0.0, 0.0, 0.0), (300.0, 380.0, -0.3, 15.0, 1.0, -0.1)])
 def test_fast_ends_as_low_as_faithful(model, state):
     """Fast from a cold start against the faithful contouring solve, both with N = 300 (faithful runs all of

@@ -54,6 +54,7 @@ def test_gradient_matches_autograd(model, assert_fast_rollout_matches_autograd):
         assert_fast_rollout_matches_autograd(fast, faithful, s, actions, PATH_MM)
 
 
+@pytest.mark.slow               # the faithful solver, ~11 s a row
 @pytest.mark.parametrize('state', [(100.0, 450.0, 0.0, 0.0, 0.0, 0.0), (100.0, 400.0, 0.0, 12.0, 0.0, 0.0),
                                    (300.0, 380.0, -0.3, 15.0, 1.0, -0.1), (480.0, 250.0, -1.3, 14.0, 0.0, 0.0)])
 def test_fast_cost_close_to_faithful(model, state):

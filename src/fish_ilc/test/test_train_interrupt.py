@@ -64,6 +64,7 @@ def gone(pid):
 CASES = [('group', 'workers spawned'), ('parent', 'workers spawned'), ('group', 'first episode done')]
 
 
+@pytest.mark.integration        # a train_ilc process and its worker pool per row (~10 s)
 @pytest.mark.parametrize('target, when', CASES, ids=[f'{t}-{w.replace(" ", "_")}' for t, w in CASES])
 def test_ctrl_c_stops_train_ilc_and_its_workers(tmp_path, target, when):
     run = Run(tmp_path / 'ilc')

@@ -304,6 +304,7 @@ PLAYER_RUNS = [(c, p) for c in CASES for p in (False, True)
                if not p or expectation(c, 'player', True) != expectation(c, 'player', False) or c.strict[0] == 0]
 
 
+@pytest.mark.integration                # a player_node process per row
 @pytest.mark.parametrize('case, partial', PLAYER_RUNS,
                          ids=[f'{c.name}-{"partial" if p else "strict"}' for c, p in PLAYER_RUNS])
 def test_player_on_a_bad_bag(case, partial, good_bags, tmp_path):
@@ -512,17 +513,21 @@ def test_report_out_that_is_a_file_is_fatal(tmp_path, capsys):
 
 
 # --- recorder_node's output ------------------------------------------------------------------------
-def run_recorder(output):
-    cmd = [sys.executable, '-m', 'fish_record.recorder_node', '--ros-args', '-p', f'output:={output}']
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=player_env())
-    return r.returncode, r.stdout + r.stderr
+def run_recorder(output, monkeypatch, tmp_path, capfd):
+    """recorder_node's main() in this process (tests/ros_probe.exit_of_node_in_process), DDS discovery off."""
+    from ros_probe import exit_of_node_in_process
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    monkeypatch.setenv('ROS_DOMAIN_ID', player_env()['ROS_DOMAIN_ID'])
+    status = exit_of_node_in_process(monkeypatch, tmp_path, 'fish_record', 'recorder_node', ['-p', f'output:={output}'])
+    out, err = capfd.readouterr()
+    return status, out + err
 
 
 @pytest.mark.parametrize('setup, text', [
     ('exists', 'exists already'),
     ('parent is a file', 'cannot make its folder'),
 ])
-def test_the_recorder_refuses_an_output_it_cannot_write(tmp_path, setup, text):
+def test_the_recorder_refuses_an_output_it_cannot_write(tmp_path, monkeypatch, capfd, setup, text):
     if setup == 'exists':
         write_session(tmp_path / 'bag', messages=False)
         output = tmp_path / 'bag'
@@ -530,7 +535,7 @@ def test_the_recorder_refuses_an_output_it_cannot_write(tmp_path, setup, text):
     else:
         (tmp_path / 'file').write_text('x')
         output = tmp_path / 'file' / 'bag'
-    status, log = run_recorder(output)
+    status, log = run_recorder(output, monkeypatch, tmp_path, capfd)
     fatal = [line for line in log.splitlines() if line.startswith('[fatal] ')]
     assert status == 2 and 'Traceback' not in log and len(fatal) == 1 and text in fatal[0], log
     if setup == 'exists':
