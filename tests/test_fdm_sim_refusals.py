@@ -1,7 +1,7 @@
 """Topic level: fdm_sim_node keeps the robot in the tank, refuses bad commands and placements, never publishes a
-non-finite state and recovers with the next good input; every node that loads a model file refuses a broken one
-with `[fatal] ...` and exit 2. The rules themselves: src/fish_fdm_sim/test/test_walls.py, test_sim_refusals.py
-and src/fish_core/test/test_model_files.py."""
+non-finite state and recovers with the next good input (every node that loads a model file refusing a broken one
+with `[fatal] ...` and exit 2: tests/test_startup_errors.py). The rules themselves:
+src/fish_fdm_sim/test/test_walls.py, test_sim_refusals.py and src/fish_core/test/test_model_files.py."""
 
 import math
 
@@ -11,7 +11,7 @@ import yaml
 
 from fish_core import fdm
 from fish_fdm_sim.walls import inner_range
-from ros_probe import RosProbe, exit_of_lone_node, level, stamp_ns
+from ros_probe import RosProbe, level, stamp_ns
 
 pytestmark = pytest.mark.integration
 LO, HI = inner_range()
@@ -199,46 +199,6 @@ def test_a_step_that_gives_a_non_finite_state_publishes_nothing_and_the_node_goe
             assert node.alive() and 'Traceback' not in node.log_tail(200)
     finally:
         probe.close()
-
-
-def broken_files(tmp_path):
-    """kind -> (a broken FDM file, a broken ILC file)."""
-    from fish_ilc.policy import IlcNet
-    out = {}
-    good_fdm, good_ilc = fdm.FDM(), IlcNet(200.0, 900.0)
-    for kind in ('wrong structure', 'NaN weights', 'garbage'):
-        files = []
-        for name, model in (('fdm', good_fdm), ('ilc', good_ilc)):
-            f = tmp_path / f'{name}_{kind.replace(" ", "_")}.pt'
-            if kind == 'garbage':
-                f.write_bytes(b'\x00\xffnot a model' * 10)
-            else:
-                model.save(str(f), {})
-                blob = torch.load(str(f), weights_only=True)
-                if kind == 'wrong structure':
-                    blob['state_dict'].pop('net.0.bias')
-                else:
-                    blob['state_dict']['net.0.weight'][0, 0] = math.nan
-                torch.save(blob, str(f))
-            files.append(str(f))
-        out[kind] = files
-    return out
-
-
-WORDS = {'wrong structure': "missing ['net.0.bias']", 'NaN weights': 'non-finite', 'garbage': 'cannot load'}
-NODES = [('fish_fdm_sim', 'fdm_sim_node', 'fdm_file', 0), ('fish_gmpc', 'gmpc_node', 'fdm_file', 0),
-         ('fish_ilc', 'ilc_node', 'model_file', 1)]
-
-
-@pytest.mark.parametrize('kind', list(WORDS))
-@pytest.mark.parametrize('package, executable, param, which', NODES, ids=[n[1] for n in NODES])
-def test_a_broken_model_file_ends_the_node_with_fatal(ros_env, tmp_path, kind, package, executable, param, which):
-    f = broken_files(tmp_path)[kind][which]
-    status, log = exit_of_lone_node(ros_env, tmp_path, package, executable, ['-p', f'{param}:={f}'])
-    assert status == 2, log
-    fatal = [line for line in log.splitlines() if line.startswith('[fatal]')]
-    assert len(fatal) == 1 and f in fatal[0] and WORDS[kind] in fatal[0], log
-    assert 'Traceback' not in log
 
 
 @pytest.mark.parametrize('mode', ['fast', 'faithful'])

@@ -1,5 +1,5 @@
-"""docs/interfaces.md and the params files agree with the nodes' parameter schemas (each module's PARAMETERS);
-a bad parameter at start-up ends a node with [fatal] and status 2."""
+"""docs/interfaces.md and the params files agree with the nodes' parameter schemas (each module's PARAMETERS).
+A bad parameter at start-up ending a node with [fatal] and status 2: tests/test_startup_errors.py."""
 
 import glob
 import os
@@ -9,7 +9,6 @@ import yaml
 
 from fish_bringup import interfaces_doc
 from fish_bringup.graphs import ANY_NAMESPACE, node_of
-from ros_probe import exit_of_lone_node
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC = os.path.join(ROOT, 'docs', 'interfaces.md')
@@ -52,27 +51,6 @@ def test_every_params_file_value_is_declared_and_valid(file, key, values):
     unknown = sorted(set(given) - set(schema.names()))
     assert not unknown, f'{file}: {node} declares no {unknown}'
     schema.check(given)            # raises ValueError with the reason
-
-
-@pytest.mark.parametrize('args, words', [
-    (['-p', 'spacing:=1.0'], 'spacing'),                 # out of range (descriptor: [0.0001, 0.05])
-    (['-p', 'spacing:=dense'], 'spacing'),               # wrong type
-])
-def test_a_bad_start_parameter_ends_path_publisher_with_fatal(ros_env, tmp_path, args, words):
-    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_gmpc', 'path_publisher', args)
-    assert status == 2, log
-    assert '[fatal]' in log and words in log and 'Traceback' not in log
-
-
-@pytest.mark.parametrize('args, words', [
-    (['-p', 'seed:=-3'], 'seed'),                                      # out of range
-    (['-p', 'initial_pose:=[0.1, 0.2]'], 'must have 3 elements'),
-    (['-p', 'model:=mujoco'], 'must be one of fdm, plant'),
-])
-def test_a_bad_start_parameter_ends_fdm_sim_node_with_fatal(ros_env, tmp_path, args, words):
-    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_fdm_sim', 'fdm_sim_node', args)
-    assert status == 2, log
-    assert '[fatal]' in log and words in log and 'Traceback' not in log
 
 
 def test_the_generated_topic_and_diagnostics_tables_are_marked():

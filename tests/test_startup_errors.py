@@ -12,6 +12,7 @@ test_path_file.py).
 """
 
 import glob
+import math
 import os
 import subprocess
 import sys
@@ -20,7 +21,7 @@ import time
 import pytest
 import yaml
 
-from ros_probe import exit_of_lone_node
+from ros_probe import NodeStarted, exit_of_lone_node, exit_of_node_in_process
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TRANSITIONS = os.path.join(ROOT, 'src', 'fish_core', 'fish_core', 'data', 'transitions.npz')
@@ -155,6 +156,12 @@ NODE_CASES = [
      'use_sim_time'),
     ('fish_viz', 'foxglove_relay', ['--params-file', '{params}'], params('foxglove_relay', port=70000),
      'port must be in [0, 65535]'),
+    # from test_interfaces_doc (they were node processes there): a value on the command line rclpy types as a
+    # string, one out of the descriptor's range, a list of the wrong length, not a choice
+    ('fish_gmpc', 'path_publisher', ['-p', 'spacing:=dense'], None, 'spacing must be a number'),
+    ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'seed:=-3'], None, 'seed must be in'),
+    ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'initial_pose:=[0.1, 0.2]'], None, 'must have 3 elements'),
+    ('fish_fdm_sim', 'fdm_sim_node', ['-p', 'model:=mujoco'], None, 'must be one of fdm, plant'),
 ]
 
 
@@ -179,24 +186,55 @@ def assert_one_fatal(status, text, fragment):
         f'status {status}, expected one [fatal] line with {fragment!r}:\n{text}'
 
 
-@pytest.mark.integration
-@pytest.mark.parametrize('package, executable, args, given, fragment', NODE_CASES,
-                         ids=[f'{c[1]}-{i}' for i, c in enumerate(NODE_CASES)])
-def test_a_bad_start_up_input_ends_the_node_with_one_fatal_line(ros_env, tmp_path, package, executable, args,
-                                                                given, fragment):
+def given_file(tmp_path, given):
     write_files(tmp_path)
     if given is not None:
         (tmp_path / 'params.yaml').write_text(yaml.safe_dump(given))
+
+
+@pytest.mark.parametrize('package, executable, args, given, fragment', NODE_CASES,
+                         ids=[f'{c[1]}-{i}' for i, c in enumerate(NODE_CASES)])
+def test_a_bad_start_up_input_is_refused_by_the_nodes_run(monkeypatch, capfd, tmp_path, domain_id, package,
+                                                          executable, args, given, fragment):
+    """Every row, in this process: the node's own main() (its setup.cfg entry point) through
+    fish_ros.ros_node.run, with the arguments its process gets; run() returns the status it would exit with."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    given_file(tmp_path, given)
+    status = exit_of_node_in_process(monkeypatch, tmp_path, package, executable, fill(args, tmp_path))
+    out, err = capfd.readouterr()
+    assert_one_fatal(status, out + err, fragment.replace('{tmp}', str(tmp_path)))
+
+
+@pytest.mark.parametrize('domain', ['233', 'abc', '-1'])
+def test_a_ros_domain_id_fast_dds_cannot_take_is_refused_by_run(monkeypatch, capfd, tmp_path, domain):
+    monkeypatch.setenv('ROS_DOMAIN_ID', domain)
+    status = exit_of_node_in_process(monkeypatch, tmp_path, 'fish_viz', 'live_view', [])
+    out, err = capfd.readouterr()
+    assert_one_fatal(status, out + err, f'ROS_DOMAIN_ID={domain}: must be an integer from 0 to 232')
+
+
+# one row of NODE_CASES per kind of refusal, as a node process: the installed executable wires run() in, exits
+# with its status and prints the [fatal] line into its log
+PROCESS_KINDS = {
+    'bad value': 0, 'unknown parameter': 3, 'params file not YAML': 5, '--ros-args syntax': 9,
+    'unknown ROS argument': 11, 'no section for the node': 13, 'a file the node reads': 18,
+}
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize('kind', list(PROCESS_KINDS))
+def test_a_bad_start_up_input_ends_the_node_with_one_fatal_line(ros_env, tmp_path, kind):
+    package, executable, args, given, fragment = NODE_CASES[PROCESS_KINDS[kind]]
+    given_file(tmp_path, given)
     status, log = exit_of_lone_node(ros_env, tmp_path, package, executable, fill(args, tmp_path))
     assert_one_fatal(status, log, fragment.replace('{tmp}', str(tmp_path)))
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize('domain', ['233', 'abc', '-1'])
-def test_a_ros_domain_id_fast_dds_cannot_take_ends_the_node_with_one_fatal_line(ros_env, tmp_path, domain):
+def test_a_ros_domain_id_fast_dds_cannot_take_ends_the_node_with_one_fatal_line(ros_env, tmp_path):
     # Fast DDS would print its own error and exit with 1 for 233 (port numbers overflow)
-    status, log = exit_of_lone_node({**ros_env, 'ROS_DOMAIN_ID': domain}, tmp_path, 'fish_viz', 'live_view', [])
-    assert_one_fatal(status, log, f'ROS_DOMAIN_ID={domain}: must be an integer from 0 to 232')
+    status, log = exit_of_lone_node({**ros_env, 'ROS_DOMAIN_ID': '233'}, tmp_path, 'fish_viz', 'live_view', [])
+    assert_one_fatal(status, log, 'ROS_DOMAIN_ID=233: must be an integer from 0 to 232')
 
 
 GOOD_VALUES = {'ros__parameters': {'spacing': 0.002, 'tank_margin': 0.05}}
@@ -206,26 +244,96 @@ GOOD_STARTS = [
     ({'/*/path_publisher': GOOD_VALUES}, '/fish2'),
     ({'fish2': {'path_publisher': GOOD_VALUES}, 'other_node': {'ros__parameters': {'x': 1}}}, '/fish2'),
 ]
+METRES = 'x,y\n0.05,0.40\n0.35,0.40\n0.50,0.10\n'
+
+
+def good_start_args(tmp_path, content, namespace):
+    (tmp_path / 'm.csv').write_text(METRES)
+    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(content))
+    return ['-r', f'__ns:={namespace}', '--params-file', str(tmp_path / 'params.yaml'),
+            '-p', f'path_file:={tmp_path / "m.csv"}']
+
+
+@pytest.mark.parametrize('content, namespace', GOOD_STARTS, ids=[f'{i}-{c[1]}' for i, c in enumerate(GOOD_STARTS)])
+def test_a_good_start_passes_runs_checks(monkeypatch, capfd, tmp_path, domain_id, content, namespace):
+    """The other side, in this process: path_publisher with a CSV in metres and a params file of known names,
+    whose section applies to it, is built and goes on to spin (NodeStarted), with no [fatal] line."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    with pytest.raises(NodeStarted):
+        exit_of_node_in_process(monkeypatch, tmp_path, 'fish_gmpc', 'path_publisher',
+                                good_start_args(tmp_path, content, namespace))
+    out, err = capfd.readouterr()
+    assert '[fatal]' not in out + err, out + err
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize('content, namespace', GOOD_STARTS, ids=[f'{i}-{c[1]}' for i, c in enumerate(GOOD_STARTS)])
-def test_a_good_start_is_not_refused(ros_env, tmp_path, content, namespace):
-    """The other side: path_publisher with a CSV in metres and a params file of known names, whose section
-    applies to it, keeps running."""
+def test_a_good_start_is_not_refused(ros_env, tmp_path):
+    """The other side, as a process: path_publisher publishes its path, keeps running and stops with 0."""
     from fish_bringup.runner import Graph
-    (tmp_path / 'm.csv').write_text('x,y\n0.05,0.40\n0.35,0.40\n0.50,0.10\n')
-    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(content))
+    content, namespace = GOOD_STARTS[2]
     with Graph(ros_env, str(tmp_path / 'logs')) as graph:
-        node = graph.start('fish_gmpc', 'path_publisher',
-                           ros_args=['-r', f'__ns:={namespace}', '--params-file', str(tmp_path / 'params.yaml'),
-                                     '-p', f'path_file:={tmp_path / "m.csv"}'])
+        node = graph.start('fish_gmpc', 'path_publisher', ros_args=good_start_args(tmp_path, content, namespace))
         deadline = time.monotonic() + 60.0
         while 'published' not in node.log_tail() and node.alive() and time.monotonic() < deadline:
             time.sleep(0.05)
         assert 'published' in node.log_tail() and node.alive(), node.log_tail()
         codes = graph.stop()
     assert codes['path_publisher'] == 0 and '[fatal]' not in node.log_tail()
+
+
+def broken_files(tmp_path):
+    """kind -> (a broken FDM file, a broken ILC file)."""
+    import torch
+
+    from fish_core import fdm
+    from fish_ilc.policy import IlcNet
+    out = {}
+    good_fdm, good_ilc = fdm.FDM(), IlcNet(200.0, 900.0)
+    for kind in ('wrong structure', 'NaN weights', 'garbage'):
+        files = []
+        for name, model in (('fdm', good_fdm), ('ilc', good_ilc)):
+            f = tmp_path / f'{name}_{kind.replace(" ", "_")}.pt'
+            if kind == 'garbage':
+                f.write_bytes(b'\x00\xffnot a model' * 10)
+            else:
+                model.save(str(f), {})
+                blob = torch.load(str(f), weights_only=True)
+                if kind == 'wrong structure':
+                    blob['state_dict'].pop('net.0.bias')
+                else:
+                    blob['state_dict']['net.0.weight'][0, 0] = math.nan
+                torch.save(blob, str(f))
+            files.append(str(f))
+        out[kind] = files
+    return out
+
+
+WORDS = {'wrong structure': "missing ['net.0.bias']", 'NaN weights': 'non-finite', 'garbage': 'cannot load'}
+NODES = [('fish_fdm_sim', 'fdm_sim_node', 'fdm_file', 0), ('fish_gmpc', 'gmpc_node', 'fdm_file', 0),
+         ('fish_ilc', 'ilc_node', 'model_file', 1)]
+
+
+@pytest.mark.parametrize('kind', list(WORDS))
+@pytest.mark.parametrize('package, executable, param, which', NODES, ids=[n[1] for n in NODES])
+def test_a_broken_model_file_is_refused_by_the_nodes_run(monkeypatch, capfd, tmp_path, domain_id, kind, package,
+                                                         executable, param, which):
+    """Every node that loads a model file, every kind of broken file, in this process (as the bad inputs above;
+    the loaders' rules: src/fish_core/test/test_model_files.py)."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    f = broken_files(tmp_path)[kind][which]
+    status = exit_of_node_in_process(monkeypatch, tmp_path, package, executable, ['-p', f'{param}:={f}'])
+    out, err = capfd.readouterr()
+    assert_one_fatal(status, out + err, WORDS[kind])
+    assert f in out + err
+
+
+@pytest.mark.integration
+def test_a_broken_model_file_ends_the_node_with_fatal(ros_env, tmp_path):
+    """One of them as a node process (gmpc_node, a file that is no model at all)."""
+    f = broken_files(tmp_path)['garbage'][0]
+    status, log = exit_of_lone_node(ros_env, tmp_path, 'fish_gmpc', 'gmpc_node', ['-p', f'fdm_file:={f}'])
+    assert_one_fatal(status, log, f'{WORDS["garbage"]}')
+    assert f in log
 
 
 # (module whose main(argv) runs the tool, argv ('{tmp}': the test's folder), fragment of the [fatal] line)
