@@ -272,15 +272,44 @@ def run_cli(tool, bag, tmp_path, partial, capsys):
     return status, out, err
 
 
-@pytest.mark.parametrize('partial', [False, True], ids=['strict', 'partial'])
-@pytest.mark.parametrize('tool', ['dataset', 'report'])
-@pytest.mark.parametrize('case', CASES, ids=[c.name for c in CASES])
+def refused_either_way(case, tool):
+    """The partial flag cannot change the outcome: refused, with the same words, in both modes (not a sqlite3
+    bag: with allow_partial its reader salvages row by row, another path to the refusal)."""
+    return (expectation(case, tool, True) == expectation(case, tool, False) and expectation(case, tool, False)[0] == 2
+            and case.build.get('storage') != 'sqlite3')
+
+
+# the --allow-partial row only where it can differ: a bag refused either way is run strict only (the flag goes
+# nowhere but into BagReader through read_bag, where the refusal comes from: test_the_partial_flag_changes_no_refusal)
+CLI_RUNS = [(c, tool, p) for c in CASES for tool in ('dataset', 'report') for p in (False, True)
+            if not p or not refused_either_way(c, tool)]
+
+
+@pytest.mark.parametrize('case, tool, partial', CLI_RUNS,
+                         ids=[f'{c.name}-{tool}-{"partial" if p else "strict"}' for c, tool, p in CLI_RUNS])
 def test_cli_on_a_bad_bag(case, tool, partial, good_bags, tmp_path, capsys):
     bag = make_case_bag(good_bags, tmp_path, case)
     status, out, err = run_cli(tool, bag, tmp_path, partial, capsys)
     check_output(status, out, err, expectation(case, tool, partial), bag, partial)
     if tool == 'dataset':
         assert os.path.exists(tmp_path / 'out' / 'ds.npz') == (status == 0)
+
+
+REFUSED_EITHER_WAY = [c for c in CASES if refused_either_way(c, 'dataset') and refused_either_way(c, 'report')]
+
+
+@pytest.mark.parametrize('case', REFUSED_EITHER_WAY, ids=[c.name for c in REFUSED_EITHER_WAY])
+def test_the_partial_flag_changes_no_refusal(case, good_bags, tmp_path):
+    """For the rows test_cli_on_a_bad_bag runs strict only: read_bag (both tools' first read, and the only place
+    --allow-partial goes) refuses the bag with the same BagError with allow_partial=True as without."""
+    from fish_record.bag_dataset import read_bag
+    bag = make_case_bag(good_bags, tmp_path, case)
+    refusals = []
+    for partial in (False, True):
+        with pytest.raises(BagError) as e:
+            read_bag(bag, allow_partial=partial)
+        refusals.append(str(e.value))
+    assert refusals[0] == refusals[1] and case.strict[1] in refusals[1], refusals
 
 
 def player_env():
