@@ -6,10 +6,10 @@
 The commands are taken as the robot ran them: fish/coil_sent (bridge_node in the lab, fdm_sim_node
 in simulation: stamped when sent, with the ack result), else fish/coil_cmd at the time the recorder
 received it. Each command is cut against the odometry (any rate, e.g. a 30 Hz tracker) by
-fish_core.transitions.cut (the live learner's cut too) with the planning rule (fish_core.episode.bracket, the same boundaries report_run and the start scripts
-measure with): s_k is the last odometry stamped at or before the send time, s_{k+1} the first one
-stamped at or after send time + b + d (+ settle_time). A step is dropped, and listed in the report
-with the reason, when:
+fish_core.transitions.cut (the live learner's cut too) with the planning rule (fish_core.episode.bracket,
+the same boundaries report_run and the start scripts measure with): s_k is the last odometry stamped at
+or before the send time, s_{k+1} the first one stamped at or after send time + b + d (+ settle_time). A
+step is dropped, and listed in the report with the reason, when:
 
 | reason            | meaning                                                               |
 |-------------------|-----------------------------------------------------------------------|
