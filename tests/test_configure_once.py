@@ -1,5 +1,6 @@
 """Configure once (issue 23): gmpc_node checks a parameter once and builds the solver's config once, at start-up
-and per `ros2 param set`; the change reaches the solver between steps; a refused change changes nothing."""
+and per `ros2 param set`; the change reaches the solver between steps; a refused change changes nothing; and
+use_sim_time cannot be flipped at run time (issue 26)."""
 
 import json
 import os
@@ -53,6 +54,9 @@ def set_and_apply(name, value):
 out['lookahead'] = set_and_apply('lookahead', 0.03)
 out['refused'] = set_and_apply('on_time_min', 0.95)
 out['array'] = set_and_apply('cost_weights', [5.0, 5.0, 2.0])
+flip = node.set_parameters([Parameter('use_sim_time', value=True)])[0]
+out['use_sim_time'] = {'successful': flip.successful, 'reason': flip.reason,
+                       'value': node.get_parameter('use_sim_time').value}
 node.destroy_node()
 rclpy.shutdown()
 print(json.dumps(out))
@@ -80,3 +84,5 @@ def test_gmpc_node_checks_once_and_builds_its_config_once_per_change(domain_id):
     array = out['array']                            # rclpy hands arrays as array('d'): taken as a list
     assert array['successful'], array['reason']
     assert array['value'] == [5.0, 5.0, 2.0] and array['solver']['weights'] == [5.0, 5.0, 2.0]
+    flip = out['use_sim_time']                      # every node's clock is fixed at start (fish_ros.params)
+    assert not flip['successful'] and 'fixed at start' in flip['reason'] and flip['value'] is False

@@ -107,13 +107,17 @@ MAX_ROW_BYTES = 100     # a CSV row of x,y is far shorter: bounds a path file's 
 
 
 def load_waypoints_csv(filename, max_rows=None):
-    """Read x,y waypoints (metres) from a CSV file; a non-numeric first row is taken as a header, lines
-    starting with # are comments. PathError, naming the file (and the line), for a file that is missing,
-    a directory, empty, binary (not UTF-8 text), larger than max_rows rows can be, with a row that is
-    not two numbers or not finite, with fewer than two or more than max_rows rows. The size is checked
-    before the file is read, so a huge file is refused at once."""
+    """Read x,y waypoints (metres) from a CSV file; a first row that is not two numbers and has no digit in
+    it is taken as a header ('x,y'; a first row like 'O.1,0.1' is a typo of a waypoint, refused, not dropped),
+    lines starting with # are comments. PathError, naming the file (and the line), for a file that is
+    missing, a directory or not a regular file (a FIFO would block the reader), empty, binary (not UTF-8
+    text), larger than max_rows rows can be, with a row that is not two numbers or not finite, with fewer
+    than two or more than max_rows rows. The size is checked before the file is read, so a huge file is
+    refused at once."""
     if os.path.isdir(filename):
         raise PathError(f'{filename}: cannot read it: a directory, not a CSV file')
+    if os.path.exists(filename) and not os.path.isfile(filename):
+        raise PathError(f'{filename}: cannot read it: not a regular file (a FIFO, a device or a socket)')
     limit = None if max_rows is None else MAX_ROW_BYTES * (max_rows + 1) + 4096
     try:
         with open(filename, 'rb') as f:
@@ -146,9 +150,10 @@ def load_waypoints_csv(filename, max_rows=None):
                 raise ValueError
             x, y = float(cells[0]), float(cells[1])
         except ValueError:
-            if k == 0:
+            if k == 0 and not any(ch.isdigit() for ch in ''.join(cells)):
                 continue  # header
-            raise PathError(f'{filename}: row {line} is not "x,y" in metres: {row!r}') from None
+            raise PathError(f'{filename}: row {line} is not "x,y" in metres: {row!r}'
+                            + (' (a header row has no digits)' if k == 0 else '')) from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise PathError(f'{filename}: row {line} is not finite: {row!r}')
         points.append((x, y))

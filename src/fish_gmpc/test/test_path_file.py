@@ -3,6 +3,8 @@ CSV's size, text and rows, the waypoints inside the tank (+ margin, with the mil
 count once densified, then the path by the controllers' rules. Both sides of every threshold; ROS-free.
 The node itself ends with [fatal] and exit 2 on each refusal: tests/test_startup_errors.py."""
 
+import os
+
 import pytest
 
 from fish_core.path import MAX_ROW_BYTES, PATH, PathError, path_from
@@ -63,6 +65,9 @@ CASES = [
     ('one column', 'x,y\n0.1\n0.2\n', {}, 0.001, (PathError, 'row 2')),
     ('trailing comma', 'x,y\n0.1,0.1,\n0.2,0.1,\n', {}, 0.001, 101),
     ('a word in a row', 'x,y\n0.1,0.1\nnot,a number\n', {}, 0.001, (PathError, 'row 3')),
+    ('a header with units', 'x [m],y [m]\n0.1,0.1\n0.2,0.1\n', {}, 0.001, 101),
+    ('a typo in the first row, no header', 'O.1,0.1\n0.2,0.1\n0.3,0.1\n', {}, 0.001,
+     (PathError, "row 1 is not \"x,y\" in metres: ['O.1', '0.1'] (a header row has no digits)")),
     ('nan', 'x,y\n0.1,0.1\nnan,0.2\n', {}, 0.001, (PathError, 'row 3 is not finite')),
     ('inf', 'x,y\n0.1,0.1\n0.2,inf\n', {}, 0.001, (PathError, 'not finite')),
     ('all on one spot', rows((0.1, 0.1), (0.1, 0.1)), {}, 0.001, (Refusal, 'one spot')),
@@ -88,6 +93,13 @@ def test_path_file_rules(tmp_path, content, rules, spacing, expected):
 def test_a_path_file_that_is_not_a_file(tmp_path, name, expected):
     with pytest.raises(PathError, match=expected):
         path_from(PATH.check({'path_file': str(tmp_path / name) if name else str(tmp_path)}), RULES.check({}))
+
+
+def test_a_fifo_is_refused_before_anything_opens_it(tmp_path):
+    fifo = tmp_path / 'path.csv'
+    os.mkfifo(fifo)                     # open() of a FIFO with no writer would block for ever
+    with pytest.raises(PathError, match='not a regular file'):
+        path_from(PATH.check({'path_file': str(fifo)}), RULES.check({}))
 
 
 def test_the_bezier_turn_is_checked_too():

@@ -107,10 +107,25 @@ def declare_schema(node, schema, complete=True):
         except ParameterUninitializedException:
             value = []                          # an empty-list default, not given
         values[param.name] = _plain(value)
+    node.add_on_set_parameters_callback(_fixed_clock(node))
     try:
         return schema.check(values)
     except ValueError as e:
         raise ConfigError(str(e)) from None
+
+
+def _fixed_clock(node):
+    """Refuse use_sim_time at run time: every node here reads it at start (a params file or -p) and stamps
+    or times with that clock from then on; flipped mid-run, bridge_node's fish/coil_sent sent_ns (the step
+    boundary the monitor and bag_to_dataset cut by) would jump to a clock that may not run at all."""
+    def callback(changes):
+        for c in changes:
+            if c.name == 'use_sim_time' and c.value != node.get_parameter('use_sim_time').value:
+                return SetParametersResult(successful=False, reason=(
+                    f'use_sim_time is fixed at start for {node.get_name()} (a params file or -p '
+                    'use_sim_time:=...): its clock stamps and times everything it does'))
+        return SetParametersResult(successful=True)
+    return callback
 
 
 def _plain(value):
