@@ -4,8 +4,9 @@
 # packages, torch), the fish_* packages of the colcon install (ros2_ws/install, built by `make build`)
 # on AMENT_PREFIX_PATH and PYTHONPATH, the venv's ROS message packages on AMENT_PREFIX_PATH too (so
 # `ros2 interface show nav_msgs/msg/Odometry` and ament_index find them), the executables at
-# ros2_ws/install/<pkg>/lib/<pkg>/<exe>, and DDS discovery on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE
-# =LOCALHOST and the project's Fast DDS profile) unless you set them before.
+# ros2_ws/install/<pkg>/lib/<pkg>/<exe>, ROS_DISTRO=jazzy, ROS_VERSION=2 and ROS_PYTHON_VERSION=3 as a
+# sourced distribution has them, and DDS discovery on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and
+# the project's Fast DDS profile), each unless you set it before.
 if [ -n "${BASH_SOURCE[0]:-}" ]; then _fish_ws=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 else _fish_ws=$(cd "$(dirname "$0")" && pwd); fi
 _fish_root=$(dirname "$_fish_ws")
@@ -18,6 +19,8 @@ else
     *) export AMENT_PREFIX_PATH="$_fish_root/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;; esac
   # shellcheck disable=SC1091
   COLCON_CURRENT_PREFIX="$_fish_ws/install" . "$_fish_ws/install/setup.sh"
+  # what a sourced ROS 2 distribution sets (ros2 doctor, launch files and tools read them)
+  export ROS_DISTRO="${ROS_DISTRO:-jazzy}" ROS_VERSION="${ROS_VERSION:-2}" ROS_PYTHON_VERSION="${ROS_PYTHON_VERSION:-3}"
   export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
   if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = LOCALHOST ]; then
     export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_fish_ws/install/fish_bringup/share/fish_bringup/params/fastdds_localhost.xml}"

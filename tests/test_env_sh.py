@@ -18,6 +18,7 @@ print('range', os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'])
 print('profile', os.path.isfile(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']))
 exe = os.path.join(get_package_prefix('fish_fdm_sim'), 'lib', 'fish_fdm_sim', 'fdm_sim_node')   # as ros2 run finds it
 print('executable', os.access(exe, os.X_OK))
+print('distro', os.environ['ROS_DISTRO'], os.environ['ROS_VERSION'], os.environ['ROS_PYTHON_VERSION'])
 '''
 
 
@@ -25,7 +26,8 @@ def test_sourcing_env_sh_gives_the_whole_environment(tmp_path):
     assert os.path.isfile(os.path.join(ROOT, 'ros2_ws', 'install', 'setup.sh')), 'run `make build` first'
     env = {k: v for k, v in os.environ.items() if k not in ('AMENT_PREFIX_PATH', 'PYTHONPATH', 'VIRTUAL_ENV',
                                                             'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                            'FASTRTPS_DEFAULT_PROFILES_FILE')}
+                                                            'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DISTRO',
+                                                            'ROS_VERSION', 'ROS_PYTHON_VERSION')}
     env['PATH'] = '/usr/bin:/bin'
     r = subprocess.run(['bash', '-c', f'source {ENV_SH} && python -c "$CHECK"'], cwd=tmp_path,
                        env=dict(env, CHECK=CHECK), capture_output=True, text=True, timeout=120)
@@ -35,6 +37,7 @@ def test_sourcing_env_sh_gives_the_whole_environment(tmp_path):
     assert out['prefix'] == os.path.join(ROOT, 'ros2_ws', 'install', 'fish_gmpc')
     assert out['module'].startswith(os.path.join(ROOT, 'ros2_ws', 'install'))
     assert out['range'] == 'LOCALHOST' and out['profile'] == 'True' and out['executable'] == 'True'
+    assert out['distro'] == 'jazzy 2 3'             # as a sourced distribution sets them (ros2 doctor reads them)
 
 
 def test_env_sh_says_what_to_do_without_a_build(tmp_path):

@@ -187,8 +187,9 @@ def check_path(rules, points, frame_id=None):
         i = int(np.argmax(outside))
         _check_inside(f'poses[{i}].position', pts[i, :2], margin, looks_mm=_looks_mm(pts[:, :2], margin))
     gaps = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
-    if gaps.max() > rules['max_path_spacing'] * (1.0 + 1e-9):          # a gap of exactly the limit passes
-        i = int(np.argmax(gaps))
+    over = np.flatnonzero(gaps > rules['max_path_spacing'] * (1.0 + 1e-9))   # a gap of exactly the limit passes
+    if len(over):
+        i = int(over[0])                # the first pose too far from its predecessor, as the other rules name one
         raise Refusal(f'poses[{i + 1}].position', tuple(pts[i + 1, :2]), f'{gaps[i]:.4g} m from the pose before, '
                       f'more than max_path_spacing {rules["max_path_spacing"]:g} m (densify the path)')
     if gaps.sum() < MIN_PATH_LENGTH_M:
